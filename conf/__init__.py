@@ -1,0 +1,1 @@
+"""Hydra config tree of pinrl (``config.yaml`` + groups robot/, learner/, experiment/)."""

@@ -1,0 +1,17 @@
+# pinrl's primary config. Groups: robot=, learner=, experiment= (the experiment sets the other two).
+# Schema: framework.config.TrainConfig (typos and wrong types are refused).
+defaults:
+  - base_config
+  - _self_
+  - robot: pendulum
+  - learner: rbf_actor_critic
+  - experiment: paper_pendulum
+
+hydra:
+  job:
+    chdir: false
+  run:
+    dir: outputs/${hydra:runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S_%f}
+  sweep:
+    dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S_%f}
+    subdir: ${hydra.job.num}

@@ -1,0 +1,139 @@
+"""``pinrl-train``: the Hydra app. Bad input is refused before Hydra creates a run directory.
+
+Every config (each value of each swept field, too) is composed and validated first;
+a user mistake prints one line ``pinrl-train: error: <field>=<value> …; allowed: …`` and
+exits with status 2, without a traceback (``debug=true`` shows it).
+"""
+
+from __future__ import annotations
+
+import sys
+import warnings
+from pathlib import Path
+
+import hydra
+from hydra import compose, initialize_config_module
+from hydra.core.hydra_config import HydraConfig
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException, MissingConfigException
+from omegaconf import DictConfig
+from omegaconf.errors import OmegaConfBaseException
+
+from framework.config import register_configs, to_train_config
+from framework.errors import ConfigError
+from framework.registry import RegistryError
+
+PROG = "pinrl-train"
+GROUP_OPTIONS_HIDDEN_SUFFIX = "_schema"
+
+
+class UsageError(Exception):
+    """A mistake in the command line or config, reported as one line."""
+
+
+def _explain(exc: BaseException) -> str:
+    """One line for a Hydra / OmegaConf / pinrl config error."""
+    if isinstance(exc, ConfigError | RegistryError):
+        return str(exc)
+    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
+        group, _, option = exc.missing_cfg_file.rpartition("/")
+        options = [o for o in (exc.options or []) if not o.endswith(GROUP_OPTIONS_HIDDEN_SUFFIX)]
+        return f"{group}={option!r} is unknown; available: {', '.join(options)}"
+    causes, e = [], exc
+    while e is not None:
+        causes.append(e)
+        e = e.__cause__ or e.__context__
+    msgs = []
+    for c in causes:
+        text = str(c).strip().splitlines()
+        if text and text[0] not in msgs:
+            msgs.append(text[0])
+    return ": ".join(msgs) or type(exc).__name__
+
+
+def _validate(overrides: list[str]) -> None:
+    """Compose the config for ``overrides`` and validate it as a run would (raises UsageError)."""
+    from framework.learner import EnvInfo  # noqa: F401  (registries load through config)
+
+    try:
+        with initialize_config_module(config_module="conf", version_base="1.3"):
+            cfg = compose("config", overrides=overrides)
+        tc = to_train_config(cfg)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # the run itself warns
+            from framework.trainer import build
+
+            small = type(tc)(**{**tc.__dict__, "num_seeds": 1})
+            build(small)
+    except (HydraException, OmegaConfBaseException, ConfigError, RegistryError) as exc:
+        raise UsageError(_explain(exc)) from exc
+
+
+def precheck(argv: list[str]) -> None:
+    """Validate every config the command line describes (each sweep value on its own)."""
+    if any(a in ("--help", "-h", "--hydra-help", "--info", "--cfg", "-c") for a in argv):
+        return
+    args = [a for a in argv if not a.startswith("-")]
+    try:
+        parsed = OverridesParser.create().parse_overrides(args)
+    except HydraException as exc:
+        raise UsageError(_explain(exc)) from exc
+    parsed = [o for o in parsed if not o.key_or_group.startswith("hydra")]
+    plain = [o.input_line for o in parsed if not o.is_sweep_override()]
+    sweeps = [o for o in parsed if o.is_sweep_override()]
+    if not sweeps:
+        _validate(plain)
+    for o in sweeps:
+        for value in o.sweep_string_iterator():
+            _validate([*plain, f"{o.get_key_element()}={value}"])
+
+
+def _run(cfg: DictConfig) -> dict:
+    """The Hydra task: one run into Hydra's output directory."""
+    from framework.outputs import write_run
+    from framework.trainer import train
+
+    try:
+        tc = to_train_config(cfg)
+    except (ConfigError, RegistryError) as exc:
+        _fail(str(exc), exc, debug=bool(cfg.get("debug", False)))
+    hc = HydraConfig.get()
+    run_dir = Path(hc.runtime.output_dir)
+    if (run_dir / "summary.json").exists():
+        _fail(f"run directory {run_dir} already holds a finished run", None, False)
+    result = train(tc)
+    meta = {
+        "robot": tc.robot.name,
+        "learner": tc.learner.name,
+        "experiment": hc.runtime.choices.get("experiment"),
+    }
+    summary = write_run(result, run_dir, meta)
+    print(
+        f"{meta['experiment']}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
+        f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
+        f"failures (median) {sorted(summary['failures'])[len(summary['failures']) // 2]}; "
+        f"→ {run_dir}"
+    )
+    return summary
+
+
+def _fail(message: str, exc: BaseException | None, debug: bool) -> None:
+    if debug and exc is not None:
+        raise exc
+    print(f"{PROG}: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+hydra_app = hydra.main(version_base="1.3", config_path="pkg://conf", config_name="config")(_run)
+
+
+def main() -> None:
+    """Console entry point of ``pinrl-train``."""
+    register_configs()
+    argv = sys.argv[1:]
+    debug = any(a in ("debug=true", "debug=True") for a in argv)
+    try:
+        precheck(argv)
+    except UsageError as exc:
+        _fail(str(exc), exc.__cause__, debug)
+    hydra_app()

@@ -1,0 +1,106 @@
+"""Structured configs (dataclasses in Hydra's ConfigStore): typos and wrong types are refused.
+
+Each registered robot and learner contributes its config dataclass as the schema
+``<group>/<name>_schema``; the YAML files in ``conf/<group>/`` extend those schemas.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from hydra.core.config_store import ConfigStore
+from omegaconf import MISSING, DictConfig, OmegaConf
+
+from framework.dynamics import INTEGRATORS
+from framework.errors import ConfigError
+from framework.learner import LEARNERS
+from framework.robot import ROBOTS
+
+
+@dataclass
+class EnvConfig:
+    """How the robot is simulated."""
+
+    dt: float = 0.01
+    """Control period in s: the learner acts and learns once per period (the paper's 0.01 s)."""
+    integrator: str = "rk4"
+    """euler (semi-implicit) or rk4; MapleSim integrates continuously, RK4 is closest."""
+    substeps: int = 1
+    """Integrator steps per control period."""
+    parallel_threshold: int = 64
+    """From this batch size on, physics runs in pin.abaInParallel."""
+
+
+@dataclass
+class LogConfig:
+    """What the run writes besides summary.json."""
+
+    members: int = 8
+    """metrics.csv holds every step of batch members 0 … members−1."""
+    figures: bool = True
+    """Write the paper's figures 4–8 as PNG."""
+    progress: bool = True
+    """Show a progress bar."""
+
+
+@dataclass
+class TrainConfig:
+    """The whole experiment: robot, learner, env and run length."""
+
+    robot: Any = MISSING
+    learner: Any = MISSING
+    env: EnvConfig = field(default_factory=EnvConfig)
+    log: LogConfig = field(default_factory=LogConfig)
+    seed: int = 0
+    """Seed of batch member 0; member i uses seed + i."""
+    num_seeds: int = 1
+    """B: independent robot + learner pairs run as one batch."""
+    sim_time: float = 120.0
+    """Simulated seconds of online learning (the paper's 120 s)."""
+    debug: bool = False
+    """Show full tracebacks for errors."""
+
+    def validate(self) -> None:
+        """Refuse values the run cannot use."""
+        e = self.env
+        if not (isinstance(e.dt, float | int) and math.isfinite(e.dt) and e.dt > 0):
+            raise ConfigError("env.dt", e.dt, "a finite number of seconds > 0")
+        if e.integrator not in INTEGRATORS:
+            raise ConfigError("env.integrator", e.integrator, ", ".join(INTEGRATORS))
+        if e.substeps < 1:
+            raise ConfigError("env.substeps", e.substeps, "an integer ≥ 1")
+        if not (math.isfinite(self.sim_time) and self.sim_time > 0):
+            raise ConfigError("sim_time", self.sim_time, "a finite number of seconds > 0")
+        if round(self.sim_time / e.dt) < 1:
+            raise ConfigError("sim_time", self.sim_time, f"at least one control period ({e.dt} s)")
+        if self.num_seeds < 1:
+            raise ConfigError("num_seeds", self.num_seeds, "an integer ≥ 1")
+        if self.log.members < 0:
+            raise ConfigError("log.members", self.log.members, "an integer ≥ 0")
+
+    @property
+    def steps(self) -> int:
+        """Number of control steps, sim_time / dt."""
+        return round(self.sim_time / self.env.dt)
+
+
+def register_configs() -> None:
+    """Put the top-level schema and every plugin's config schema into Hydra's ConfigStore."""
+    cs = ConfigStore.instance()
+    cs.store(name="base_config", node=TrainConfig)
+    for group, registry in (("robot", ROBOTS), ("learner", LEARNERS)):
+        for name in registry.names():
+            cs.store(group=group, name=f"{name}_schema", node=registry.get(name).config_class)
+
+
+def to_train_config(cfg: DictConfig) -> TrainConfig:
+    """The composed DictConfig as typed dataclasses, validated (raises ConfigError)."""
+    for group, registry in (("robot", ROBOTS), ("learner", LEARNERS)):
+        name = cfg[group].get("name")
+        if name not in registry.names():
+            raise ConfigError(f"{group}.name", name, ", ".join(registry.names()))
+    tc: TrainConfig = OmegaConf.to_object(cfg)
+    tc.validate()
+    return tc

@@ -1,0 +1,97 @@
+"""Batched forward dynamics (Pinocchio ABA) and the fixed-step integrators.
+
+State tensors are ``[B, nq]`` / ``[B, nv]`` float64 on the CPU. ``pin.aba`` is called per
+member for small batches; large batches use ``pin.abaInParallel`` over a ``ModelPool``.
+"""
+
+from __future__ import annotations
+
+from typing import Literal
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+Integrator = Literal["euler", "rk4"]
+INTEGRATORS = ("euler", "rk4")
+
+
+class Dynamics:
+    """ẍ = ABA(q, v, τ) for a batch of B copies of one Pinocchio model.
+
+    Args:
+        model: the Pinocchio model (revolute/prismatic joints, so that nq == nv).
+        batch_size: B, the number of independent robots.
+        parallel_threshold: at or above this B, use ``pin.abaInParallel``.
+    """
+
+    def __init__(self, model: pin.Model, batch_size: int, parallel_threshold: int = 64):
+        if model.nq != model.nv:
+            raise ValueError(
+                f"model {model.name!r} has nq={model.nq} != nv={model.nv}: pinrl integrates "
+                "q additively, so only revolute/prismatic joints are supported"
+            )
+        self.model = model
+        self.batch_size = batch_size
+        self.parallel = batch_size >= parallel_threshold
+        if self.parallel:
+            self.num_threads = max(1, torch.get_num_threads())
+            self.pool = pin.ModelPool(model, self.num_threads)
+        else:
+            self.datas = [model.createData() for _ in range(batch_size)]
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Joint accelerations ``[B, nv]`` from Featherstone's ABA (numpy in, numpy out)."""
+        if self.parallel:
+            a = np.empty_like(v)
+            threads = torch.get_num_threads()
+            # abaInParallel writes only into a Fortran-ordered (nv, B) array: a [B, nv] C array .T
+            pin.abaInParallel(self.num_threads, self.pool, q.T, v.T, tau.T, a.T)
+            torch.set_num_threads(threads)  # Pinocchio's OpenMP shares torch's libgomp
+            return a
+        model = self.model
+        return np.stack([pin.aba(model, d, q[i], v[i], tau[i]) for i, d in enumerate(self.datas)])
+
+    def step(
+        self,
+        q: torch.Tensor,
+        v: torch.Tensor,
+        tau: torch.Tensor,
+        dt: float,
+        integrator: Integrator = "rk4",
+        substeps: int = 1,
+    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """Advance (q, v) by one control period ``dt`` with τ held constant (zero-order hold).
+
+        The integrator runs on numpy views of the tensors: Pinocchio works in numpy, and
+        numpy's per-operation cost is a fraction of torch's at the small batch sizes.
+        """
+        qn, vn = np.ascontiguousarray(q.numpy()), np.ascontiguousarray(v.numpy())
+        taun = np.ascontiguousarray(tau.numpy())
+        h = dt / substeps
+        for _ in range(substeps):
+            if integrator == "euler":
+                # semi-implicit (symplectic) Euler: v' = v + h a(q, v); q' = q + h v'
+                vn = vn + h * self.acceleration(qn, vn, taun)
+                qn = qn + h * vn
+            else:
+                qn, vn = self._rk4(qn, vn, taun, h)
+        return torch.from_numpy(qn), torch.from_numpy(vn)
+
+    def _rk4(self, q, v, tau, h):
+        """Classical 4th-order Runge–Kutta on ẋ = (v, ABA(q, v, τ))."""
+        a1 = self.acceleration(q, v, tau)
+        v2 = v + 0.5 * h * a1
+        a2 = self.acceleration(q + 0.5 * h * v, v2, tau)
+        v3 = v + 0.5 * h * a2
+        a3 = self.acceleration(q + 0.5 * h * v2, v3, tau)
+        v4 = v + h * a3
+        a4 = self.acceleration(q + h * v3, v4, tau)
+        q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
+        v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+        return q_next, v_next
+
+
+def effort_limit(model: pin.Model) -> np.ndarray:
+    """The joint torque bounds ``[nv]`` of a model (URDF ``effort``)."""
+    return np.asarray(model.effortLimit, dtype=np.float64).copy()

@@ -1,0 +1,123 @@
+"""A TorchRL environment driven by Pinocchio ABA for any robot plugin, batched over B robots."""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Bounded, Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from framework.dynamics import INTEGRATORS, Dynamics, effort_limit
+from framework.robot import Robot
+
+
+class PinocchioEnv(EnvBase):
+    """B independent copies of a robot; action = joint torques within the effort limits.
+
+    Keys: ``q``, ``v``, ``observation`` (the learner's x), ``action``, ``reward``,
+    ``terminated`` (= the robot's failure predicate), ``done``, ``truncated``.
+    A failed member is re-initialised by ``reset`` with a ``_reset`` mask (TorchRL
+    partial reset), or by :meth:`reinit` in the trainer's fast path.
+
+    Args:
+        robot: the robot plugin (model + task).
+        batch_size: B.
+        dt: control period in s; τ is held constant over it.
+        integrator: ``"euler"`` (semi-implicit) or ``"rk4"``.
+        substeps: integrator steps per control period.
+    """
+
+    def __init__(
+        self,
+        robot: Robot,
+        batch_size: int = 1,
+        dt: float = 0.01,
+        integrator: str = "rk4",
+        substeps: int = 1,
+        parallel_threshold: int = 64,
+    ):
+        if integrator not in INTEGRATORS:
+            raise ValueError(f"env.integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
+        super().__init__(batch_size=torch.Size([batch_size]), device="cpu")
+        self.robot = robot
+        self.dt, self.integrator, self.substeps = float(dt), integrator, int(substeps)
+        self.dynamics = Dynamics(robot.model, batch_size, parallel_threshold)
+        model = robot.model
+        self.nq, self.nv = model.nq, model.nv
+        self.tau_max = torch.as_tensor(effort_limit(model))
+        q0, v0 = robot.initial_state()
+        self.q_init, self.v_init = q0.expand(batch_size, -1), v0.expand(batch_size, -1)
+        qr, vr = robot.reinit_state()
+        self.q_reinit, self.v_reinit = qr.expand(batch_size, -1), vr.expand(batch_size, -1)
+        self.obs_dim = robot.observation(q0[None], v0[None]).shape[-1]
+        self._q, self._v = self.q_init.clone(), self.v_init.clone()
+        self._make_specs(batch_size)
+        self.rng = torch.Generator()
+
+    def _make_specs(self, b: int) -> None:
+        f64 = torch.float64
+        self.observation_spec = Composite(
+            observation=Unbounded(shape=(b, self.obs_dim), dtype=f64),
+            q=Unbounded(shape=(b, self.nq), dtype=f64),
+            v=Unbounded(shape=(b, self.nv), dtype=f64),
+            shape=(b,),
+        )
+        self.action_spec = Bounded(
+            low=-self.tau_max.expand(b, -1), high=self.tau_max.expand(b, -1), dtype=f64
+        )
+        self.reward_spec = Unbounded(shape=(b, 1), dtype=f64)
+        self.done_spec = Composite(
+            done=Categorical(2, shape=(b, 1), dtype=torch.bool),
+            terminated=Categorical(2, shape=(b, 1), dtype=torch.bool),
+            truncated=Categorical(2, shape=(b, 1), dtype=torch.bool),
+            shape=(b,),
+        )
+
+    # --- the fast path, shared by _step and the trainer ------------------------------------
+    def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor):
+        """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits."""
+        tau = torch.minimum(torch.maximum(tau, -self.tau_max), self.tau_max)
+        q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
+        return q, v, self.robot.reward(q, v), self.robot.failure(q, v)
+
+    def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
+        """(q, v) with the members in ``mask`` [B] re-initialised to the robot's re-initial state."""
+        m = mask[:, None]
+        return torch.where(m, self.q_reinit, q), torch.where(m, self.v_reinit, v)
+
+    # --- EnvBase ------------------------------------------------------------------------
+    def _state_td(self, q, v, done: torch.Tensor) -> TensorDict:
+        done = done.reshape(*self.batch_size, 1)
+        return TensorDict(
+            {
+                "q": q,
+                "v": v,
+                "observation": self.robot.observation(q, v),
+                "done": done.clone(),
+                "terminated": done.clone(),
+                "truncated": torch.zeros_like(done),
+            },
+            batch_size=self.batch_size,
+        )
+
+    def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None:
+            self._q, self._v = self.q_init.clone(), self.v_init.clone()
+        else:
+            self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))
+        return self._state_td(self._q, self._v, torch.zeros(self.batch_size, dtype=torch.bool))
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        q, v, reward, failed = self.transition(
+            tensordict["q"], tensordict["v"], tensordict["action"]
+        )
+        self._q, self._v = q, v
+        out = self._state_td(q, v, failed)
+        out.set("reward", reward.unsqueeze(-1))
+        return out
+
+    def _set_seed(self, seed: int | None) -> None:
+        """The dynamics are deterministic; the generator is kept for robots with random resets."""
+        if seed is not None:
+            self.rng.manual_seed(seed)

@@ -1,0 +1,73 @@
+"""The learner plugin API: what the trainer needs from an online actor-critic learner.
+
+A learner is an ``nn.Module`` holding the weights of all B members (leading batch
+dimension) and reading/writing TorchRL keys of one TensorDict with batch size [B]:
+
+- :meth:`Learner.act` reads ``observation``; writes ``action``, ``noise``,
+  ``state_value`` and ``noise_std``;
+- :meth:`Learner.update` reads those plus ``("next", "observation")``,
+  ``("next", "reward")`` and ``("next", "terminated")`` and learns from the
+  transition; writes ``td_error``.
+
+Learners register with ``@LEARNERS.register("<name>")`` or the ``pinrl.learners``
+entry-point group, and declare a config dataclass whose ``name`` is that key.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDictBase
+from torch import nn
+
+from framework.registry import Registry
+
+LEARNERS: Registry[type[Learner]] = Registry("learner", "pinrl.learners", "learners")
+
+
+@dataclass
+class LearnerConfig:
+    """Fields every learner config has."""
+
+    name: str = "???"
+    """Registry key of the learner plugin (the Hydra option name)."""
+
+
+@dataclass
+class EnvInfo:
+    """What a learner is told about the env it drives."""
+
+    batch_size: int
+    obs_dim: int
+    action_dim: int
+    action_max: torch.Tensor
+    """Torque bound [action_dim] of the robot's actuators."""
+    reinit_observation: torch.Tensor
+    """x [B, obs_dim] a member is put back to after a failure."""
+    dt: float
+    seeds: list[int]
+    """Seed of each member: member i uses ``seed + i``."""
+
+
+class Learner(nn.Module):
+    """Base class of learner plugins."""
+
+    config_class: type[LearnerConfig] = LearnerConfig
+
+    def __init__(self, cfg: LearnerConfig, env: EnvInfo):
+        super().__init__()
+        self.cfg, self.env_info = cfg, env
+
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """Write ``action`` (and the learner's signals) for ``observation``."""
+        raise NotImplementedError
+
+    def update(self, td: TensorDictBase) -> TensorDictBase:
+        """Learn from the transition in ``td``; write ``td_error``."""
+        raise NotImplementedError
+
+
+def make_learner(cfg: LearnerConfig, env: EnvInfo) -> Learner:
+    """Instantiate the registered learner named ``cfg.name``."""
+    return LEARNERS.get(cfg.name)(cfg, env)

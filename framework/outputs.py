@@ -1,0 +1,100 @@
+"""A run directory: summary.json, metrics.csv, figures/, checkpoint.pt (Hydra adds .hydra/).
+
+Every file is written to a temporary name and renamed into place; summary.json is
+written last, so a directory with a summary.json is a complete run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+from pathlib import Path
+
+import numpy as np
+import torch
+from omegaconf import OmegaConf
+
+from framework.trainer import RunResult, log_columns
+
+
+def atomic_write(path: Path, write) -> None:
+    """Call ``write(tmp_path)``, fsync, then rename onto ``path``."""
+    tmp = path.with_name(f".{path.name}.tmp")
+    write(tmp)
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def summarize(result: RunResult, meta: dict) -> dict:
+    """summary.json's content: per-member outcomes and run-level rates."""
+    cfg, dt = result.cfg, result.env.dt
+    last = [(s[-1] + 1) * dt if s else None for s in result.failure_steps]
+    half = cfg.sim_time / 2
+    success = [t is None or t < half for t in last]
+    return {
+        **meta,
+        "seed": cfg.seed,
+        "num_seeds": cfg.num_seeds,
+        "seeds": [cfg.seed + i for i in range(cfg.num_seeds)],
+        "sim_time": cfg.sim_time,
+        "dt": dt,
+        "steps": cfg.steps,
+        "failures": result.failures.tolist(),
+        "last_failure_time": last,
+        "success": success,
+        "success_rate": sum(success) / len(success),
+        "final_value": result.final_value.tolist(),
+        "v_max": getattr(result.learner, "v_max", None),
+        "wall_time": result.wall_time,
+        "env_steps_per_second": cfg.steps * cfg.num_seeds / result.wall_time,
+        "metrics_members": result.log.shape[1],
+        "host": {"machine": platform.machine(), "torch_threads": torch.get_num_threads()},
+    }
+
+
+def write_metrics(result: RunResult, path: Path) -> None:
+    """metrics.csv: one row per control step and logged member."""
+    steps, m, _ = result.log.shape
+    k = np.repeat(np.arange(steps), m)
+    member = np.tile(np.arange(m), steps)
+    data = np.column_stack(
+        (k, k * result.env.dt, member, result.log.reshape(steps * m, -1).numpy())
+    )
+    cols = ["step", "time", "member", *log_columns(result.env)]
+    fmt = ["%d", "%.4f", "%d"] + ["%.10g"] * (len(cols) - 4) + ["%d"]
+
+    def write(tmp):
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
+
+    atomic_write(path, write)
+
+
+def write_checkpoint(result: RunResult, path: Path) -> None:
+    """checkpoint.pt: learner weights and noise state, final robot state, config, RNG state."""
+    state = {
+        "learner": result.learner.state_dict(),
+        "q": result.q,
+        "v": result.v,
+        "step": result.cfg.steps,
+        "config": OmegaConf.to_yaml(OmegaConf.structured(result.cfg)),
+        "torch_rng_state": torch.get_rng_state(),
+    }
+    atomic_write(path, lambda tmp: torch.save(state, tmp))
+
+
+def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
+    """Write every output of a finished run into ``run_dir``; returns the summary."""
+    from framework import plots  # matplotlib import only when writing
+
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_metrics(result, run_dir / "metrics.csv")
+    if result.cfg.log.figures:
+        plots.paper_figures(result, run_dir / "figures")
+    write_checkpoint(result, run_dir / "checkpoint.pt")
+    summary = summarize(result, meta)
+    atomic_write(
+        run_dir / "summary.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n")
+    )
+    return summary

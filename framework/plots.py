@@ -1,0 +1,77 @@
+"""The paper's figures 4–8 (states, value, control, TD error, noise std) from a run's record."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from framework.outputs import atomic_write  # noqa: E402
+from framework.trainer import RunResult, log_columns  # noqa: E402
+
+# (file name, title, columns to draw, y label) — the paper's Figures 4–8
+PAPER_FIGURES = [
+    ("fig4_states", "Fig. 4: states", "states", "state"),
+    ("fig5_value", "Fig. 5: estimated value function V̂", ["value"], "V̂"),
+    ("fig6_control", "Fig. 6: control", "actions", "torque u (N·m)"),
+    ("fig7_td_error", "Fig. 7: TD error δ", ["td_error"], "δ"),
+    ("fig8_noise_std", "Fig. 8: noise standard deviation σ", ["noise_std"], "σ"),
+]
+
+
+def _columns(result: RunResult, spec) -> list[str]:
+    robot = result.env.robot
+    if spec == "states":
+        return robot.state_names()
+    if spec == "actions":
+        return robot.action_names()
+    return spec
+
+
+def _draw(ax, result: RunResult, names: list[str], member: int = 0) -> None:
+    cols = log_columns(result.env)
+    t = np.arange(result.log.shape[0]) * result.env.dt
+    for name in names:
+        ax.plot(t, result.log[:, member, cols.index(name)].numpy(), lw=0.8, label=name)
+    for k in result.failure_steps[member]:
+        ax.axvline((k + 1) * result.env.dt, color="red", lw=0.4, alpha=0.4)
+    ax.set_xlabel("time (s)")
+    ax.grid(alpha=0.3)
+    if len(names) > 1:
+        ax.legend(loc="upper right", fontsize=8)
+
+
+def _save(fig, path: Path) -> None:
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
+    """One PNG per paper figure for batch member 0, plus ``overview.png`` with all five."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    if result.log.shape[1] == 0:
+        return []
+    paths = []
+    caption = f"seed {result.cfg.seed}; red lines: failures ({len(result.failure_steps[0])})"
+    for fname, title, spec, ylabel in PAPER_FIGURES:
+        fig, ax = plt.subplots(figsize=(7, 3))
+        _draw(ax, result, _columns(result, spec))
+        ax.set_title(f"{title} — {caption}", fontsize=9)
+        ax.set_ylabel(ylabel)
+        fig.tight_layout()
+        paths.append(out_dir / f"{fname}.png")
+        _save(fig, paths[-1])
+    fig, axes = plt.subplots(len(PAPER_FIGURES), 1, figsize=(8, 11), sharex=True)
+    for ax, (_, title, spec, ylabel) in zip(axes, PAPER_FIGURES):
+        _draw(ax, result, _columns(result, spec))
+        ax.set_title(title, fontsize=9)
+        ax.set_ylabel(ylabel)
+    fig.suptitle(f"{result.cfg.robot.name} / {result.cfg.learner.name} — {caption}", fontsize=10)
+    fig.tight_layout()
+    paths.append(out_dir / "overview.png")
+    _save(fig, paths[-1])
+    return paths

@@ -1,0 +1,80 @@
+"""The robot plugin API: a Pinocchio model plus the task defined on it.
+
+A robot plugin subclasses :class:`Robot`, declares a config dataclass, and registers
+itself with ``@ROBOTS.register("<name>")`` (in-tree) or through the ``pinrl.robots``
+entry-point group (third-party). The env asks it for the model, the initial and
+re-initial states, the reward and the failure predicate; all work on batched tensors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import pinocchio as pin
+import torch
+
+from framework.registry import Registry
+
+ROBOTS: Registry[type[Robot]] = Registry("robot", "pinrl.robots", "robots")
+
+
+@dataclass
+class RobotConfig:
+    """Fields every robot config has."""
+
+    name: str = "???"
+    """Registry key of the robot plugin (the Hydra option name)."""
+    effort_limit: float | None = None
+    """Override of the joint torque bound in N·m; null keeps the model's (URDF ``effort``)."""
+
+
+class Robot:
+    """Base class of robot plugins. Subclasses set ``config_class`` and implement the task."""
+
+    config_class: type[RobotConfig] = RobotConfig
+
+    def __init__(self, cfg: RobotConfig):
+        self.cfg = cfg
+        self.model: pin.Model = self.build_model()
+        if cfg.effort_limit is not None:
+            self.model.effortLimit[:] = cfg.effort_limit
+
+    # --- to implement -------------------------------------------------------------
+    def build_model(self) -> pin.Model:
+        """The Pinocchio model (nq == nv)."""
+        raise NotImplementedError
+
+    def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(q, v) ``[nq]``, ``[nv]`` at the start of the run."""
+        raise NotImplementedError
+
+    def reinit_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(q, v) a member is re-initialised to after a failure; defaults to the initial state."""
+        return self.initial_state()
+
+    def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """Instantaneous reward ``[B]`` of the state reached."""
+        raise NotImplementedError
+
+    def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """Bool ``[B]``: the state reached counts as a failure (the member is re-initialised)."""
+        raise NotImplementedError
+
+    # --- with defaults --------------------------------------------------------------
+    def observation(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
+        return torch.cat((q, v), dim=-1)
+
+    def state_names(self) -> list[str]:
+        """Column names of the observation, for metrics.csv and figures."""
+        joints = [self.model.names[i] for i in range(1, self.model.njoints)]
+        return [f"q_{j}" for j in joints] + [f"v_{j}" for j in joints]
+
+    def action_names(self) -> list[str]:
+        """Column names of the torques."""
+        return [f"u_{self.model.names[i]}" for i in range(1, self.model.njoints)]
+
+
+def make_robot(cfg: RobotConfig) -> Robot:
+    """Instantiate the registered robot named ``cfg.name``."""
+    return ROBOTS.get(cfg.name)(cfg)

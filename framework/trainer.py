@@ -1,0 +1,136 @@
+"""The paper's online loop: act, simulate one control period, learn — every step, all B members at once.
+
+The loop calls the env's transition directly (the same code as ``PinocchioEnv._step``)
+rather than ``EnvBase.step``, whose per-call checks cost ~50 µs; one TensorDict of batch
+size [B] is reused across steps. No Python loop runs over batch members.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import torch
+from tensordict import TensorDict
+from tqdm import tqdm
+
+from framework.config import TrainConfig
+from framework.env import PinocchioEnv
+from framework.learner import EnvInfo, Learner, make_learner
+from framework.robot import make_robot
+
+
+@dataclass
+class RunResult:
+    """Everything a run produced, before it is written to disk."""
+
+    cfg: TrainConfig
+    env: PinocchioEnv
+    learner: Learner
+    log: torch.Tensor
+    """[steps, M, columns] per-step record of members 0…M−1 (columns: :func:`log_columns`)."""
+    failures: torch.Tensor
+    """[B] number of failures per member."""
+    failure_steps: list[list[int]]
+    """Per member, the control steps k whose next state x_{k+1} failed."""
+    final_value: torch.Tensor
+    """[B] mean V̂ over the last 5 s."""
+    wall_time: float
+    """Seconds spent in the loop (imports and set-up excluded)."""
+    q: torch.Tensor
+    v: torch.Tensor
+
+
+def log_columns(env: PinocchioEnv) -> list[str]:
+    """Names of the per-step record's columns."""
+    robot = env.robot
+    return [
+        *robot.state_names(),
+        *robot.action_names(),
+        "value",
+        "td_error",
+        "noise_std",
+        "failure",
+    ]
+
+
+def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
+    """The env and learner a config describes."""
+    b = cfg.num_seeds
+    robot = make_robot(cfg.robot)
+    env = PinocchioEnv(
+        robot, b, cfg.env.dt, cfg.env.integrator, cfg.env.substeps, cfg.env.parallel_threshold
+    )
+    info = EnvInfo(
+        batch_size=b,
+        obs_dim=env.obs_dim,
+        action_dim=env.nv,
+        action_max=env.tau_max,
+        reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
+        dt=env.dt,
+        seeds=[cfg.seed + i for i in range(b)],
+    )
+    return env, make_learner(cfg.learner, info)
+
+
+def train(cfg: TrainConfig) -> RunResult:
+    """Run ``cfg.steps`` control steps of online learning; nothing is written here."""
+    torch.manual_seed(cfg.seed)
+    env, learner = build(cfg)
+    b, steps, robot = cfg.num_seeds, cfg.steps, env.robot
+    m = min(b, cfg.log.members)
+    log = torch.zeros(steps, m, len(log_columns(env)), dtype=torch.float64)
+    failures = torch.zeros(b, dtype=torch.long)
+    failure_steps: list[list[int]] = [[] for _ in range(b)]
+    window_start = max(0, steps - round(5.0 / env.dt))
+    value_sum = torch.zeros(b, dtype=torch.float64)
+
+    q, v = env.q_init.clone(), env.v_init.clone()
+    obs = robot.observation(q, v)
+    td = TensorDict({}, batch_size=[b])
+    t0 = time.perf_counter()
+    with torch.no_grad():
+        for k in tqdm(range(steps), disable=not cfg.log.progress, mininterval=0.5, unit="step"):
+            td.set("observation", obs)
+            learner.act(td)
+            q, v, reward, failed = env.transition(q, v, td["action"])
+            obs = robot.observation(q, v)
+            td.set(("next", "observation"), obs)
+            td.set(("next", "reward"), reward)
+            td.set(("next", "terminated"), failed)
+            learner.update(td)
+
+            value = td["state_value"]
+            torch.cat(
+                (
+                    td["observation"][:m],
+                    td["action"][:m],
+                    value[:m, None],
+                    td["td_error"][:m, None],
+                    td["noise_std"][:m, None],
+                    failed[:m, None],
+                ),
+                dim=1,
+                out=log[k],
+            )
+            if k >= window_start:
+                value_sum += value
+            if failed.any():
+                failures += failed
+                for i in failed.nonzero().flatten().tolist():
+                    failure_steps[i].append(k)
+                q, v = env.reinit(q, v, failed)
+                obs = robot.observation(q, v)
+    wall = time.perf_counter() - t0
+    return RunResult(
+        cfg=cfg,
+        env=env,
+        learner=learner,
+        log=log,
+        failures=failures,
+        failure_steps=failure_steps,
+        final_value=value_sum / (steps - window_start),
+        wall_time=wall,
+        q=q,
+        v=v,
+    )

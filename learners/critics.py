@@ -1,0 +1,40 @@
+"""The linear critic V̂(x) = φ(x)ᵀw (eq. 2), its TD error (eq. 5–6) and Baird's residual gradient (eq. 7–9)."""
+
+from __future__ import annotations
+
+import torch
+
+
+def linear_value(features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:
+    """V̂ = φᵀw (eq. 2), batched: φ [B, K], w [B, K] → [B]."""
+    return (features * weights).sum(-1)
+
+
+def td_error(
+    reward: torch.Tensor, value: torch.Tensor, next_value: torch.Tensor, gamma: float
+) -> torch.Tensor:
+    """δ = r − (V̂(x) − γV̂(x')) (eq. 5–6)."""
+    return reward + gamma * next_value - value
+
+
+def residual_gradient_step(
+    weights: torch.Tensor,
+    td: torch.Tensor,
+    features: torch.Tensor,
+    next_features: torch.Tensor,
+    gamma: float,
+    lr: float,
+) -> torch.Tensor:
+    """w ← w + η δ (φ(x) − γφ(x')) (eq. 9), in place; the gradient of ½δ² through V̂(x) and V̂(x').
+
+    ``next_features`` is the φ that V̂(x') was computed from (zeros for a terminal x').
+    Rows whose δ is not finite are left unchanged, so a diverged member never poisons w.
+    """
+    step = torch.nan_to_num(td, nan=0.0, posinf=0.0, neginf=0.0).mul_(lr)
+    weights.add_(step.unsqueeze(-1) * features.sub(next_features, alpha=gamma))
+    return weights
+
+
+def stable_lr_bound(gamma: float) -> float:
+    """2/(1+γ)²: below it eq. 9 is stable for any normalized φ, as ‖φ − γφ'‖² ≤ (1+γ)²."""
+    return 2.0 / (1.0 + gamma) ** 2

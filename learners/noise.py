@@ -1,0 +1,53 @@
+"""Exploration noise n ~ N(0, 1), one generator per batch member (the paper's noise "time lookup table").
+
+Member i draws from its own ``torch.Generator`` seeded with ``seeds[i]``, so a member's
+noise sequence does not depend on the batch it runs in. Draws are made a chunk of steps
+at a time (a Python loop over members once per chunk, not per step).
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+
+class NoiseTable(nn.Module):
+    """n_k [B, dim] for k = 0, 1, …; each value held for ``hold_steps`` control steps."""
+
+    def __init__(self, seeds: list[int], dim: int, hold_steps: int = 1, chunk: int = 1024):
+        super().__init__()
+        self.seeds, self.dim, self.hold_steps, self.chunk = list(seeds), dim, hold_steps, chunk
+        self.generators = [torch.Generator().manual_seed(int(s)) for s in self.seeds]
+        self.step = 0
+        self._table = torch.empty(len(self.seeds), chunk, dim, dtype=torch.float64)
+        self._pos = chunk  # next draw refills
+
+    def _refill(self) -> None:
+        for i, g in enumerate(self.generators):
+            self._table[i] = torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64)
+        self._pos = 0
+
+    def next(self) -> torch.Tensor:
+        """The noise for this control step, [B, dim]."""
+        if self.step % self.hold_steps == 0:
+            if self._pos == self.chunk:
+                self._refill()
+            self._pos += 1
+        self.step += 1
+        return self._table[:, self._pos - 1]
+
+    def get_extra_state(self) -> dict:
+        """Generator states and position, so a resumed run draws the same numbers."""
+        return {
+            "generators": [g.get_state() for g in self.generators],
+            "step": self.step,
+            "pos": self._pos,
+            "table": self._table.clone(),
+        }
+
+    def set_extra_state(self, state: dict) -> None:
+        """Inverse of :meth:`get_extra_state`."""
+        for g, s in zip(self.generators, state["generators"]):
+            g.set_state(s)
+        self.step, self._pos = state["step"], state["pos"]
+        self._table.copy_(state["table"])

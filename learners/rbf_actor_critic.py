@@ -1,0 +1,146 @@
+"""The seed paper's learner: RBF critic by residual gradient, RBF noise-perturbed actor."""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from typing import Literal
+
+import torch
+from tensordict import TensorDictBase
+
+from framework.errors import ConfigError
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
+from learners.critics import linear_value, residual_gradient_step, stable_lr_bound, td_error
+from learners.features import RBFConfig, RBFFeatures
+from learners.noise import NoiseTable
+
+FAILURE_VALUES = ("zero", "reinit", "next")
+
+
+@dataclass
+class RBFActorCriticConfig(LearnerConfig):
+    """Parameters of the paper's actor-critic (sec. I and III)."""
+
+    name: str = "rbf_actor_critic"
+    gamma: float = 0.8
+    """Discount factor γ, in (0, 1)."""
+    critic_lr: float = 0.6
+    """Critic learning rate η (eq. 9); stable for any normalized φ below 2/(1+γ)²."""
+    actor_lr: float = 0.9
+    """Actor learning rate η_A (eq. 10)."""
+    u_max: float = 5.0
+    """Torque scale u_max of the actor (eq. 11)."""
+    sigma0: float = 0.53
+    """Noise standard deviation constant σ0."""
+    sigma_floor: float = 0.08
+    """Lower clip of σ/σ0 (the paper's 0.08)."""
+    rbf: RBFConfig = field(default_factory=RBFConfig)
+    """Basis shared by critic and actor."""
+    failure_value: str = "zero"
+    """V̂(x') at a failure: zero (terminal), reinit (bootstrap through the re-initial state), next."""
+    failure_penalty: float = 0.0
+    """Subtracted from the reward on the failing step (0 = the paper's reward only)."""
+    noise_hold_steps: int = 1
+    """Control steps each noise sample n is held for (1 = a fresh sample every step)."""
+    clip_action: bool = True
+    """Clip u to ±u_max after adding the noise."""
+
+    def validate(self, obs_dim: int | None = None) -> None:
+        """Refuse values outside the algorithm's domain; warn above the stability bound."""
+        p = "learner"
+        if not (0.0 < self.gamma < 1.0):
+            raise ConfigError(f"{p}.gamma", self.gamma, "0 < gamma < 1")
+        for name in ("critic_lr", "actor_lr", "u_max", "sigma0"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{p}.{name}", value, "a finite number > 0")
+        if not (0.0 <= self.sigma_floor <= 1.0):
+            raise ConfigError(f"{p}.sigma_floor", self.sigma_floor, "0 ≤ sigma_floor ≤ 1")
+        if self.failure_value not in FAILURE_VALUES:
+            raise ConfigError(f"{p}.failure_value", self.failure_value, ", ".join(FAILURE_VALUES))
+        if self.noise_hold_steps < 1:
+            raise ConfigError(f"{p}.noise_hold_steps", self.noise_hold_steps, "an integer ≥ 1")
+        self.rbf.validate(f"{p}.rbf", obs_dim)
+        bound = stable_lr_bound(self.gamma)
+        if self.critic_lr >= bound:
+            warnings.warn(
+                f"learner.critic_lr={self.critic_lr} ≥ 2/(1+gamma)^2 = {bound:.4f}: the residual-"
+                "gradient update is no longer guaranteed stable for normalized features",
+                stacklevel=2,
+            )
+
+
+@LEARNERS.register("rbf_actor_critic")
+class RBFActorCritic(Learner):
+    """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; all weights 0 at start.
+
+    Buffers: ``critic_weight`` [B, K] and ``actor_weight`` [B, K, nu]; updates are the
+    analytic eq. 9 and eq. 10 (no autograd on the hot path).
+    """
+
+    config_class = RBFActorCriticConfig
+
+    def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
+        super().__init__(cfg, env)
+        cfg.validate(env.obs_dim)
+        self.features = RBFFeatures(cfg.rbf)
+        k, b, nu = self.features.num_features, env.batch_size, env.action_dim
+        self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
+        self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
+        self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
+        self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
+        self.register_buffer("reinit_features", self.features(env.reinit_observation))
+        self._cached: tuple[torch.Tensor, torch.Tensor] | None = None  # (x', φ(x')) of the last update
+
+    def _features(self, obs: torch.Tensor) -> torch.Tensor:
+        """φ(obs), reusing φ(x') of the last update when obs is that very tensor."""
+        if self._cached is not None and self._cached[0] is obs:
+            return self._cached[1]
+        return self.features(obs)
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V̂(x) [B] with the current weights."""
+        return linear_value(self.features(obs), self.critic_weight)
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic torque u_max·tanh(A(x)) [B, nu] (no noise)."""
+        pre = actor_preactivation(self.features(obs), self.actor_weight)
+        return self.cfg.u_max * torch.tanh(pre)
+
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
+        cfg = self.cfg
+        phi = self._features(td["observation"])
+        value = linear_value(phi, self.critic_weight)
+        sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)
+        n = self.noise.next()
+        u = perturbed_action(actor_preactivation(phi, self.actor_weight), cfg.u_max, sigma, n)
+        if cfg.clip_action:
+            u = u.clamp(-cfg.u_max, cfg.u_max)
+        td.update(
+            {"features": phi, "state_value": value, "noise_std": sigma, "noise": n, "action": u}
+        )
+        return td
+
+    def update(self, td: TensorDictBase) -> TensorDictBase:
+        """δ (eq. 6), then the critic (eq. 9) and actor (eq. 10) steps, each member on its own."""
+        cfg = self.cfg
+        phi, value = td["features"], td["state_value"]
+        failed = td["next", "terminated"].reshape(-1)
+        reward = td["next", "reward"].reshape(-1) - cfg.failure_penalty * failed
+        next_obs = td["next", "observation"]
+        next_phi = self.features(next_obs)
+        self.__dict__["_cached"] = (next_obs, next_phi)  # plain attribute, not a module one
+        if cfg.failure_value == "zero":
+            next_phi = torch.where(failed[:, None], torch.zeros_like(next_phi), next_phi)
+        elif cfg.failure_value == "reinit":
+            next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
+        next_value = linear_value(next_phi, self.critic_weight)
+        delta = td_error(reward, value, next_value, cfg.gamma)
+        residual_gradient_step(self.critic_weight, delta, phi, next_phi, cfg.gamma, cfg.critic_lr)
+        actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)
+        td.set("td_error", delta)
+        return td

@@ -1,0 +1,60 @@
+"""The seed paper's inverted pendulum (sec. III): m l² ẍ = m g l sin x + u, x = 0 upright."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pinocchio as pin
+import torch
+
+from framework.robot import ROBOTS, Robot, RobotConfig
+
+URDF = Path(__file__).with_name("pendulum.urdf")
+
+
+@dataclass
+class PendulumConfig(RobotConfig):
+    """The paper's pendulum task."""
+
+    name: str = "pendulum"
+    urdf: str = str(URDF)
+    """URDF of the pendulum (m = l = 1, effort limit 5 N·m)."""
+    failure_angle: float = 0.3
+    """|x| ≥ this (rad) is a failure."""
+    reinit_state: list[float] = field(default_factory=lambda: [0.011, 0.001])
+    """[x, ẋ] at the start and after each failure."""
+
+
+@ROBOTS.register("pendulum")
+class Pendulum(Robot):
+    """Inverted pendulum; reward r = (cos x − cos x_f)/(1 − cos x_f), failure |x| ≥ x_f."""
+
+    config_class = PendulumConfig
+
+    def build_model(self) -> pin.Model:
+        """The shipped URDF through Pinocchio's parser."""
+        return pin.buildModelFromUrdf(self.cfg.urdf)
+
+    def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """[x, ẋ] = reinit_state (the paper starts where it re-initialises)."""
+        x, xdot = self.cfg.reinit_state
+        return torch.tensor([x], dtype=torch.float64), torch.tensor([xdot], dtype=torch.float64)
+
+    def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """r = (cos x − cos x_f)/(1 − cos x_f): 1 upright, 0 at the failure angle."""
+        cos_f = math.cos(self.cfg.failure_angle)
+        return (torch.cos(q[:, 0]) - cos_f) / (1.0 - cos_f)
+
+    def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """|x| ≥ x_f."""
+        return q[:, 0].abs() >= self.cfg.failure_angle
+
+    def state_names(self) -> list[str]:
+        """The paper's names: angle x and velocity ẋ."""
+        return ["x", "x_dot"]
+
+    def action_names(self) -> list[str]:
+        """The torque u."""
+        return ["u"]

@@ -1,0 +1,78 @@
+"""PinocchioEnv: TorchRL specs, batching, integrators and partial resets."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torchrl.envs.utils import check_env_specs
+
+from framework.env import PinocchioEnv
+from framework.robot import ROBOTS, make_robot
+
+
+def make(name="pendulum", **kw):
+    return PinocchioEnv(make_robot(ROBOTS.get(name).config_class()), **kw)
+
+
+@pytest.mark.parametrize("batch_size", [1, 4])
+def test_check_env_specs_every_robot(robot_name, batch_size):
+    check_env_specs(make(robot_name, batch_size=batch_size))
+
+
+def test_parallel_aba_matches_per_member_aba():
+    serial = make(batch_size=70, parallel_threshold=10_000)
+    parallel = make(batch_size=70, parallel_threshold=1)
+    assert parallel.dynamics.parallel and not serial.dynamics.parallel
+    g = torch.Generator().manual_seed(0)
+    q = torch.rand(70, 1, generator=g, dtype=torch.float64) - 0.5
+    v = torch.rand(70, 1, generator=g, dtype=torch.float64) - 0.5
+    tau = 10 * torch.rand(70, 1, generator=g, dtype=torch.float64) - 5
+    threads = torch.get_num_threads()
+    a, b = serial.transition(q, v, tau), parallel.transition(q, v, tau)
+    # the C++ parallel loop and the Python binding differ in the last bit (~1 ulp)
+    torch.testing.assert_close(a[0], b[0], rtol=1e-13, atol=1e-13)
+    torch.testing.assert_close(a[1], b[1], rtol=1e-13, atol=1e-13)
+    assert torch.get_num_threads() == threads  # the libgomp pitfall is handled
+
+
+@pytest.mark.parametrize("integrator,order", [("euler", 1), ("rk4", 4)])
+def test_integrator_converges_at_its_order(integrator, order):
+    """Error after 0.5 s against a fine RK4 reference shrinks like h^order."""
+    ref = make(dt=0.5, integrator="rk4", substeps=4000)
+    q0, v0 = torch.tensor([[0.2]], dtype=torch.float64), torch.tensor([[0.0]], dtype=torch.float64)
+    tau = torch.tensor([[0.5]], dtype=torch.float64)
+    q_ref = ref.transition(q0, v0, tau)[0].item()
+    errors = []
+    for n in (10, 20):
+        env = make(dt=0.5, integrator=integrator, substeps=n)
+        errors.append(abs(env.transition(q0, v0, tau)[0].item() - q_ref))
+    assert math.log2(errors[0] / errors[1]) == pytest.approx(order, abs=0.3)
+
+
+def test_actions_are_clipped_to_the_effort_limit():
+    env = make()
+    q, v = env.q_init.clone(), env.v_init.clone()
+    big = env.transition(q, v, torch.tensor([[100.0]], dtype=torch.float64))
+    at_limit = env.transition(q, v, torch.tensor([[5.0]], dtype=torch.float64))
+    assert torch.equal(big[0], at_limit[0])
+
+
+def test_failure_terminates_and_partial_reset_reinitialises_only_failed_members():
+    env = make(batch_size=2)
+    td = env.reset()
+    td["q"] = torch.tensor([[0.29], [0.0]], dtype=torch.float64)
+    td["v"] = torch.tensor([[3.0], [0.0]], dtype=torch.float64)
+    td["action"] = torch.zeros(2, 1, dtype=torch.float64)
+    out = env.step(td)["next"]
+    assert out["terminated"].flatten().tolist() == [True, False]
+    assert out["reward"][0].item() < 0 < out["reward"][1].item()
+    reset = env.reset(out.set("_reset", out["terminated"].clone()))
+    assert reset["q"][0].item() == 0.011 and reset["v"][0].item() == 0.001
+    assert reset["q"][1].item() == out["q"][1].item()
+
+
+def test_bad_integrator_is_refused():
+    with pytest.raises(ValueError, match="env.integrator='midpoint'; allowed: euler, rk4"):
+        make(integrator="midpoint")

@@ -1,0 +1,45 @@
+"""The online loop: reproducibility, batching, and that the paper's learner learns something."""
+
+from __future__ import annotations
+
+import torch
+
+from framework.trainer import train
+from tests.conftest import train_config
+
+
+def test_seeded_run_repeats_bit_for_bit():
+    cfg = train_config("sim_time=3", "seed=11")
+    a, b = train(cfg), train(cfg)
+    assert torch.equal(a.log, b.log)
+    assert a.failure_steps == b.failure_steps
+    assert torch.equal(a.learner.critic_weight, b.learner.critic_weight)
+
+
+def test_batch_member_equals_a_run_of_its_seed_alone():
+    batch = train(train_config("sim_time=4", "seed=3", "num_seeds=4", "log.members=4"))
+    for i in range(4):
+        alone = train(train_config("sim_time=4", f"seed={3 + i}"))
+        assert alone.failure_steps[0] == batch.failure_steps[i]
+        assert torch.equal(alone.log[:, 0], batch.log[:, i])
+        assert torch.equal(alone.learner.critic_weight[0], batch.learner.critic_weight[i])
+        assert torch.equal(alone.learner.actor_weight[0], batch.learner.actor_weight[i])
+
+
+def test_failures_are_reinitialised_and_counted():
+    r = train(train_config("sim_time=5", "seed=0"))
+    cols = r.log.shape[-1]
+    failed_rows = r.log[:, 0, cols - 1].nonzero().flatten().tolist()
+    assert failed_rows == r.failure_steps[0] and r.failures[0] == len(failed_rows) > 0
+    x = r.log[:, 0, 0]
+    for k in failed_rows[:-1]:
+        assert x[k + 1].item() == 0.011  # the state after a failure is the re-initial one
+    assert (x.abs() < 0.3).all()  # no logged state is a failed one
+
+
+def test_value_estimate_grows_from_zero_toward_v_max():
+    r = train(train_config("sim_time=30", "seed=0"))
+    value = r.log[:, 0, 3]
+    assert value[0] == 0.0
+    assert value[-500:].mean() > 1.0  # learnt: far above the initial 0, below V_max = 5
+    assert value.max() < 5.0 * 1.5

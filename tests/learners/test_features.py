@@ -1,0 +1,56 @@
+"""Normalized Gaussian RBF features against hand computation."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+
+from framework.errors import ConfigError
+from learners.features import RBFConfig, RBFFeatures
+
+
+def test_grid_and_hand_computed_values():
+    cfg = RBFConfig(num_centres=[2, 3], low=[-1.0, 0.0], high=[1.0, 2.0], size=[0.5, 2.0])
+    phi = RBFFeatures(cfg)
+    assert phi.num_features == 6
+    assert phi.centres[0].tolist() == [-1.0, 0.0] and phi.centres[-1].tolist() == [1.0, 2.0]
+    x = torch.tensor([[0.2, 0.7]], dtype=torch.float64)
+    a = [
+        math.exp(-((0.5 * (0.2 - cx)) ** 2 + (2.0 * (0.7 - cy)) ** 2))
+        for cx in (-1.0, 1.0)
+        for cy in (0.0, 1.0, 2.0)
+    ]
+    expected = torch.tensor([ak / sum(a) for ak in a], dtype=torch.float64)
+    torch.testing.assert_close(phi(x)[0], expected, rtol=1e-14, atol=1e-15)
+
+
+def test_default_size_is_inverse_spacing_and_features_are_normalized():
+    phi = RBFFeatures(RBFConfig())
+    assert phi.num_features == 100
+    torch.testing.assert_close(phi.size, torch.tensor([9 / 0.6, 9 / 2.0], dtype=torch.float64))
+    x = torch.tensor([[0.0, 0.0], [0.29, -0.9], [50.0, -80.0]], dtype=torch.float64)
+    f = phi(x)
+    assert torch.isfinite(f).all()  # far from every centre: no 0/0
+    torch.testing.assert_close(f.sum(-1), torch.ones(3, dtype=torch.float64))
+
+
+@pytest.mark.parametrize(
+    "changes,field",
+    [
+        ({"num_centres": [1, 10]}, "num_centres"),
+        ({"low": [0.3, -1.0]}, "high"),
+        ({"size": [1.0, -1.0]}, "size"),
+        ({"low": [0.0]}, "low"),
+    ],
+)
+def test_bad_grids_are_refused_naming_the_field(changes, field):
+    cfg = RBFConfig(**changes)
+    with pytest.raises(ConfigError, match=rf"learner\.rbf\.{field}="):
+        cfg.validate("learner.rbf")
+
+
+def test_grid_dimension_must_match_observation():
+    with pytest.raises(ConfigError, match="a list of 6 ints"):
+        RBFConfig().validate("learner.rbf", obs_dim=6)
