@@ -7,6 +7,7 @@ exits with status 2, without a traceback (``debug=true`` shows it).
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import warnings
 from pathlib import Path
@@ -17,7 +18,12 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException, MissingConfigException
 from omegaconf import DictConfig
-from omegaconf.errors import OmegaConfBaseException
+from omegaconf.errors import (
+    ConfigAttributeError,
+    ConfigKeyError,
+    OmegaConfBaseException,
+    ValidationError,
+)
 
 from framework.config import register_configs, to_train_config
 from framework.errors import ConfigError
@@ -39,16 +45,32 @@ def _explain(exc: BaseException) -> str:
         group, _, option = exc.missing_cfg_file.rpartition("/")
         options = [o for o in (exc.options or []) if not o.endswith(GROUP_OPTIONS_HIDDEN_SUFFIX)]
         return f"{group}={option!r} is unknown; available: {', '.join(options)}"
-    causes, e = [], exc
+    chain, e = [], exc
     while e is not None:
-        causes.append(e)
+        chain.append(e)
         e = e.__cause__ or e.__context__
-    msgs = []
-    for c in causes:
-        text = str(c).strip().splitlines()
-        if text and text[0] not in msgs:
-            msgs.append(text[0])
-    return ": ".join(msgs) or type(exc).__name__
+    for c in chain:
+        if isinstance(c, OmegaConfBaseException) and getattr(c, "full_key", None):
+            return _explain_omegaconf(c)
+    first_lines = dict.fromkeys(str(c).strip().split("\n")[0] for c in chain)
+    return ": ".join(m for m in first_lines if m) or type(exc).__name__
+
+
+def _explain_omegaconf(exc: OmegaConfBaseException) -> str:
+    """``field=value is invalid; allowed: <type>`` or ``field is not a config field; …``."""
+    key, msg = exc.full_key, str(exc.msg).split("\n")[0]
+    if isinstance(exc, ConfigAttributeError | ConfigKeyError):
+        parent, _, _ = key.rpartition(".")
+        typ = getattr(exc, "object_type", None)
+        fields = (
+            sorted(f.name for f in dataclasses.fields(typ)) if dataclasses.is_dataclass(typ) else []
+        )
+        where = f"fields of {parent or 'the top level'}" if fields else "see --cfg job"
+        return f"{key} is not a config field; {where}: {', '.join(fields)}".rstrip(": ")
+    if isinstance(exc, ValidationError) and "converted to " in msg:
+        wanted = msg.rsplit("converted to ", 1)[1]
+        return f"{key}={exc.value!r} is invalid; allowed: a value of type {wanted}"
+    return f"{key}: {msg}"
 
 
 def _validate(overrides: list[str]) -> None:
@@ -63,8 +85,7 @@ def _validate(overrides: list[str]) -> None:
             warnings.simplefilter("ignore")  # the run itself warns
             from framework.trainer import build
 
-            small = type(tc)(**{**tc.__dict__, "num_seeds": 1})
-            build(small)
+            build(dataclasses.replace(tc, num_seeds=1))  # loads the robot, checks the learner
     except (HydraException, OmegaConfBaseException, ConfigError, RegistryError) as exc:
         raise UsageError(_explain(exc)) from exc
 

@@ -49,8 +49,10 @@ class Dynamics:
             pin.abaInParallel(self.num_threads, self.pool, q.T, v.T, tau.T, a.T)
             torch.set_num_threads(threads)  # Pinocchio's OpenMP shares torch's libgomp
             return a
-        model = self.model
-        return np.stack([pin.aba(model, d, q[i], v[i], tau[i]) for i, d in enumerate(self.datas)])
+        a = np.empty_like(v)
+        for i, data in enumerate(self.datas):
+            a[i] = pin.aba(self.model, data, q[i], v[i], tau[i])
+        return a
 
     def step(
         self,

@@ -81,7 +81,7 @@ class PinocchioEnv(EnvBase):
         return q, v, self.robot.reward(q, v), self.robot.failure(q, v)
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
-        """(q, v) with the members in ``mask`` [B] re-initialised to the robot's re-initial state."""
+        """(q, v) with the members in ``mask`` [B] put back to the robot's re-initial state."""
         m = mask[:, None]
         return torch.where(m, self.q_reinit, q), torch.where(m, self.v_reinit, v)
 

@@ -47,7 +47,7 @@ class Registry(Generic[T]):
         return decorator
 
     def load_entry_points(self) -> None:
-        """Import the in-tree plugins, then every third-party one in ``entry_point_group`` (once)."""
+        """Import the in-tree plugins, then the third-party ones of ``entry_point_group``."""
         if self._entry_points_loaded:
             return
         self._entry_points_loaded = True

@@ -1,4 +1,4 @@
-"""The paper's online loop: act, simulate one control period, learn — every step, all B members at once.
+"""The paper's online loop: act, simulate one control period, learn; every step, all B at once.
 
 The loop calls the env's transition directly (the same code as ``PinocchioEnv._step``)
 rather than ``EnvBase.step``, whose per-call checks cost ~50 µs; one TensorDict of batch

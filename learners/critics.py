@@ -1,4 +1,4 @@
-"""The linear critic V̂(x) = φ(x)ᵀw (eq. 2), its TD error (eq. 5–6) and Baird's residual gradient (eq. 7–9)."""
+"""Linear critic V̂(x) = φ(x)ᵀw (eq. 2), TD error (eq. 5–6), Baird's residual gradient (eq. 7–9)."""
 
 from __future__ import annotations
 

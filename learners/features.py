@@ -27,7 +27,9 @@ class RBFConfig:
         """Refuse grids that are empty, inverted or of the wrong dimension."""
         n = len(self.num_centres)
         if obs_dim is not None and n != obs_dim:
-            raise ConfigError(f"{prefix}.num_centres", self.num_centres, f"a list of {obs_dim} ints")
+            raise ConfigError(
+                f"{prefix}.num_centres", self.num_centres, f"a list of {obs_dim} ints"
+            )
         for name in ("low", "high") + (("size",) if self.size is not None else ()):
             if len(getattr(self, name)) != n:
                 raise ConfigError(f"{prefix}.{name}", getattr(self, name), f"a list of {n} numbers")
@@ -41,28 +43,35 @@ class RBFConfig:
 
 
 class RBFFeatures(nn.Module):
-    """φ(x) [B, K]: b_k = a_k/Σ_l a_l, a_k = exp(−‖s ⊙ (x − c_k)‖²).
+    """φ(x) [B, K]: b_k = a_k/Σ_l a_l, a_k = exp(−‖s ⊙ (x − c_k)‖²), centres on a regular grid.
 
-    Computed as a softmax of −‖s ⊙ (x − c_k)‖², which is the same quantity and does not
-    underflow to 0/0 far from every centre.
+    On a full grid a_k is a product over dimensions and so is Σ_l a_l, hence φ(x) is the
+    outer product of one 1-D normalized Gaussian per dimension: B·Σ_d n_d exponentials
+    instead of B·K·d. Each 1-D factor is a softmax, which does not underflow to 0/0 far
+    from every centre. Feature k is centre ``centres[k]`` (row-major, last dimension fastest).
     """
 
     def __init__(self, cfg: RBFConfig, dtype: torch.dtype = torch.float64):
         super().__init__()
-        axes = [
-            torch.linspace(lo, hi, n, dtype=dtype)
-            for lo, hi, n in zip(cfg.low, cfg.high, cfg.num_centres)
-        ]
-        centres = torch.cartesian_prod(*axes).reshape(-1, len(axes))
+        n = list(cfg.num_centres)
+        axes = [torch.linspace(lo, hi, k, dtype=dtype) for lo, hi, k in zip(cfg.low, cfg.high, n)]
         if cfg.size is None:
-            size = torch.tensor(
-                [(n - 1) / (hi - lo) for lo, hi, n in zip(cfg.low, cfg.high, cfg.num_centres)],
-                dtype=dtype,
-            )
+            size = [(k - 1) / (hi - lo) for lo, hi, k in zip(cfg.low, cfg.high, n)]
         else:
-            size = torch.tensor(cfg.size, dtype=dtype)
-        self.register_buffer("centres", centres)  # c_k [K, d]
-        self.register_buffer("size", size)  # s [d]
+            size = list(cfg.size)
+        self.register_buffer("centres", torch.cartesian_prod(*axes).reshape(-1, len(n)))  # c_k
+        self.register_buffer("size", torch.tensor(size, dtype=dtype))  # s [d]
+        # per-dimension centres padded to [d, n_max]; padded slots get a logit of −∞ (weight 0)
+        padded = torch.zeros(len(n), max(n), dtype=dtype)
+        pad = torch.ones(len(n), max(n), dtype=torch.bool)
+        for i, a in enumerate(axes):
+            padded[i, : len(a)], pad[i, : len(a)] = a, False
+        self.register_buffer("axis_centres", padded)
+        self.register_buffer("axis_pad", pad if pad.any() else None)
+        keep = (~pad[0]).nonzero().flatten()
+        for i in range(1, len(n)):
+            keep = (keep[:, None] * max(n) + (~pad[i]).nonzero().flatten()).flatten()
+        self.register_buffer("keep", keep if pad.any() else None)
 
     @property
     def num_features(self) -> int:
@@ -71,5 +80,12 @@ class RBFFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """φ(x) for x [B, d]."""
-        sq_dist = ((x.unsqueeze(-2) - self.centres) * self.size).square().sum(-1)
-        return torch.softmax(-sq_dist, dim=-1)
+        z = ((x.unsqueeze(-1) - self.axis_centres) * self.size.unsqueeze(-1)).square_().neg_()
+        if self.axis_pad is not None:
+            z = z.masked_fill(self.axis_pad, float("-inf"))
+        p = (z - z.amax(-1, keepdim=True)).exp_()  # [B, d, n_max]: a 1-D softmax per dimension
+        p = p.div_(p.sum(-1, keepdim=True))
+        phi = p[:, 0]
+        for i in range(1, p.shape[1]):
+            phi = (phi.unsqueeze(-1) * p[:, i].unsqueeze(-2)).flatten(-2)
+        return phi if self.keep is None else phi[:, self.keep]

@@ -1,4 +1,4 @@
-"""Exploration noise n ~ N(0, 1), one generator per batch member (the paper's noise "time lookup table").
+"""Exploration noise n ~ N(0, 1), one generator per member (the paper's noise "time lookup table").
 
 Member i draws from its own ``torch.Generator`` seeded with ``seeds[i]``, so a member's
 noise sequence does not depend on the batch it runs in. Draws are made a chunk of steps

@@ -5,7 +5,6 @@ from __future__ import annotations
 import math
 import warnings
 from dataclasses import dataclass, field
-from typing import Literal
 
 import torch
 from tensordict import TensorDictBase
@@ -40,7 +39,8 @@ class RBFActorCriticConfig(LearnerConfig):
     rbf: RBFConfig = field(default_factory=RBFConfig)
     """Basis shared by critic and actor."""
     failure_value: str = "zero"
-    """V̂(x') at a failure: zero (terminal), reinit (bootstrap through the re-initial state), next."""
+    """V̂(x') at a failure: zero (terminal), reinit (bootstrap through the re-initial state)
+    or next (the failed state's own V̂, as if nothing happened)."""
     failure_penalty: float = 0.0
     """Subtracted from the reward on the failing step (0 = the paper's reward only)."""
     noise_hold_steps: int = 1
@@ -75,7 +75,7 @@ class RBFActorCriticConfig(LearnerConfig):
 
 @LEARNERS.register("rbf_actor_critic")
 class RBFActorCritic(Learner):
-    """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; all weights 0 at start.
+    """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; weights 0 at start.
 
     Buffers: ``critic_weight`` [B, K] and ``actor_weight`` [B, K, nu]; updates are the
     analytic eq. 9 and eq. 10 (no autograd on the hot path).
@@ -93,7 +93,9 @@ class RBFActorCritic(Learner):
         self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
-        self._cached: tuple[torch.Tensor, torch.Tensor] | None = None  # (x', φ(x')) of the last update
+        self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
+            None  # (x', φ(x')) of the last update
+        )
 
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
         """φ(obs), reusing φ(x') of the last update when obs is that very tensor."""
@@ -135,7 +137,7 @@ class RBFActorCritic(Learner):
         next_phi = self.features(next_obs)
         self.__dict__["_cached"] = (next_obs, next_phi)  # plain attribute, not a module one
         if cfg.failure_value == "zero":
-            next_phi = torch.where(failed[:, None], torch.zeros_like(next_phi), next_phi)
+            next_phi = next_phi * (~failed).unsqueeze(-1)
         elif cfg.failure_value == "reinit":
             next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
         next_value = linear_value(next_phi, self.critic_weight)

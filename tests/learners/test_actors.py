@@ -32,11 +32,22 @@ def test_noise_std_schedule_by_hand():
 
 def test_action_and_actor_update_by_hand():
     pre = torch.tensor([[0.3]], dtype=torch.float64)
-    u = perturbed_action(pre, 5.0, torch.tensor([0.2], dtype=torch.float64), torch.tensor([[1.5]], dtype=torch.float64))
+    u = perturbed_action(
+        pre,
+        5.0,
+        torch.tensor([0.2], dtype=torch.float64),
+        torch.tensor([[1.5]], dtype=torch.float64),
+    )
     assert abs(u.item() - (5 * math.tanh(0.3) + 0.2 * 1.5)) < 1e-15
     w = torch.zeros(1, 3, 1, dtype=torch.float64)
     phi = torch.tensor([[0.2, 0.5, 0.3]], dtype=torch.float64)
-    actor_step(w, torch.tensor([0.4], dtype=torch.float64), torch.tensor([[-1.5]], dtype=torch.float64), phi, 0.9)
+    actor_step(
+        w,
+        torch.tensor([0.4], dtype=torch.float64),
+        torch.tensor([[-1.5]], dtype=torch.float64),
+        phi,
+        0.9,
+    )
     torch.testing.assert_close(w[0, :, 0], 0.9 * 0.4 * -1.5 * phi[0], rtol=0, atol=1e-15)
 
 

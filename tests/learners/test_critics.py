@@ -20,12 +20,19 @@ def test_one_update_by_hand():
     v_next = 0.1 * 1 + 0.6 * -2 + 0.3 * 0.5  # -0.95
     delta = r + gamma * v_next - v  # -0.06
     assert abs(linear_value(phi, w).item() - v) < 1e-15
-    d = td_error(torch.tensor([r], dtype=torch.float64), linear_value(phi, w), linear_value(phi_next, w), gamma)
+    d = td_error(
+        torch.tensor([r], dtype=torch.float64),
+        linear_value(phi, w),
+        linear_value(phi_next, w),
+        gamma,
+    )
     assert abs(d.item() - delta) < 1e-15
     expected = [1.0 + eta * delta * (0.5 - 0.8 * 0.1), -2.0 + eta * delta * (0.3 - 0.8 * 0.6),
                 0.5 + eta * delta * (0.2 - 0.8 * 0.3)]  # fmt: skip
     residual_gradient_step(w, d, phi, phi_next, gamma, eta)
-    torch.testing.assert_close(w[0], torch.tensor(expected, dtype=torch.float64), rtol=0, atol=1e-15)
+    torch.testing.assert_close(
+        w[0], torch.tensor(expected, dtype=torch.float64), rtol=0, atol=1e-15
+    )
 
 
 class LinearValue(nn.Module):
@@ -53,7 +60,11 @@ def test_update_equals_gradient_descent_on_half_squared_td_error_through_both_va
     td = TensorDict(
         {
             "features": phi,
-            "next": {"features": phi_next, "reward": reward[:, None], "terminated": terminated[:, None]},
+            "next": {
+                "features": phi_next,
+                "reward": reward[:, None],
+                "terminated": terminated[:, None],
+            },
         },
         batch_size=[b],
     )
@@ -73,7 +84,9 @@ def test_update_equals_gradient_descent_on_half_squared_td_error_through_both_va
 def test_non_finite_td_error_leaves_weights_unchanged():
     w = torch.ones(2, 3, dtype=torch.float64)
     phi = torch.full((2, 3), 1 / 3, dtype=torch.float64)
-    residual_gradient_step(w, torch.tensor([float("nan"), 1.0], dtype=torch.float64), phi, phi, 0.8, 0.5)
+    residual_gradient_step(
+        w, torch.tensor([float("nan"), 1.0], dtype=torch.float64), phi, phi, 0.8, 0.5
+    )
     assert torch.equal(w[0], torch.ones(3, dtype=torch.float64)) and not torch.equal(w[1], w[0])
 
 

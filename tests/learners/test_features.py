@@ -54,3 +54,15 @@ def test_bad_grids_are_refused_naming_the_field(changes, field):
 def test_grid_dimension_must_match_observation():
     with pytest.raises(ConfigError, match="a list of 6 ints"):
         RBFConfig().validate("learner.rbf", obs_dim=6)
+
+
+def test_separable_evaluation_equals_the_definition_on_random_grids():
+    g = torch.Generator().manual_seed(0)
+    for n in ([10, 10], [3, 5, 4], [7]):
+        d = len(n)
+        cfg = RBFConfig(num_centres=n, low=[-1.0] * d, high=[2.0] * d, size=[1.5] * d)
+        phi = RBFFeatures(cfg)
+        x = 4 * torch.rand(64, d, generator=g, dtype=torch.float64) - 1.5
+        sq = ((x[:, None, :] - phi.centres) * phi.size).square().sum(-1)
+        a = torch.exp(-sq)
+        torch.testing.assert_close(phi(x), a / a.sum(-1, keepdim=True), rtol=1e-12, atol=1e-15)

@@ -19,12 +19,12 @@ def test_aba_equals_analytic_dynamics_on_random_states():
     robot = pendulum()
     model, data = robot.model, robot.model.createData()
     rng = np.random.default_rng(1)
-    m = l = 1.0
+    m = length = 1.0
     g = 9.81
     for _ in range(200):
         x, xdot, u = rng.uniform(-math.pi, math.pi), rng.uniform(-5, 5), rng.uniform(-5, 5)
         a = pin.aba(model, data, np.array([x]), np.array([xdot]), np.array([u]))[0]
-        assert abs(a - (m * g * l * math.sin(x) + u) / (m * l**2)) < 1e-9
+        assert abs(a - (m * g * length * math.sin(x) + u) / (m * length**2)) < 1e-9
 
 
 def test_model_is_the_papers_unit_pendulum():

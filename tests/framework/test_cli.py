@@ -1,0 +1,111 @@
+"""pinrl-train end to end in a subprocess: outputs of a smoke run, and bad input refused."""
+
+from __future__ import annotations
+
+import csv
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+PINRL_TRAIN = str(Path(sys.executable).with_name("pinrl-train"))
+SUMMARY_FIELDS = {
+    "robot": str, "learner": str, "experiment": str, "seed": int, "num_seeds": int,
+    "sim_time": float, "steps": int, "failures": list, "last_failure_time": list,
+    "success_rate": float, "final_value": list, "wall_time": float,
+    "env_steps_per_second": float,
+}  # fmt: skip
+FIGURES = ["fig4_states", "fig5_value", "fig6_control", "fig7_td_error", "fig8_noise_std"]
+
+
+def run(cwd: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run(
+        [PINRL_TRAIN, *args], cwd=cwd, capture_output=True, text=True, timeout=300
+    )
+
+
+@pytest.fixture(scope="module")
+def smoke(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("smoke")
+    proc = run(cwd, "sim_time=2", "log.progress=false")
+    assert proc.returncode == 0, proc.stderr
+    (run_dir,) = (cwd / "outputs" / "paper_pendulum").iterdir()
+    return run_dir
+
+
+def test_smoke_run_writes_every_summary_field(smoke):
+    s = json.loads((smoke / "summary.json").read_text())
+    for key, typ in SUMMARY_FIELDS.items():
+        assert isinstance(s[key], typ), key
+    assert (s["robot"], s["learner"], s["experiment"]) == (
+        "pendulum", "rbf_actor_critic", "paper_pendulum",
+    )  # fmt: skip
+    assert s["steps"] == 200 and s["sim_time"] == 2.0 and s["num_seeds"] == 1
+    assert len(s["failures"]) == len(s["last_failure_time"]) == len(s["final_value"]) == 1
+    assert s["failures"][0] >= 0 and 0.0 <= s["success_rate"] <= 1.0
+    last = s["last_failure_time"][0]
+    assert last is None or 0 < last <= 2.0
+    assert s["success_rate"] == (1.0 if last is None or last < 1.0 else 0.0)
+    assert s["env_steps_per_second"] == pytest.approx(200 / s["wall_time"])
+
+
+def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
+    with open(smoke / "metrics.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert len(rows) == 200
+    assert list(rows[0]) == [
+        "step", "time", "member", "x", "x_dot", "u", "value", "td_error", "noise_std", "failure",
+    ]  # fmt: skip
+    assert float(rows[0]["x"]) == 0.011 and float(rows[1]["time"]) == 0.01
+    s = json.loads((smoke / "summary.json").read_text())
+    assert sum(int(r["failure"]) for r in rows) == s["failures"][0]
+    for name in FIGURES + ["overview"]:
+        png = smoke / "figures" / f"{name}.png"
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
+    ckpt = torch.load(smoke / "checkpoint.pt", weights_only=True)
+    assert set(ckpt) >= {"learner", "config", "torch_rng_state", "step"}
+    assert ckpt["learner"]["critic_weight"].shape == (1, 100)
+    assert "sim_time: 2.0" in ckpt["config"]
+    assert (smoke / ".hydra" / "config.yaml").exists()
+    assert not list(smoke.glob(".*.tmp"))
+
+
+@pytest.mark.parametrize(
+    "override,expected",
+    [
+        ("robot=unicycle", "robot='unicycle' is unknown; available: pendulum"),
+        ("learner=sarsa", "learner='sarsa' is unknown; available: rbf_actor_critic"),
+        ("env.dt=-0.01", "env.dt=-0.01 is invalid; allowed: a finite number of seconds > 0"),
+        ("env.dt=0", "env.dt=0.0 is invalid"),
+        ("learner.critic_lr=0", "learner.critic_lr=0.0 is invalid; allowed: a finite number > 0"),
+        ("learner.actor_lr=-1", "learner.actor_lr=-1.0 is invalid"),
+        ("num_seeds=abc", "num_seeds"),
+        ("learner.gammma=0.9", "gammma"),
+    ],
+)
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, override, expected):
+    proc = run(tmp_path, override, "sim_time=1")
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0]
+    assert "Traceback" not in proc.stderr + proc.stdout
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_bad_value_in_a_sweep_is_refused_before_any_job_runs(tmp_path):
+    proc = run(tmp_path, "-m", "learner.gamma=0.8,1.2", "sim_time=1")
+    assert proc.returncode == 2
+    assert "learner.gamma=1.2 is invalid; allowed: 0 < gamma < 1" in proc.stderr
+    assert not (tmp_path / "outputs").exists()
+
+
+def test_stability_bound_warning_names_field_and_bound(tmp_path):
+    proc = run(
+        tmp_path, "learner.critic_lr=0.7", "sim_time=0.1", "log.progress=false", "log.figures=false"
+    )
+    assert proc.returncode == 0, proc.stderr
+    assert "learner.critic_lr=0.7 ≥ 2/(1+gamma)^2 = 0.6173" in proc.stderr
