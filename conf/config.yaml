@@ -9,6 +9,7 @@ defaults:
 
 hydra:
   job:
+    name: train
     chdir: false
   run:
     dir: outputs/${hydra:runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S_%f}
