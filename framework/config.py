@@ -41,6 +41,11 @@ class LogConfig:
     """metrics.csv holds every step of batch members 0 … members−1."""
     figures: bool = True
     """Write the paper's figures 4–8 as PNG."""
+    stats_every: int = 10
+    """With num_seeds > 1: every this many steps, record the 10/50/90 % quantiles over members."""
+    td_gram_every: int = 0
+    """Every this many steps add ψψᵀ, ψ = φ(x) − γφ(x'), to each member's E[ψψᵀ] (0 = off).
+    summary.json then has the matrix's condition number per member (linear critics only)."""
     progress: bool = True
     """Show a progress bar."""
 
@@ -79,6 +84,10 @@ class TrainConfig:
             raise ConfigError("num_seeds", self.num_seeds, "an integer ≥ 1")
         if self.log.members < 0:
             raise ConfigError("log.members", self.log.members, "an integer ≥ 0")
+        if self.log.td_gram_every < 0:
+            raise ConfigError("log.td_gram_every", self.log.td_gram_every, "an integer ≥ 0")
+        if self.log.stats_every < 1:
+            raise ConfigError("log.stats_every", self.log.stats_every, "an integer ≥ 1")
 
     @property
     def steps(self) -> int:
@@ -104,3 +113,13 @@ def to_train_config(cfg: DictConfig) -> TrainConfig:
     tc: TrainConfig = OmegaConf.to_object(cfg)
     tc.validate()
     return tc
+
+
+def compose_train_config(overrides: list[str] | tuple[str, ...] = ()) -> TrainConfig:
+    """The validated TrainConfig of ``conf/config.yaml`` with ``overrides`` (no Hydra app)."""
+    from hydra import compose, initialize_config_module
+
+    register_configs()
+    with initialize_config_module(config_module="conf", version_base="1.3"):
+        cfg = compose("config", overrides=list(overrides))
+    return to_train_config(cfg)

@@ -15,7 +15,7 @@ import numpy as np
 import torch
 from omegaconf import OmegaConf
 
-from framework.trainer import RunResult, log_columns
+from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, RunResult, log_columns
 
 
 def atomic_write(path: Path, write) -> None:
@@ -27,12 +27,30 @@ def atomic_write(path: Path, write) -> None:
     os.replace(tmp, path)
 
 
+def quantiles(values: list[float], prefix: str) -> dict:
+    """``{prefix}_median``, ``{prefix}_q10`` and ``{prefix}_q90`` of a per-member list."""
+    t = torch.tensor(values, dtype=torch.float64)
+    q = torch.quantile(t, torch.tensor([0.5, 0.1, 0.9], dtype=torch.float64)).tolist()
+    return {f"{prefix}_median": q[0], f"{prefix}_q10": q[1], f"{prefix}_q90": q[2]}
+
+
+def td_gram_condition(result: RunResult) -> dict:
+    """Condition number of E[ψψᵀ], ψ = φ(x) − γφ(x'), on the visited basis, if recorded."""
+    m = result.td_moments
+    if m is None:
+        return {}
+    gamma = result.cfg.learner.gamma
+    return {
+        "td_gram_condition": m.visited_condition(gamma),
+        "td_gram_relative_condition": m.relative_condition(gamma),
+        "td_gram_visited_dimension": m.visited_dimension(),
+    }
+
+
 def summarize(result: RunResult, meta: dict) -> dict:
     """summary.json's content: per-member outcomes and run-level rates."""
     cfg, dt = result.cfg, result.env.dt
-    last = [(s[-1] + 1) * dt if s else None for s in result.failure_steps]
-    half = cfg.sim_time / 2
-    success = [t is None or t < half for t in last]
+    last, success = result.last_failure_time(), result.success()
     return {
         **meta,
         "seed": cfg.seed,
@@ -45,8 +63,11 @@ def summarize(result: RunResult, meta: dict) -> dict:
         "last_failure_time": last,
         "success": success,
         "success_rate": sum(success) / len(success),
+        **quantiles(result.failures.tolist(), "failures"),
         "final_value": result.final_value.tolist(),
+        **quantiles(result.final_value.tolist(), "final_value"),
         "v_max": getattr(result.learner, "v_max", None),
+        **td_gram_condition(result),
         "wall_time": result.wall_time,
         "env_steps_per_second": cfg.steps * cfg.num_seeds / result.wall_time,
         "metrics_members": result.log.shape[1],
@@ -71,6 +92,20 @@ def write_metrics(result: RunResult, path: Path) -> None:
     atomic_write(path, write)
 
 
+def write_stats(result: RunResult, path: Path) -> None:
+    """stats.csv: every ``log.stats_every`` steps, the 10/50/90 % quantiles over all members."""
+    every = result.cfg.log.stats_every
+    s = result.stats.numpy()
+    t = np.arange(len(s)) * every * result.env.dt
+    cols = ["time"] + [f"{sig}_q{round(100 * q)}" for sig in STAT_SIGNALS for q in STAT_QUANTILES]
+    data = np.column_stack((t, s.reshape(len(s), -1)))
+
+    def write(tmp):
+        np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt="%.10g")
+
+    atomic_write(path, write)
+
+
 def write_checkpoint(result: RunResult, path: Path) -> None:
     """checkpoint.pt: learner weights and noise state, final robot state, config, RNG state."""
     state = {
@@ -90,8 +125,12 @@ def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
 
     run_dir.mkdir(parents=True, exist_ok=True)
     write_metrics(result, run_dir / "metrics.csv")
+    if result.stats is not None:
+        write_stats(result, run_dir / "stats.csv")
     if result.cfg.log.figures:
         plots.paper_figures(result, run_dir / "figures")
+        if result.stats is not None:
+            plots.seed_statistics(result, run_dir / "figures")
     write_checkpoint(result, run_dir / "checkpoint.pt")
     summary = summarize(result, meta)
     atomic_write(

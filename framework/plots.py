@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from framework.outputs import atomic_write  # noqa: E402
-from framework.trainer import RunResult, log_columns  # noqa: E402
+from framework.trainer import STAT_SIGNALS, RunResult, log_columns  # noqa: E402
 
 # (file name, title, columns to draw, y label) — the paper's Figures 4–8
 PAPER_FIGURES = [
@@ -73,5 +73,55 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     fig.suptitle(f"{result.cfg.robot.name} / {result.cfg.learner.name} — {caption}", fontsize=10)
     fig.tight_layout()
     paths.append(out_dir / "overview.png")
+    _save(fig, paths[-1])
+    return paths
+
+
+STAT_LABELS = {
+    "value": "V̂",
+    "abs_q": "|x| (‖q‖)",
+    "u": "u",
+    "td_error": "δ",
+    "noise_std": "σ",
+}
+
+
+def seed_statistics(result: RunResult, out_dir: Path) -> list[Path]:
+    """``seed_bands.png`` (median and 10–90 % band over members) and ``failures_histogram.png``."""
+    out_dir.mkdir(parents=True, exist_ok=True)
+    b = result.cfg.num_seeds
+    s = result.stats.numpy()
+    t = np.arange(len(s)) * result.cfg.log.stats_every * result.env.dt
+    fig, axes = plt.subplots(len(STAT_SIGNALS), 1, figsize=(8, 10), sharex=True)
+    for i, (ax, name) in enumerate(zip(axes, STAT_SIGNALS)):
+        ax.fill_between(t, s[:, i, 0], s[:, i, 2], alpha=0.3, lw=0, label="10–90 %")
+        ax.plot(t, s[:, i, 1], lw=0.9, label="median")
+        ax.set_ylabel(STAT_LABELS[name])
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="lower right", fontsize=8)
+    axes[-1].set_xlabel("time (s)")
+    fig.suptitle(
+        f"{result.cfg.robot.name} / {result.cfg.learner.name}: {b} seeds "
+        f"({result.cfg.seed}–{result.cfg.seed + b - 1}), median and 10–90 % band",
+        fontsize=10,
+    )
+    fig.tight_layout()
+    paths = [out_dir / "seed_bands.png"]
+    _save(fig, paths[-1])
+
+    failures = result.failures.numpy()
+    success = sum(result.success())
+    fig, ax = plt.subplots(figsize=(7, 3.2))
+    ax.hist(failures, bins=min(50, max(10, int(failures.max()) + 1)), color="tab:blue")
+    ax.set_xlabel("failures per seed")
+    ax.set_ylabel("seeds")
+    ax.set_title(
+        f"{b} seeds: median {np.median(failures):g} failures; success rate "
+        f"{success / b:.2f} (no failure in the last half)",
+        fontsize=9,
+    )
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    paths.append(out_dir / "failures_histogram.png")
     _save(fig, paths[-1])
     return paths

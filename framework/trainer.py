@@ -15,6 +15,7 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from framework.config import TrainConfig
+from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
 from framework.robot import make_robot
@@ -35,10 +36,43 @@ class RunResult:
     """Per member, the control steps k whose next state x_{k+1} failed."""
     final_value: torch.Tensor
     """[B] mean V̂ over the last 5 s."""
+    stats: torch.Tensor | None
+    """[S, 5, 3] quantiles (STAT_QUANTILES) over members of STAT_SIGNALS every ``stats_every``
+    steps; None for a single member."""
     wall_time: float
     """Seconds spent in the loop (imports and set-up excluded)."""
     q: torch.Tensor
     v: torch.Tensor
+    td_moments: TDMoments | None = None
+    """Second moments of (φ(x), φ(x')) of visited transitions, if ``log.td_gram_every`` > 0."""
+
+    def last_failure_time(self) -> list[float | None]:
+        """Per member, the time of its last failure in s (None if it never failed)."""
+        return [(s[-1] + 1) * self.env.dt if s else None for s in self.failure_steps]
+
+    def success(self) -> list[bool]:
+        """Per member: no failure in the last half of sim_time."""
+        half = self.cfg.sim_time / 2
+        return [t is None or t < half for t in self.last_failure_time()]
+
+
+STAT_SIGNALS = ("value", "abs_q", "u", "td_error", "noise_std")
+"""Signals whose quantiles over members are recorded: V̂, ‖q‖, u (‖u‖ if several joints), δ, σ."""
+STAT_QUANTILES = (0.1, 0.5, 0.9)
+
+
+def stat_signals(td: TensorDict) -> torch.Tensor:
+    """[5, B]: V̂, ‖q‖ (|x| for the pendulum), u (‖u‖ if several joints), δ, σ of each member."""
+    u = td["action"]
+    return torch.stack(
+        (
+            td["state_value"],
+            td["q"].norm(dim=-1),
+            u[:, 0] if u.shape[-1] == 1 else u.norm(dim=-1),
+            td["td_error"],
+            td["noise_std"],
+        )
+    )
 
 
 def log_columns(env: PinocchioEnv) -> list[str]:
@@ -84,6 +118,11 @@ def train(cfg: TrainConfig) -> RunResult:
     failure_steps: list[list[int]] = [[] for _ in range(b)]
     window_start = max(0, steps - round(5.0 / env.dt))
     value_sum = torch.zeros(b, dtype=torch.float64)
+    every = cfg.log.stats_every
+    stats = torch.zeros(steps // every, 5, 3, dtype=torch.float64) if b > 1 else None
+    quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
+    gram_every, moments = cfg.log.td_gram_every, None
+    gamma = getattr(cfg.learner, "gamma", None)
 
     q, v = env.q_init.clone(), env.v_init.clone()
     obs = robot.observation(q, v)
@@ -92,6 +131,7 @@ def train(cfg: TrainConfig) -> RunResult:
     with torch.no_grad():
         for k in tqdm(range(steps), disable=not cfg.log.progress, mininterval=0.5, unit="step"):
             td.set("observation", obs)
+            td.set("q", q)
             learner.act(td)
             q, v, reward, failed = env.transition(q, v, td["action"])
             obs = robot.observation(q, v)
@@ -113,8 +153,14 @@ def train(cfg: TrainConfig) -> RunResult:
                 dim=1,
                 out=log[k],
             )
+            if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
+                phi = td["features"]
+                moments = moments or TDMoments.zeros(b, phi.shape[1])
+                moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
             if k >= window_start:
                 value_sum += value
+            if stats is not None and k % every == 0 and k // every < len(stats):
+                stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if failed.any():
                 failures += failed
                 for i in failed.nonzero().flatten().tolist():
@@ -130,6 +176,8 @@ def train(cfg: TrainConfig) -> RunResult:
         failures=failures,
         failure_steps=failure_steps,
         final_value=value_sum / (steps - window_start),
+        stats=stats,
+        td_moments=moments,
         wall_time=wall,
         q=q,
         v=v,

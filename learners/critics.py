@@ -17,21 +17,25 @@ def td_error(
     return reward + gamma * next_value - value
 
 
-def residual_gradient_step(
-    weights: torch.Tensor,
-    td: torch.Tensor,
-    features: torch.Tensor,
-    next_features: torch.Tensor,
-    gamma: float,
-    lr: float,
+def residual_direction(
+    features: torch.Tensor, next_features: torch.Tensor, gamma: float
 ) -> torch.Tensor:
-    """w ← w + η δ (φ(x) − γφ(x')) (eq. 9), in place; the gradient of ½δ² through V̂(x) and V̂(x').
+    """φ(x) − γφ(x') [B, K]: δ = r − (φ(x) − γφ(x'))ᵀw (eq. 6) and eq. 9 moves w along it.
 
-    ``next_features`` is the φ that V̂(x') was computed from (zeros for a terminal x').
+    ``next_features`` is the φ that V̂(x') is computed from (zeros for a terminal x').
+    """
+    return features.sub(next_features, alpha=gamma)
+
+
+def residual_gradient_step(
+    weights: torch.Tensor, td: torch.Tensor, direction: torch.Tensor, lr: float
+) -> torch.Tensor:
+    """w ← w + η δ (φ(x) − γφ(x')) (eq. 9), in place: descent on ½δ² through V̂(x) and V̂(x').
+
     Rows whose δ is not finite are left unchanged, so a diverged member never poisons w.
     """
     step = torch.nan_to_num(td, nan=0.0, posinf=0.0, neginf=0.0).mul_(lr)
-    weights.add_(step.unsqueeze(-1) * features.sub(next_features, alpha=gamma))
+    weights.add_(step.unsqueeze(-1) * direction)
     return weights
 
 

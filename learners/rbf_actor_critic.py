@@ -12,7 +12,12 @@ from tensordict import TensorDictBase
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
-from learners.critics import linear_value, residual_gradient_step, stable_lr_bound, td_error
+from learners.critics import (
+    linear_value,
+    residual_direction,
+    residual_gradient_step,
+    stable_lr_bound,
+)
 from learners.features import RBFConfig, RBFFeatures
 from learners.noise import NoiseTable
 
@@ -98,10 +103,20 @@ class RBFActorCritic(Learner):
         )
 
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
-        """φ(obs), reusing φ(x') of the last update when obs is that very tensor."""
-        if self._cached is not None and self._cached[0] is obs:
-            return self._cached[1]
-        return self.features(obs)
+        """φ(obs), reusing φ(x') of the last update for the rows of obs that equal x'.
+
+        After a step only the re-initialised members have a new state, so only their
+        rows are recomputed.
+        """
+        if self._cached is None:
+            return self.features(obs)
+        prev_obs, prev_phi = self._cached
+        if obs is prev_obs:
+            return prev_phi
+        changed = (obs != prev_obs).any(-1).nonzero().flatten()
+        if len(changed) == len(obs):
+            return self.features(obs)
+        return prev_phi.index_copy(0, changed, self.features(obs[changed]))
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """V̂(x) [B] with the current weights."""
@@ -128,11 +143,16 @@ class RBFActorCritic(Learner):
         return td
 
     def update(self, td: TensorDictBase) -> TensorDictBase:
-        """δ (eq. 6), then the critic (eq. 9) and actor (eq. 10) steps, each member on its own."""
+        """δ (eq. 6), then the critic (eq. 9) and actor (eq. 10) steps, each member on its own.
+
+        Also writes ``td_direction`` = φ(x) − γφ(x'), for the conditioning diagnostic.
+        """
         cfg = self.cfg
-        phi, value = td["features"], td["state_value"]
+        phi = td["features"]
         failed = td["next", "terminated"].reshape(-1)
-        reward = td["next", "reward"].reshape(-1) - cfg.failure_penalty * failed
+        reward = td["next", "reward"].reshape(-1)
+        if cfg.failure_penalty:
+            reward = reward - cfg.failure_penalty * failed
         next_obs = td["next", "observation"]
         next_phi = self.features(next_obs)
         self.__dict__["_cached"] = (next_obs, next_phi)  # plain attribute, not a module one
@@ -140,9 +160,10 @@ class RBFActorCritic(Learner):
             next_phi = next_phi * (~failed).unsqueeze(-1)
         elif cfg.failure_value == "reinit":
             next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
-        next_value = linear_value(next_phi, self.critic_weight)
-        delta = td_error(reward, value, next_value, cfg.gamma)
-        residual_gradient_step(self.critic_weight, delta, phi, next_phi, cfg.gamma, cfg.critic_lr)
-        actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)
+        direction = residual_direction(phi, next_phi, cfg.gamma)
+        delta = reward - linear_value(direction, self.critic_weight)  # eq. 6
+        residual_gradient_step(self.critic_weight, delta, direction, cfg.critic_lr)  # eq. 9
+        actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)  # eq. 10
         td.set("td_error", delta)
+        td.set("td_direction", direction)
         return td

@@ -5,9 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
-from hydra import compose, initialize_config_module
-
-from framework.config import register_configs, to_train_config
+from framework.config import compose_train_config, register_configs
 from framework.robot import ROBOTS
 
 register_configs()
@@ -15,9 +13,7 @@ register_configs()
 
 def train_config(*overrides: str):
     """The validated TrainConfig for ``overrides`` on top of the default experiment."""
-    with initialize_config_module(config_module="conf", version_base="1.3"):
-        cfg = compose("config", overrides=["log.progress=false", *overrides])
-    return to_train_config(cfg)
+    return compose_train_config(["log.progress=false", *overrides])
 
 
 @pytest.fixture(params=ROBOTS.names())

@@ -109,3 +109,13 @@ def test_learning_rate_above_stability_bound_warns_naming_field_and_bound():
     with warnings.catch_warnings():
         warnings.simplefilter("error")
         RBFActorCriticConfig(critic_lr=0.6).validate()  # the paper's η is inside the bound
+
+
+def test_feature_cache_recomputes_only_changed_rows():
+    learner = RBFActorCritic(RBFActorCriticConfig(), env_info(b=3))
+    x = torch.tensor([[0.1, 0.2], [0.0, -0.5], [-0.2, 0.9]], dtype=torch.float64)
+    learner._cached = (x, learner.features(x))
+    moved = x.clone()
+    moved[1] = torch.tensor([0.011, 0.001], dtype=torch.float64)
+    torch.testing.assert_close(learner._features(moved), learner.features(moved), rtol=0, atol=0)
+    assert learner._features(x) is learner._cached[1]

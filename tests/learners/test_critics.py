@@ -7,7 +7,13 @@ from tensordict import TensorDict
 from tensordict.nn import TensorDictModule
 from torch import nn
 
-from learners.critics import linear_value, residual_gradient_step, stable_lr_bound, td_error
+from learners.critics import (
+    linear_value,
+    residual_direction,
+    residual_gradient_step,
+    stable_lr_bound,
+    td_error,
+)
 from learners.losses import ResidualGradientLoss
 
 
@@ -29,7 +35,13 @@ def test_one_update_by_hand():
     assert abs(d.item() - delta) < 1e-15
     expected = [1.0 + eta * delta * (0.5 - 0.8 * 0.1), -2.0 + eta * delta * (0.3 - 0.8 * 0.6),
                 0.5 + eta * delta * (0.2 - 0.8 * 0.3)]  # fmt: skip
-    residual_gradient_step(w, d, phi, phi_next, gamma, eta)
+    residual_gradient_step(w, d, residual_direction(phi, phi_next, gamma), eta)
+    # eq. 6 written through the direction gives the same δ
+    d6 = 0.7 - linear_value(
+        residual_direction(phi, phi_next, gamma),
+        torch.tensor([[1.0, -2.0, 0.5]], dtype=torch.float64),
+    )
+    assert abs(d6.item() - delta) < 1e-15
     torch.testing.assert_close(
         w[0], torch.tensor(expected, dtype=torch.float64), rtol=0, atol=1e-15
     )
@@ -77,16 +89,15 @@ def test_update_equals_gradient_descent_on_half_squared_td_error_through_both_va
     phi_next_eff = torch.where(terminated[:, None], torch.zeros_like(phi_next), phi_next)
     delta = td_error(reward, linear_value(phi, w), linear_value(phi_next_eff, w), gamma)
     torch.testing.assert_close(loss["td_error"], delta)
-    residual_gradient_step(analytic_w, delta, phi, phi_next_eff, gamma, eta)
+    residual_gradient_step(analytic_w, delta, residual_direction(phi, phi_next_eff, gamma), eta)
     torch.testing.assert_close(analytic_w, autograd_w, rtol=1e-12, atol=1e-14)
 
 
 def test_non_finite_td_error_leaves_weights_unchanged():
     w = torch.ones(2, 3, dtype=torch.float64)
     phi = torch.full((2, 3), 1 / 3, dtype=torch.float64)
-    residual_gradient_step(
-        w, torch.tensor([float("nan"), 1.0], dtype=torch.float64), phi, phi, 0.8, 0.5
-    )
+    delta = torch.tensor([float("nan"), 1.0], dtype=torch.float64)
+    residual_gradient_step(w, delta, residual_direction(phi, phi, 0.8), 0.5)
     assert torch.equal(w[0], torch.ones(3, dtype=torch.float64)) and not torch.equal(w[1], w[0])
 
 

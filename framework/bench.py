@@ -1,0 +1,179 @@
+"""``pinrl-bench``: one table of speeds from one run, each against a baseline measured in the same run.
+
+Rows: the paper run (B = 1 and a large batch) as loop wall time; env stepping alone at several
+batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA calls of the same physics
+(RK4: four ABA evaluations per control step), and against gymnasium's Pendulum-v1.
+Machines are shared and noisy: every timing is the best of ``--repeat`` runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import time
+from collections.abc import Callable
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from framework.config import compose_train_config
+from framework.trainer import build, train
+
+
+def best_time(fn: Callable[[], None], repeat: int) -> float:
+    """Smallest wall time of ``repeat`` calls of fn (after one warm-up call)."""
+    fn()
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return min(times)
+
+
+def paper_run(batch: int, sim_time: float, robot_overrides: list[str]) -> dict:
+    """Loop wall time of the paper's learner (imports and set-up excluded)."""
+    cfg = compose_train_config(
+        [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1",
+         *robot_overrides]
+    )  # fmt: skip
+    result = train(cfg)
+    steps = cfg.steps * batch
+    return {"wall_s": result.wall_time, "env_steps_per_s": steps / result.wall_time}
+
+
+def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]) -> dict:
+    """µs per env-step of the env's transition, of EnvBase.step, and of raw ABA calls."""
+    cfg = compose_train_config([f"num_seeds={batch}", "log.progress=false", *robot_overrides])
+    env, _ = build(cfg)
+    g = torch.Generator().manual_seed(0)
+    q, v = env.q_init.clone(), env.v_init.clone()
+    tau = (torch.rand(batch, env.nv, generator=g, dtype=torch.float64) - 0.5) * env.tau_max
+
+    def ours():
+        qq, vv = q, v
+        for _ in range(steps):
+            qq, vv, _, _ = env.transition(qq, vv, tau)
+
+    model = env.robot.model
+    qn, vn, tn = q.numpy().copy(), v.numpy().copy(), tau.numpy().copy()
+    evals = 4 * env.substeps if env.integrator == "rk4" else env.substeps
+    if env.dynamics.parallel:
+        pool, threads = env.dynamics.pool, env.dynamics.num_threads
+        a = np.empty((model.nv, batch), order="F")
+        qt, vt, tt = np.asfortranarray(qn.T), np.asfortranarray(vn.T), np.asfortranarray(tn.T)
+
+        def raw():
+            for _ in range(steps * evals):
+                pin.abaInParallel(threads, pool, qt, vt, tt, a)
+    else:
+        datas = [model.createData() for _ in range(batch)]
+
+        def raw():
+            for _ in range(steps * evals):
+                for i, d in enumerate(datas):
+                    pin.aba(model, d, qn[i], vn[i], tn[i])
+
+    td = env.reset()
+    td["action"] = tau
+
+    def torchrl_step():
+        for _ in range(steps):
+            env.step(td)
+
+    n = steps * batch
+    row = {
+        "pinrl_us": best_time(ours, repeat) / n * 1e6,
+        "raw_aba_us": best_time(raw, repeat) / n * 1e6,
+    }
+    threads_now = torch.get_num_threads()
+    row["torchrl_step_us"] = best_time(torchrl_step, max(1, repeat // 2)) / n * 1e6
+    torch.set_num_threads(threads_now)
+    row["ratio_to_raw"] = row["pinrl_us"] / row["raw_aba_us"]
+    return row
+
+
+def gymnasium_pendulum(batch: int, steps: int, repeat: int) -> float | None:
+    """µs per env-step of gymnasium's Pendulum-v1 (one env, or SyncVectorEnv of ``batch``)."""
+    try:
+        import gymnasium as gym
+    except ImportError:
+        return None
+    if batch == 1:
+        env = gym.make("Pendulum-v1")
+        env.reset(seed=0)
+        action = np.array([0.5], dtype=np.float32)
+
+        def run():
+            for _ in range(steps):
+                env.step(action)
+    else:
+        env = gym.vector.SyncVectorEnv([lambda: gym.make("Pendulum-v1")] * batch)
+        env.reset(seed=0)
+        action = np.full((batch, 1), 0.5, dtype=np.float32)
+
+        def run():
+            for _ in range(steps):
+                env.step(action)
+
+    us = best_time(run, repeat) / (steps * batch) * 1e6
+    env.close()
+    return us
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point of ``pinrl-bench``."""
+    p = argparse.ArgumentParser(prog="pinrl-bench", description=__doc__.splitlines()[0])
+    p.add_argument("--sim-time", type=float, default=120.0, help="s simulated per paper run")
+    p.add_argument("--batch", type=int, default=1024, help="seeds in the batched paper run")
+    p.add_argument("--env-batches", default="1,1024,8192", help="batch sizes for env stepping")
+    p.add_argument("--env-steps", type=int, default=200, help="control steps per env timing")
+    p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
+    p.add_argument("--json", help="also write the results to this JSON file")
+    args = p.parse_args(argv)
+
+    results: dict = {
+        "host": {
+            "machine": platform.machine(),
+            "processor": platform.processor() or "unknown",
+            "cpus": torch.get_num_threads(),
+            "torch": torch.__version__,
+            "pinocchio": pin.__version__,
+        },
+        "paper": {},
+        "env": {},
+    }
+    lines = ["| what | batch | wall (s) | env-steps/s |", "| --- | ---: | ---: | ---: |"]
+    for b in (1, args.batch):
+        r = paper_run(b, args.sim_time, [])
+        results["paper"][b] = r
+        lines.append(
+            f"| paper run, {args.sim_time:g} s learning | {b} | {r['wall_s']:.2f} | "
+            f"{r['env_steps_per_s']:,.0f} |"
+        )
+    lines += [
+        "",
+        "| env stepping (pendulum, RK4) | batch | pinrl µs/env-step | raw ABA µs | pinrl / raw "
+        "| TorchRL EnvBase.step µs | gymnasium Pendulum-v1 µs |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for b in (int(x) for x in args.env_batches.split(",")):
+        steps = max(2, args.env_steps // max(1, b // 1024))
+        r = env_stepping(b, steps, args.repeat, [])
+        gym_us = gymnasium_pendulum(min(b, 1024), max(2, steps // 4), args.repeat)
+        r["gymnasium_us"] = gym_us
+        results["env"][b] = r
+        gym_cell = "n/a" if gym_us is None else f"{gym_us:.2f}" + (" (1024)" if b > 1024 else "")
+        lines.append(
+            f"| pendulum | {b} | {r['pinrl_us']:.3f} | {r['raw_aba_us']:.3f} | "
+            f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
+        )
+    h = results["host"]
+    print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "
+          f"torch {h['torch']}, pinocchio {h['pinocchio']}")  # fmt: skip
+    print("\n".join(lines))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(results, f, indent=2)
