@@ -16,3 +16,6 @@ hydra:
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S_%f}
     subdir: ${hydra.job.num}
+  callbacks:
+    sweep_summary:  # sweep_summary.csv/png in the sweep dir at the end of a multirun
+      _target_: framework.sweep.SweepSummary

@@ -1,4 +1,4 @@
-"""``pinrl-bench``: one table of speeds from one run, each against a baseline measured in the same run.
+"""``pinrl-bench``: one table of speeds from one run, each against a baseline timed in that run.
 
 Rows: the paper run (B = 1 and a large batch) as loop wall time; env stepping alone at several
 batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA calls of the same physics

@@ -132,7 +132,7 @@ def _run(cfg: DictConfig) -> dict:
     print(
         f"{meta['experiment']}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
         f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
-        f"failures (median) {sorted(summary['failures'])[len(summary['failures']) // 2]}; "
+        f"failures (median) {summary['failures_median']:g}; "
         f"→ {run_dir}"
     )
     return summary
@@ -157,4 +157,9 @@ def main() -> None:
         precheck(argv)
     except UsageError as exc:
         _fail(str(exc), exc.__cause__, debug)
-    hydra_app()
+    try:
+        hydra_app()
+    finally:
+        from framework.sweep import write_pending
+
+        write_pending()  # a multirun stopped by a failed job still gets its sweep summary

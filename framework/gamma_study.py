@@ -62,8 +62,10 @@ def write(rows: list[dict], out: Path, command: str) -> None:
     import matplotlib.pyplot as plt
 
     out.mkdir(parents=True, exist_ok=True)
-    csv = ",".join(COLUMNS) + "\n" + "".join(
-        ",".join(f"{r[c]:.6g}" for c in COLUMNS) + "\n" for r in rows
+    csv = (
+        ",".join(COLUMNS)
+        + "\n"
+        + "".join(",".join(f"{r[c]:.6g}" for c in COLUMNS) + "\n" for r in rows)
     )
     atomic_write(out / "gamma_study.csv", lambda p: p.write_text(csv))
     md = [
@@ -113,8 +115,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--sim-time", type=float, default=120.0)
     p.add_argument("--out", default="docs/gamma_study")
-    p.add_argument("overrides", nargs="*", help="extra config overrides, e.g. learner.critic_lr=0.5")
+    p.add_argument(
+        "overrides", nargs="*", help="extra config overrides, e.g. learner.critic_lr=0.5"
+    )
     a = p.parse_args(argv)
     rows = study([float(x) for x in a.gammas.split(",")], a.seeds, a.seed, a.sim_time, a.overrides)
-    command = "pinrl-gamma-study " + " ".join(argv if argv is not None else __import__("sys").argv[1:])
+    command = "pinrl-gamma-study " + " ".join(
+        argv if argv is not None else __import__("sys").argv[1:]
+    )
     write(rows, Path(a.out), command.strip())

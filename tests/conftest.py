@@ -5,6 +5,7 @@ from __future__ import annotations
 import dataclasses
 
 import pytest
+
 from framework.config import compose_train_config, register_configs
 from framework.robot import ROBOTS
 

@@ -1,0 +1,30 @@
+"""pinrl-bench and pinrl-gamma-study at a tiny size: they run and print/write their tables."""
+
+from __future__ import annotations
+
+import csv
+
+from framework import bench, gamma_study
+
+
+def test_bench_prints_one_table_with_ratios(capsys):
+    bench.main(["--sim-time", "0.1", "--batch", "4", "--env-batches", "1,70",
+                "--env-steps", "4", "--repeat", "1"])  # fmt: skip
+    out = capsys.readouterr().out
+    assert "| paper run, 0.1 s learning | 1 |" in out and "| paper run, 0.1 s learning | 4 |" in out
+    rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
+    assert len(rows) == 2
+    for row in rows:
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert float(cells[4].rstrip("×")) > 0  # pinrl / raw ratio
+        assert cells[6] != "n/a"  # gymnasium ran
+
+
+def test_gamma_study_writes_table_and_figure(tmp_path):
+    gamma_study.main(["--gammas", "0.7,0.9", "--seeds", "2", "--sim-time", "0.5",
+                      "--out", str(tmp_path)])  # fmt: skip
+    rows = list(csv.DictReader(open(tmp_path / "gamma_study.csv")))
+    assert [float(r["gamma"]) for r in rows] == [0.7, 0.9]
+    assert all(float(r["relative_condition"]) >= 1.0 for r in rows)
+    assert (tmp_path / "gamma_study.png").read_bytes()[:4] == b"\x89PNG"
+    assert "| 0.9 |" in (tmp_path / "gamma_study.md").read_text()
