@@ -32,5 +32,4 @@ def actor_step(
     Rows whose δ is not finite are left unchanged.
     """
     step = torch.nan_to_num(td, nan=0.0, posinf=0.0, neginf=0.0).mul_(lr)
-    weights.add_(grad_a.unsqueeze(-1) * (step.unsqueeze(-1) * noise).unsqueeze(-2))
-    return weights
+    return weights.addcmul_(grad_a.unsqueeze(-1), (step.unsqueeze(-1) * noise).unsqueeze(-2))

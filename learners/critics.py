@@ -18,13 +18,19 @@ def td_error(
 
 
 def residual_direction(
-    features: torch.Tensor, next_features: torch.Tensor, gamma: float
+    features: torch.Tensor,
+    next_features: torch.Tensor,
+    gamma: float,
+    terminal: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """φ(x) − γφ(x') [B, K]: δ = r − (φ(x) − γφ(x'))ᵀw (eq. 6) and eq. 9 moves w along it.
 
-    ``next_features`` is the φ that V̂(x') is computed from (zeros for a terminal x').
+    Members flagged in ``terminal`` [B] have V̂(x') = 0: their φ(x') is taken as zero.
     """
-    return features.sub(next_features, alpha=gamma)
+    if terminal is None:
+        return features.sub(next_features, alpha=gamma)
+    coef = (~terminal).unsqueeze(-1).to(features.dtype).mul_(-gamma)
+    return torch.addcmul(features, coef, next_features)
 
 
 def residual_gradient_step(
@@ -35,8 +41,7 @@ def residual_gradient_step(
     Rows whose δ is not finite are left unchanged, so a diverged member never poisons w.
     """
     step = torch.nan_to_num(td, nan=0.0, posinf=0.0, neginf=0.0).mul_(lr)
-    weights.add_(step.unsqueeze(-1) * direction)
-    return weights
+    return weights.addcmul_(step.unsqueeze(-1), direction)
 
 
 def stable_lr_bound(gamma: float) -> float:

@@ -156,11 +156,12 @@ class RBFActorCritic(Learner):
         next_obs = td["next", "observation"]
         next_phi = self.features(next_obs)
         self.__dict__["_cached"] = (next_obs, next_phi)  # plain attribute, not a module one
+        terminal = None
         if cfg.failure_value == "zero":
-            next_phi = next_phi * (~failed).unsqueeze(-1)
+            terminal = failed
         elif cfg.failure_value == "reinit":
             next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
-        direction = residual_direction(phi, next_phi, cfg.gamma)
+        direction = residual_direction(phi, next_phi, cfg.gamma, terminal)
         delta = reward - linear_value(direction, self.critic_weight)  # eq. 6
         residual_gradient_step(self.critic_weight, delta, direction, cfg.critic_lr)  # eq. 9
         actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)  # eq. 10

@@ -104,3 +104,13 @@ def test_non_finite_td_error_leaves_weights_unchanged():
 def test_stability_bound():
     assert abs(stable_lr_bound(0.8) - 2 / 1.8**2) < 1e-15
     assert 0.6 < stable_lr_bound(0.8) < 0.62
+
+
+def test_terminal_members_take_phi_next_as_zero():
+    phi = torch.softmax(torch.randn(3, 5, dtype=torch.float64), -1)
+    nxt = torch.softmax(torch.randn(3, 5, dtype=torch.float64), -1)
+    terminal = torch.tensor([False, True, False])
+    zeroed = torch.where(terminal[:, None], torch.zeros_like(nxt), nxt)
+    torch.testing.assert_close(
+        residual_direction(phi, nxt, 0.8, terminal), residual_direction(phi, zeroed, 0.8)
+    )
