@@ -6,6 +6,7 @@ Each registered robot and learner contributes its config dataclass as the schema
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -104,8 +105,25 @@ def register_configs() -> None:
             cs.store(group=group, name=f"{name}_schema", node=registry.get(name).config_class)
 
 
+def _refuse_unknown_keys(node: DictConfig, prefix: str = "") -> None:
+    """Keys added with ``+key=…`` that the node's dataclass does not declare are errors."""
+    typ = OmegaConf.get_type(node)
+    allowed = {f.name for f in dataclasses.fields(typ)} if dataclasses.is_dataclass(typ) else None
+    for key in node.keys():
+        path = f"{prefix}{key}"
+        if allowed is not None and key not in allowed:
+            where = prefix.rstrip(".") or "the top level"
+            raise ConfigError(
+                path, node[key], f"a known key of {where}: {', '.join(sorted(allowed))}"
+            )
+        child = node._get_node(key)
+        if isinstance(child, DictConfig) and not child._is_missing() and not child._is_none():
+            _refuse_unknown_keys(child, f"{path}.")
+
+
 def to_train_config(cfg: DictConfig) -> TrainConfig:
     """The composed DictConfig as typed dataclasses, validated (raises ConfigError)."""
+    _refuse_unknown_keys(cfg)
     for group, registry in (("robot", ROBOTS), ("learner", LEARNERS)):
         name = cfg[group].get("name")
         if name not in registry.names():

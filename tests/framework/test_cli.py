@@ -82,8 +82,11 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         ("env.dt=0", "env.dt=0.0 is invalid"),
         ("learner.critic_lr=0", "learner.critic_lr=0.0 is invalid; allowed: a finite number > 0"),
         ("learner.actor_lr=-1", "learner.actor_lr=-1.0 is invalid"),
-        ("num_seeds=abc", "num_seeds"),
-        ("learner.gammma=0.9", "gammma"),
+        ("num_seeds=abc", "num_seeds='abc' is invalid; allowed: a value of type Integer"),
+        ("learner.gammma=0.9", "learner.gammma is not a config field; fields of learner: "),
+        ("+learner.bar=2", "learner.bar=2 is invalid; allowed: a known key of learner: "),
+        ("env.integrator=midpoint", "env.integrator='midpoint' is invalid; allowed: euler, rk4"),
+        ("num_seeds=0", "num_seeds=0 is invalid; allowed: an integer ≥ 1"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, override, expected):
