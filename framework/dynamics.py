@@ -58,18 +58,18 @@ class Dynamics:
         self,
         q: torch.Tensor,
         v: torch.Tensor,
-        tau: torch.Tensor,
+        tau: np.ndarray,
         dt: float,
         integrator: Integrator = "rk4",
         substeps: int = 1,
     ) -> tuple[torch.Tensor, torch.Tensor]:
-        """Advance (q, v) by one control period ``dt`` with τ held constant (zero-order hold).
+        """Advance (q, v) by one control period ``dt`` with τ [B, nv] held (zero-order hold).
 
         The integrator runs on numpy views of the tensors: Pinocchio works in numpy, and
         numpy's per-operation cost is a fraction of torch's at the small batch sizes.
         """
         qn, vn = np.ascontiguousarray(q.numpy()), np.ascontiguousarray(v.numpy())
-        taun = np.ascontiguousarray(tau.numpy())
+        taun = np.ascontiguousarray(tau)
         h = dt / substeps
         for _ in range(substeps):
             if integrator == "euler":

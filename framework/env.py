@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
@@ -45,6 +46,8 @@ class PinocchioEnv(EnvBase):
         model = robot.model
         self.nq, self.nv = model.nq, model.nv
         self.tau_max = torch.as_tensor(effort_limit(model))
+        self._tau_high = effort_limit(model)
+        self._tau_low = -self._tau_high
         q0, v0 = robot.initial_state()
         self.q_init, self.v_init = q0.expand(batch_size, -1), v0.expand(batch_size, -1)
         qr, vr = robot.reinit_state()
@@ -76,7 +79,7 @@ class PinocchioEnv(EnvBase):
     # --- the fast path, shared by _step and the trainer ------------------------------------
     def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor):
         """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits."""
-        tau = torch.minimum(torch.maximum(tau, -self.tau_max), self.tau_max)
+        tau = np.clip(tau.numpy(), self._tau_low, self._tau_high)
         q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
         return q, v, self.robot.reward(q, v), self.robot.failure(q, v)
 

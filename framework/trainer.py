@@ -131,7 +131,8 @@ def train(cfg: TrainConfig) -> RunResult:
     with torch.no_grad():
         for k in tqdm(range(steps), disable=not cfg.log.progress, mininterval=0.5, unit="step"):
             td.set("observation", obs)
-            td.set("q", q)
+            if stats is not None:
+                td.set("q", q)
             learner.act(td)
             q, v, reward, failed = env.transition(q, v, td["action"])
             obs = robot.observation(q, v)
@@ -141,18 +142,10 @@ def train(cfg: TrainConfig) -> RunResult:
             learner.update(td)
 
             value = td["state_value"]
-            torch.cat(
-                (
-                    td["observation"][:m],
-                    td["action"][:m],
-                    value[:m, None],
-                    td["td_error"][:m, None],
-                    td["noise_std"][:m, None],
-                    failed[:m, None],
-                ),
-                dim=1,
-                out=log[k],
-            )
+            if m:
+                row = (td["observation"], td["action"], value[:, None], td["td_error"][:, None],
+                       td["noise_std"][:, None], failed[:, None])  # fmt: skip
+                torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=log[k])
             if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
                 phi = td["features"]
                 moments = moments or TDMoments.zeros(b, phi.shape[1])

@@ -9,7 +9,7 @@ def noise_std(
     value: torch.Tensor, sigma0: float, v_max: float, floor: float = 0.08
 ) -> torch.Tensor:
     """σ = σ0·min(1, max(floor, (V_max − V̂)/V_max)) (sec. I-C), batched [B]."""
-    return sigma0 * ((v_max - value) / v_max).clamp(min=floor, max=1.0)
+    return torch.rsub(value, 1.0, alpha=1.0 / v_max).clamp_(min=floor, max=1.0).mul_(sigma0)
 
 
 def actor_preactivation(features: torch.Tensor, weights: torch.Tensor) -> torch.Tensor:

@@ -82,8 +82,9 @@ class RBFActorCriticConfig(LearnerConfig):
 class RBFActorCritic(Learner):
     """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; weights 0 at start.
 
-    Buffers: ``critic_weight`` [B, K] and ``actor_weight`` [B, K, nu]; updates are the
-    analytic eq. 9 and eq. 10 (no autograd on the hot path).
+    One buffer ``weight`` [B, K, 1 + nu] holds both: ``critic_weight`` = w [B, K] is its
+    column 0 and ``actor_weight`` = w_a [B, K, nu] the rest, so V̂(x) and A(x) come from one
+    batched product φᵀ[w, w_a]. Updates are the analytic eq. 9 and eq. 10 (no autograd).
     """
 
     config_class = RBFActorCriticConfig
@@ -93,8 +94,7 @@ class RBFActorCritic(Learner):
         cfg.validate(env.obs_dim)
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
-        self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
-        self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
+        self.register_buffer("weight", torch.zeros(b, k, 1 + nu, dtype=torch.float64))
         self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
@@ -118,6 +118,16 @@ class RBFActorCritic(Learner):
             return self.features(obs)
         return prev_phi.index_copy(0, changed, self.features(obs[changed]))
 
+    @property
+    def critic_weight(self) -> torch.Tensor:
+        """w [B, K] of V̂ = φᵀw (a view into ``weight``)."""
+        return self.weight[..., 0]
+
+    @property
+    def actor_weight(self) -> torch.Tensor:
+        """w_a [B, K, nu] of A = φᵀw_a (a view into ``weight``)."""
+        return self.weight[..., 1:]
+
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """V̂(x) [B] with the current weights."""
         return linear_value(self.features(obs), self.critic_weight)
@@ -131,10 +141,11 @@ class RBFActorCritic(Learner):
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
         cfg = self.cfg
         phi = self._features(td["observation"])
-        value = linear_value(phi, self.critic_weight)
+        out = torch.bmm(phi.unsqueeze(-2), self.weight).squeeze(-2)  # [V̂(x), A(x)] (eq. 2)
+        value = out[:, 0]
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)
         n = self.noise.next()
-        u = perturbed_action(actor_preactivation(phi, self.actor_weight), cfg.u_max, sigma, n)
+        u = perturbed_action(out[:, 1:], cfg.u_max, sigma, n)
         if cfg.clip_action:
             u = u.clamp(-cfg.u_max, cfg.u_max)
         td.update(

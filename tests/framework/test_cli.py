@@ -67,7 +67,7 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     ckpt = torch.load(smoke / "checkpoint.pt", weights_only=True)
     assert set(ckpt) >= {"learner", "config", "torch_rng_state", "step"}
-    assert ckpt["learner"]["critic_weight"].shape == (1, 100)
+    assert ckpt["learner"]["weight"].shape == (1, 100, 2)  # [w, w_a] per basis function
     assert "sim_time: 2.0" in ckpt["config"]
     assert (smoke / ".hydra" / "config.yaml").exists()
     assert not list(smoke.glob(".*.tmp"))
