@@ -25,9 +25,12 @@ from omegaconf.errors import (
     ValidationError,
 )
 
+from framework.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from framework.config import register_configs, to_train_config
 from framework.errors import ConfigError
 from framework.registry import RegistryError
+from framework.robot import RobotLoadError
+from framework.rundir import RunDirError, hold, resume_argv
 
 PROG = "pinrl-train"
 GROUP_OPTIONS_HIDDEN_SUFFIX = "_schema"
@@ -39,7 +42,7 @@ class UsageError(Exception):
 
 def _explain(exc: BaseException) -> str:
     """One line for a Hydra / OmegaConf / pinrl config error."""
-    if isinstance(exc, ConfigError | RegistryError):
+    if isinstance(exc, ConfigError | RegistryError | RobotLoadError):
         return str(exc)
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
         group, _, option = exc.missing_cfg_file.rpartition("/")
@@ -86,7 +89,13 @@ def _validate(overrides: list[str]) -> None:
             from framework.trainer import build
 
             build(dataclasses.replace(tc, num_seeds=1))  # loads the robot, checks the learner
-    except (HydraException, OmegaConfBaseException, ConfigError, RegistryError) as exc:
+    except (
+        HydraException,
+        OmegaConfBaseException,
+        ConfigError,
+        RegistryError,
+        RobotLoadError,
+    ) as exc:
         raise UsageError(_explain(exc)) from exc
 
 
@@ -120,15 +129,22 @@ def _run(cfg: DictConfig) -> dict:
         _fail(str(exc), exc, debug=bool(cfg.get("debug", False)))
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
-    if (run_dir / "summary.json").exists():
-        _fail(f"run directory {run_dir} already holds a finished run", None, False)
-    result = train(tc)
     meta = {
         "robot": tc.robot.name,
         "learner": tc.learner.name,
         "experiment": hc.runtime.choices.get("experiment"),
     }
-    summary = write_run(result, run_dir, meta)
+    try:
+        with hold(run_dir, resuming=tc.resume is not None):
+            payload = None
+            if tc.resume is not None:
+                payload, path = load_checkpoint(Path(tc.resume))
+                same_config(tc, payload, path)
+                print(f"resuming {run_dir} from {path.name} at step {payload['step']}")
+            result = train(tc, resume=payload, on_checkpoint=lambda p: save_checkpoint(run_dir, p))
+            summary = write_run(result, run_dir, meta)
+    except (RunDirError, CheckpointError) as exc:
+        _fail(str(exc), exc, tc.debug)
     print(
         f"{meta['experiment']}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
         f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
@@ -136,6 +152,22 @@ def _run(cfg: DictConfig) -> dict:
         f"→ {run_dir}"
     )
     return summary
+
+
+def same_config(tc, payload: dict, path: Path) -> None:
+    """Refuse to resume a checkpoint whose config differs from the run's (log.* aside)."""
+    import dataclasses
+
+    from omegaconf import OmegaConf
+
+    def normal(cfg) -> dict:
+        d = OmegaConf.to_container(OmegaConf.create(cfg) if isinstance(cfg, str) else cfg)
+        d.pop("log", None), d.pop("resume", None), d.pop("debug", None)
+        return d
+
+    now = normal(OmegaConf.structured(dataclasses.replace(tc, resume=None)))
+    if normal(payload["config"]) != now:
+        raise CheckpointError(f"{path}: was written by a run with a different config")
 
 
 def _fail(message: str, exc: BaseException | None, debug: bool) -> None:
@@ -154,9 +186,13 @@ def main() -> None:
     argv = sys.argv[1:]
     debug = any(a in ("debug=true", "debug=True") for a in argv)
     try:
+        argv = resume_argv(argv)
         precheck(argv)
+    except RunDirError as exc:
+        _fail(str(exc), exc, debug)
     except UsageError as exc:
         _fail(str(exc), exc.__cause__, debug)
+    sys.argv = [sys.argv[0], *argv]
     try:
         hydra_app()
     finally:

@@ -32,6 +32,8 @@ class EnvConfig:
     """Integrator steps per control period."""
     parallel_threshold: int = 64
     """From this batch size on, physics runs in pin.abaInParallel."""
+    max_acceleration: float = 1e4
+    """A mean |Δv|/dt above this (rad/s² or m/s²) over one period is a diverged transition."""
 
 
 @dataclass
@@ -65,6 +67,10 @@ class TrainConfig:
     """B: independent robot + learner pairs run as one batch."""
     sim_time: float = 120.0
     """Simulated seconds of online learning (the paper's 120 s)."""
+    checkpoint_every: int = 1000
+    """Write checkpoint.pt every this many control steps (0: only at the end)."""
+    resume: str | None = None
+    """A run directory to continue from its last good checkpoint (pinrl-train resume=DIR)."""
     debug: bool = False
     """Show full tracebacks for errors."""
 
@@ -81,6 +87,10 @@ class TrainConfig:
             raise ConfigError("sim_time", self.sim_time, "a finite number of seconds > 0")
         if round(self.sim_time / e.dt) < 1:
             raise ConfigError("sim_time", self.sim_time, f"at least one control period ({e.dt} s)")
+        if not (math.isfinite(e.max_acceleration) and e.max_acceleration > 0):
+            raise ConfigError("env.max_acceleration", e.max_acceleration, "a finite number > 0")
+        if self.checkpoint_every < 0:
+            raise ConfigError("checkpoint_every", self.checkpoint_every, "an integer ≥ 0")
         if self.num_seeds < 1:
             raise ConfigError("num_seeds", self.num_seeds, "an integer ≥ 1")
         if self.log.members < 0:

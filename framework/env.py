@@ -26,6 +26,7 @@ class PinocchioEnv(EnvBase):
         dt: control period in s; τ is held constant over it.
         integrator: ``"euler"`` (semi-implicit) or ``"rk4"``.
         substeps: integrator steps per control period.
+        max_acceleration: a mean |Δv|/dt above this over one period counts as diverged.
     """
 
     def __init__(
@@ -36,12 +37,14 @@ class PinocchioEnv(EnvBase):
         integrator: str = "rk4",
         substeps: int = 1,
         parallel_threshold: int = 64,
+        max_acceleration: float = 1e4,
     ):
         if integrator not in INTEGRATORS:
             raise ValueError(f"env.integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
         super().__init__(batch_size=torch.Size([batch_size]), device="cpu")
         self.robot = robot
         self.dt, self.integrator, self.substeps = float(dt), integrator, int(substeps)
+        self.max_acceleration = float(max_acceleration)
         self.dynamics = Dynamics(robot.model, batch_size, parallel_threshold)
         model = robot.model
         self.nq, self.nv = model.nq, model.nv
@@ -63,6 +66,7 @@ class PinocchioEnv(EnvBase):
             observation=Unbounded(shape=(b, self.obs_dim), dtype=f64),
             q=Unbounded(shape=(b, self.nq), dtype=f64),
             v=Unbounded(shape=(b, self.nv), dtype=f64),
+            diverged=Categorical(2, shape=(b, 1), dtype=torch.bool),
             shape=(b,),
         )
         self.action_spec = Bounded(
@@ -83,18 +87,28 @@ class PinocchioEnv(EnvBase):
         q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
         return q, v, self.robot.reward(q, v), self.robot.failure(q, v)
 
+    def diverged(
+        self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
+    ) -> torch.Tensor:
+        """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound."""
+        bad = ~(torch.isfinite(tau).all(-1) & torch.isfinite(q_next).all(-1))
+        accel = (v_next - v).abs().amax(-1) / self.dt  # NaN compares False: caught by isfinite
+        return bad | ~torch.isfinite(v_next).all(-1) | (accel > self.max_acceleration)
+
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] put back to the robot's re-initial state."""
         m = mask[:, None]
         return torch.where(m, self.q_reinit, q), torch.where(m, self.v_reinit, v)
 
     # --- EnvBase ------------------------------------------------------------------------
-    def _state_td(self, q, v, done: torch.Tensor) -> TensorDict:
+    def _state_td(self, q, v, done: torch.Tensor, diverged: torch.Tensor | None = None):
         done = done.reshape(*self.batch_size, 1)
+        diverged = torch.zeros_like(done) if diverged is None else diverged.reshape(done.shape)
         return TensorDict(
             {
                 "q": q,
                 "v": v,
+                "diverged": diverged,
                 "observation": self.robot.observation(q, v),
                 "done": done.clone(),
                 "terminated": done.clone(),
@@ -112,11 +126,12 @@ class PinocchioEnv(EnvBase):
         return self._state_td(self._q, self._v, torch.zeros(self.batch_size, dtype=torch.bool))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
-        q, v, reward, failed = self.transition(
-            tensordict["q"], tensordict["v"], tensordict["action"]
-        )
+        """One transition; a diverged member ends terminated with ``diverged`` set."""
+        v0, tau = tensordict["v"], tensordict["action"]
+        q, v, reward, failed = self.transition(tensordict["q"], v0, tau)
+        diverged = self.diverged(v0, tau, q, v)
         self._q, self._v = q, v
-        out = self._state_td(q, v, failed)
+        out = self._state_td(q, v, failed | diverged, diverged)
         out.set("reward", reward.unsqueeze(-1))
         return out
 

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 import torch
-from omegaconf import OmegaConf
 
+from framework.checkpoint import save_checkpoint
 from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, RunResult, log_columns
 
 
@@ -60,6 +60,8 @@ def summarize(result: RunResult, meta: dict) -> dict:
         "dt": dt,
         "steps": cfg.steps,
         "failures": result.failures.tolist(),
+        "diverged": result.diverged.tolist(),
+        "diverged_total": int(result.diverged.sum()),
         "last_failure_time": last,
         "success": success,
         "success_rate": sum(success) / len(success),
@@ -84,7 +86,7 @@ def write_metrics(result: RunResult, path: Path) -> None:
         (k, k * result.env.dt, member, result.log.reshape(steps * m, -1).numpy())
     )
     cols = ["step", "time", "member", *log_columns(result.env)]
-    fmt = ["%d", "%.4f", "%d"] + ["%.10g"] * (len(cols) - 4) + ["%d"]
+    fmt = ["%d", "%.4f", "%d"] + ["%.10g"] * (len(cols) - 5) + ["%d", "%d"]
 
     def write(tmp):
         np.savetxt(tmp, data, delimiter=",", header=",".join(cols), comments="", fmt=fmt)
@@ -106,19 +108,6 @@ def write_stats(result: RunResult, path: Path) -> None:
     atomic_write(path, write)
 
 
-def write_checkpoint(result: RunResult, path: Path) -> None:
-    """checkpoint.pt: learner weights and noise state, final robot state, config, RNG state."""
-    state = {
-        "learner": result.learner.state_dict(),
-        "q": result.q,
-        "v": result.v,
-        "step": result.cfg.steps,
-        "config": OmegaConf.to_yaml(OmegaConf.structured(result.cfg)),
-        "torch_rng_state": torch.get_rng_state(),
-    }
-    atomic_write(path, lambda tmp: torch.save(state, tmp))
-
-
 def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
     """Write every output of a finished run into ``run_dir``; returns the summary."""
     from framework import plots  # matplotlib import only when writing
@@ -131,7 +120,7 @@ def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
         plots.paper_figures(result, run_dir / "figures")
         if result.stats is not None:
             plots.seed_statistics(result, run_dir / "figures")
-    write_checkpoint(result, run_dir / "checkpoint.pt")
+    save_checkpoint(run_dir, result.final_checkpoint)
     summary = summarize(result, meta)
     atomic_write(
         run_dir / "summary.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n")

@@ -9,6 +9,8 @@ re-initial states, the reward and the failure predicate; all work on batched ten
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
+from xml.etree import ElementTree
 
 import pinocchio as pin
 import torch
@@ -28,6 +30,60 @@ class RobotConfig:
     """Override of the joint torque bound in N·m; null keeps the model's (URDF ``effort``)."""
 
 
+class RobotLoadError(ValueError):
+    """A robot's model files cannot give a usable model; the message names the file or joint."""
+
+
+def load_urdf(path: str | Path, field: str = "robot.urdf") -> pin.Model:
+    """``pin.buildModelFromUrdf`` with the mistakes users make turned into one-line errors.
+
+    Checks that the file exists and parses, and that every mesh it references exists
+    (``package://`` paths are looked up above the URDF's folder).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise RobotLoadError(f"{field}={str(path)!r}: no such URDF file")
+    try:
+        root = ElementTree.parse(path).getroot()
+    except ElementTree.ParseError as exc:
+        raise RobotLoadError(f"{field}={str(path)!r}: malformed URDF ({exc})") from None
+    for mesh in root.iter("mesh"):
+        name = mesh.get("filename", "")
+        if not _mesh_path(name, path).is_file():
+            raise RobotLoadError(f"{field}={str(path)!r}: mesh {name!r} not found")
+    try:
+        return pin.buildModelFromUrdf(str(path))
+    except Exception as exc:  # Pinocchio's parser: ValueError / RuntimeError with its reason
+        raise RobotLoadError(f"{field}={str(path)!r}: Pinocchio cannot build it ({exc})") from None
+
+
+def _mesh_path(name: str, urdf: Path) -> Path:
+    if name.startswith("package://"):
+        rel = Path(name[len("package://") :])
+        for base in [urdf.parent, *urdf.parents]:
+            if (base / rel).is_file() or (base / Path(*rel.parts[1:])).is_file():
+                return base / rel if (base / rel).is_file() else base / Path(*rel.parts[1:])
+        return urdf.parent / rel
+    if name.startswith("file://"):
+        name = name[len("file://") :]
+    p = Path(name)
+    return p if p.is_absolute() else urdf.parent / p
+
+
+def check_masses(model: pin.Model) -> None:
+    """Every joint must move some mass, else M(q₀) has a zero diagonal and ABA divides by 0."""
+    data = model.createData()
+    mass_matrix = pin.crba(model, data, pin.neutral(model))
+    for j in range(1, model.njoints):
+        idx = model.joints[j].idx_v
+        for k in range(model.joints[j].nv):
+            if not mass_matrix[idx + k, idx + k] > 1e-12:
+                raise RobotLoadError(
+                    f"joint {model.names[j]!r} of model {model.name!r} moves a body with zero mass "
+                    "and zero inertia: ABA is singular; give its child link an <inertial>"
+                )
+
+
 class Robot:
     """Base class of robot plugins. Subclasses set ``config_class`` and implement the task."""
 
@@ -36,6 +92,7 @@ class Robot:
     def __init__(self, cfg: RobotConfig):
         self.cfg = cfg
         self.model: pin.Model = self.build_model()
+        check_masses(self.model)
         if cfg.effort_limit is not None:
             self.model.effortLimit[:] = cfg.effort_limit
 

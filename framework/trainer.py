@@ -7,10 +7,13 @@ size [B] is reused across steps. No Python loop runs over batch members.
 
 from __future__ import annotations
 
+import dataclasses
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
+from omegaconf import OmegaConf
 from tensordict import TensorDict
 from tqdm import tqdm
 
@@ -43,6 +46,10 @@ class RunResult:
     """Seconds spent in the loop (imports and set-up excluded)."""
     q: torch.Tensor
     v: torch.Tensor
+    diverged: torch.Tensor
+    """[B] number of diverged transitions per member."""
+    final_checkpoint: dict
+    """The checkpoint of the finished run (:func:`checkpoint`)."""
     td_moments: TDMoments | None = None
     """Second moments of (φ(x), φ(x')) of visited transitions, if ``log.td_gram_every`` > 0."""
 
@@ -55,6 +62,9 @@ class RunResult:
         half = self.cfg.sim_time / 2
         return [t is None or t < half for t in self.last_failure_time()]
 
+
+CHECKPOINT_FORMAT = 1
+"""Version of the checkpoint layout; a checkpoint of another version is refused."""
 
 STAT_SIGNALS = ("value", "abs_q", "u", "td_error", "noise_std")
 """Signals whose quantiles over members are recorded: V̂, ‖q‖, u (‖u‖ if several joints), δ, σ."""
@@ -85,6 +95,7 @@ def log_columns(env: PinocchioEnv) -> list[str]:
         "td_error",
         "noise_std",
         "failure",
+        "diverged",
     ]
 
 
@@ -92,8 +103,9 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     """The env and learner a config describes."""
     b = cfg.num_seeds
     robot = make_robot(cfg.robot)
+    e = cfg.env
     env = PinocchioEnv(
-        robot, b, cfg.env.dt, cfg.env.integrator, cfg.env.substeps, cfg.env.parallel_threshold
+        robot, b, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration
     )
     info = EnvInfo(
         batch_size=b,
@@ -107,34 +119,139 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     return env, make_learner(cfg.learner, info)
 
 
-def train(cfg: TrainConfig) -> RunResult:
-    """Run ``cfg.steps`` control steps of online learning; nothing is written here."""
+@dataclass
+class LoopState:
+    """What the loop carries from step to step; a checkpoint holds exactly this and the learner."""
+
+    step: int
+    """Next control step to run."""
+    q: torch.Tensor
+    v: torch.Tensor
+    log: torch.Tensor
+    failures: torch.Tensor
+    diverged: torch.Tensor
+    """[B] number of diverged transitions per member (NaN/inf or acceleration over the bound)."""
+    failure_steps: list[list[int]]
+    value_sum: torch.Tensor
+    stats: torch.Tensor | None
+    moments: TDMoments | None
+    wall_time: float
+
+    @classmethod
+    def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
+        """The state before step 0."""
+        b, steps = cfg.num_seeds, cfg.steps
+        m = min(b, cfg.log.members)
+        every = cfg.log.stats_every
+        return cls(
+            step=0,
+            q=env.q_init.clone(),
+            v=env.v_init.clone(),
+            log=torch.zeros(steps, m, len(log_columns(env)), dtype=torch.float64),
+            failures=torch.zeros(b, dtype=torch.long),
+            diverged=torch.zeros(b, dtype=torch.long),
+            failure_steps=[[] for _ in range(b)],
+            value_sum=torch.zeros(b, dtype=torch.float64),
+            stats=torch.zeros(steps // every, 5, 3, dtype=torch.float64) if b > 1 else None,
+            moments=None,
+            wall_time=0.0,
+        )
+
+    def to_dict(self) -> dict:
+        """Plain tensors, lists and numbers (loadable with ``torch.load(weights_only=True)``)."""
+        d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self)}
+        d["moments"] = None if self.moments is None else dataclasses.asdict(self.moments)
+        return d
+
+    @classmethod
+    def from_dict(cls, d: dict) -> LoopState:
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        d["moments"] = None if d["moments"] is None else TDMoments(**d["moments"])
+        return cls(**d)
+
+
+def train(
+    cfg: TrainConfig,
+    resume: dict | None = None,
+    on_checkpoint: Callable[[dict], None] | None = None,
+) -> RunResult:
+    """Run the control steps of ``cfg`` (from a checkpoint if ``resume`` is one); writes nothing.
+
+    Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run.
+    """
     torch.manual_seed(cfg.seed)
     env, learner = build(cfg)
-    b, steps, robot = cfg.num_seeds, cfg.steps, env.robot
-    m = min(b, cfg.log.members)
-    log = torch.zeros(steps, m, len(log_columns(env)), dtype=torch.float64)
-    failures = torch.zeros(b, dtype=torch.long)
-    failure_steps: list[list[int]] = [[] for _ in range(b)]
-    window_start = max(0, steps - round(5.0 / env.dt))
-    value_sum = torch.zeros(b, dtype=torch.float64)
-    every = cfg.log.stats_every
-    stats = torch.zeros(steps // every, 5, 3, dtype=torch.float64) if b > 1 else None
-    quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
-    gram_every, moments = cfg.log.td_gram_every, None
-    gamma = getattr(cfg.learner, "gamma", None)
+    if resume is None:
+        state = LoopState.initial(cfg, env)
+    else:
+        learner.load_state_dict(resume["learner"])
+        state = LoopState.from_dict(resume["state"])
+        torch.set_rng_state(resume["torch_rng_state"])
+    _loop(cfg, env, learner, state, on_checkpoint)
+    window = min(cfg.steps, round(5.0 / env.dt))
+    return RunResult(
+        cfg=cfg,
+        env=env,
+        learner=learner,
+        log=state.log,
+        failures=state.failures,
+        failure_steps=state.failure_steps,
+        final_value=state.value_sum / window,
+        stats=state.stats,
+        td_moments=state.moments,
+        wall_time=state.wall_time,
+        q=state.q,
+        v=state.v,
+        diverged=state.diverged,
+        final_checkpoint=checkpoint(cfg, learner, state),
+    )
 
-    q, v = env.q_init.clone(), env.v_init.clone()
+
+def checkpoint(cfg: TrainConfig, learner: Learner, state: LoopState) -> dict:
+    """A checkpoint: loop state, learner weights and noise state, config, torch RNG state."""
+    return {
+        "format": CHECKPOINT_FORMAT,
+        "step": state.step,
+        "state": state.to_dict(),
+        "learner": learner.state_dict(),
+        "config": OmegaConf.to_yaml(OmegaConf.structured(cfg)),
+        "torch_rng_state": torch.get_rng_state(),
+    }
+
+
+def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
+    """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
+    b, steps, robot = cfg.num_seeds, cfg.steps, env.robot
+    m = state.log.shape[1]
+    window_start = max(0, steps - round(5.0 / env.dt))
+    every, stats = cfg.log.stats_every, state.stats
+    quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
+    gram_every, gamma = cfg.log.td_gram_every, getattr(cfg.learner, "gamma", None)
+    ckpt_every = cfg.checkpoint_every
+    nan = torch.tensor(float("nan"), dtype=torch.float64)
+    q, v = state.q, state.v
     obs = robot.observation(q, v)
     td = TensorDict({}, batch_size=[b])
+    bar = tqdm(
+        total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5, unit="step"
+    )
     t0 = time.perf_counter()
     with torch.no_grad():
-        for k in tqdm(range(steps), disable=not cfg.log.progress, mininterval=0.5, unit="step"):
+        for k in range(state.step, steps):
             td.set("observation", obs)
             if stats is not None:
                 td.set("q", q)
             learner.act(td)
-            q, v, reward, failed = env.transition(q, v, td["action"])
+            action = td["action"]
+            q_next, v_next, reward, failed = env.transition(q, v, action)
+            diverged = env.diverged(v, action, q_next, v_next)
+            if diverged.any():  # end the member's episode; its transition is not learnt from
+                state.diverged += diverged
+                failed = failed | diverged
+                reward = torch.where(diverged, nan, reward)
+                q_next, v_next = env.reinit(q_next, v_next, diverged)
+            q, v = q_next, v_next
             obs = robot.observation(q, v)
             td.set(("next", "observation"), obs)
             td.set(("next", "reward"), reward)
@@ -143,35 +260,29 @@ def train(cfg: TrainConfig) -> RunResult:
 
             value = td["state_value"]
             if m:
-                row = (td["observation"], td["action"], value[:, None], td["td_error"][:, None],
-                       td["noise_std"][:, None], failed[:, None])  # fmt: skip
-                torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=log[k])
+                row = (td["observation"], action, value[:, None], td["td_error"][:, None],
+                       td["noise_std"][:, None], failed[:, None], diverged[:, None])  # fmt: skip
+                torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=state.log[k])
             if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
                 phi = td["features"]
-                moments = moments or TDMoments.zeros(b, phi.shape[1])
-                moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
+                state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])
+                state.moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
             if k >= window_start:
-                value_sum += value
+                state.value_sum += value
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if failed.any():
-                failures += failed
+                state.failures += failed
                 for i in failed.nonzero().flatten().tolist():
-                    failure_steps[i].append(k)
+                    state.failure_steps[i].append(k)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
-    wall = time.perf_counter() - t0
-    return RunResult(
-        cfg=cfg,
-        env=env,
-        learner=learner,
-        log=log,
-        failures=failures,
-        failure_steps=failure_steps,
-        final_value=value_sum / (steps - window_start),
-        stats=stats,
-        td_moments=moments,
-        wall_time=wall,
-        q=q,
-        v=v,
-    )
+            bar.update()
+            if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
+                state.step, state.q, state.v = k + 1, q, v
+                state.wall_time += time.perf_counter() - t0
+                on_checkpoint(checkpoint(cfg, learner, state))
+                t0 = time.perf_counter()
+    bar.close()
+    state.step, state.q, state.v = steps, q, v
+    state.wall_time += time.perf_counter() - t0

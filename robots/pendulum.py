@@ -9,7 +9,7 @@ from pathlib import Path
 import pinocchio as pin
 import torch
 
-from framework.robot import ROBOTS, Robot, RobotConfig
+from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
 
 URDF = Path(__file__).with_name("pendulum.urdf")
 
@@ -35,7 +35,7 @@ class Pendulum(Robot):
 
     def build_model(self) -> pin.Model:
         """The shipped URDF through Pinocchio's parser."""
-        return pin.buildModelFromUrdf(self.cfg.urdf)
+        return load_urdf(self.cfg.urdf)
 
     def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """[x, ẋ] = reinit_state (the paper starts where it re-initialises)."""

@@ -11,6 +11,9 @@ from pathlib import Path
 import pytest
 import torch
 
+from framework.learner import LEARNERS
+from framework.robot import ROBOTS
+
 PINRL_TRAIN = str(Path(sys.executable).with_name("pinrl-train"))
 SUMMARY_FIELDS = {
     "robot": str, "learner": str, "experiment": str, "seed": int, "num_seeds": int,
@@ -58,6 +61,7 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
     assert len(rows) == 200
     assert list(rows[0]) == [
         "step", "time", "member", "x", "x_dot", "u", "value", "td_error", "noise_std", "failure",
+        "diverged",
     ]  # fmt: skip
     assert float(rows[0]["x"]) == 0.011 and float(rows[1]["time"]) == 0.01
     s = json.loads((smoke / "summary.json").read_text())
@@ -66,7 +70,7 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         png = smoke / "figures" / f"{name}.png"
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     ckpt = torch.load(smoke / "checkpoint.pt", weights_only=True)
-    assert set(ckpt) >= {"learner", "config", "torch_rng_state", "step"}
+    assert set(ckpt) >= {"learner", "config", "torch_rng_state", "step", "state"}
     assert ckpt["learner"]["weight"].shape == (1, 100, 2)  # [w, w_a] per basis function
     assert "sim_time: 2.0" in ckpt["config"]
     assert (smoke / ".hydra" / "config.yaml").exists()
@@ -76,8 +80,8 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
 @pytest.mark.parametrize(
     "override,expected",
     [
-        ("robot=unicycle", "robot='unicycle' is unknown; available: pendulum"),
-        ("learner=sarsa", "learner='sarsa' is unknown; available: rbf_actor_critic"),
+        ("robot=unicycle", f"robot='unicycle' is unknown; available: {', '.join(ROBOTS.names())}"),
+        ("learner=sarsa", f"learner='sarsa' is unknown; available: {', '.join(LEARNERS.names())}"),
         ("env.dt=-0.01", "env.dt=-0.01 is invalid; allowed: a finite number of seconds > 0"),
         ("env.dt=0", "env.dt=0.0 is invalid"),
         ("learner.critic_lr=0", "learner.critic_lr=0.0 is invalid; allowed: a finite number > 0"),

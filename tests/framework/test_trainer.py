@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import torch
 
-from framework.trainer import train
+from framework.trainer import log_columns, train
 from tests.conftest import train_config
 
 
@@ -28,8 +28,7 @@ def test_batch_member_equals_a_run_of_its_seed_alone():
 
 def test_failures_are_reinitialised_and_counted():
     r = train(train_config("sim_time=5", "seed=0"))
-    cols = r.log.shape[-1]
-    failed_rows = r.log[:, 0, cols - 1].nonzero().flatten().tolist()
+    failed_rows = r.log[:, 0, log_columns(r.env).index("failure")].nonzero().flatten().tolist()
     assert failed_rows == r.failure_steps[0] and r.failures[0] == len(failed_rows) > 0
     x = r.log[:, 0, 0]
     for k in failed_rows[:-1]:

@@ -1,0 +1,107 @@
+"""Run directories: one run per directory, and ``resume=DIR`` to continue one.
+
+A run takes a directory by creating ``.pinrl.lock`` exclusively (holding its pid); a
+directory that another live run holds, or that already holds results, is refused unless
+``resume=`` names it. A lock left by a killed run is stale and is taken over on resume.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+from omegaconf import OmegaConf
+
+from framework.checkpoint import NAME, CheckpointError, load_checkpoint
+
+LOCK = ".pinrl.lock"
+RESULTS = ("summary.json", "metrics.csv", NAME)
+RESUME_KEEPS = ("log.", "debug=")
+"""Overrides that may change on resume (they do not change the run's numbers)."""
+
+
+class RunDirError(RuntimeError):
+    """A run directory cannot be used as asked."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextlib.contextmanager
+def hold(run_dir: Path, resuming: bool):
+    """Own ``run_dir`` for the duration of a run (raises RunDirError if it cannot)."""
+    run_dir.mkdir(parents=True, exist_ok=True)
+    lock = run_dir / LOCK
+    if not resuming and any((run_dir / r).exists() for r in RESULTS):
+        raise RunDirError(
+            f"run directory {run_dir} already holds results; pass resume={run_dir} to continue it"
+        )
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            break
+        except FileExistsError:
+            try:
+                pid = int(lock.read_text() or 0)
+            except (OSError, ValueError):
+                pid = 0
+            if pid and _alive(pid) and pid != os.getpid():
+                raise RunDirError(f"run directory {run_dir} is in use by process {pid}") from None
+            lock.unlink(missing_ok=True)  # stale: its run was killed
+    else:
+        raise RunDirError(f"run directory {run_dir}: cannot take {LOCK}")
+    with os.fdopen(fd, "w") as f:
+        f.write(str(os.getpid()))
+    try:
+        yield run_dir
+    finally:
+        lock.unlink(missing_ok=True)
+
+
+def resume_argv(argv: list[str]) -> list[str]:
+    """Rewrite ``resume=DIR …`` into the run's own overrides plus ``hydra.run.dir=DIR``.
+
+    Without ``resume=``, an explicit ``hydra.run.dir`` that already holds results is refused
+    here, before Hydra writes its ``.hydra/`` files into it.
+    """
+    resume = [a for a in argv if a.startswith("resume=")]
+    if not resume:
+        for a in argv:
+            if a.startswith("hydra.run.dir="):
+                d = Path(a.split("=", 1)[1]).expanduser()
+                if any((d / r).exists() for r in RESULTS):
+                    raise RunDirError(
+                        f"run directory {d} already holds results; pass resume={d} to continue it"
+                    )
+        return argv
+    run_dir = Path(resume[-1].split("=", 1)[1]).expanduser().resolve()
+    overrides_file = run_dir / ".hydra" / "overrides.yaml"
+    if not overrides_file.is_file():
+        raise RunDirError(f"resume={run_dir}: not a pinrl run directory (no .hydra/overrides.yaml)")
+    if (run_dir / "summary.json").exists():
+        raise RunDirError(f"resume={run_dir}: the run has already finished (summary.json exists)")
+    try:
+        load_checkpoint(run_dir)
+    except CheckpointError as exc:
+        raise RunDirError(f"resume={run_dir}: {exc}") from None
+    others = [a for a in argv if not a.startswith("resume=")]
+    changed = [a for a in others if not a.startswith(RESUME_KEEPS)]
+    if changed:
+        raise RunDirError(
+            f"resume={run_dir} continues the run with its own config; "
+            f"remove {' '.join(changed)} (only log.* and debug may change)"
+        )
+    saved = [
+        str(o)
+        for o in OmegaConf.load(overrides_file)
+        if not str(o).startswith(("resume=", "hydra.run.dir=", *RESUME_KEEPS))
+    ]
+    return [*saved, *others, f"resume={run_dir}", f"hydra.run.dir={run_dir}"]
