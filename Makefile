@@ -4,7 +4,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.installed
 
-.PHONY: run test lint setup clean
+.PHONY: run test lint setup clean reliability-table bench
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -25,6 +25,14 @@ lint: $(STAMP)
 
 test: lint
 	$(BIN)/pytest -q $(PYTEST_ARGS)
+
+# docs/reliability.md: every bad-input and fault case, expected and observed, from the tests
+reliability-table: $(STAMP)
+	$(BIN)/pytest -q tests/framework/test_reliability.py tests/framework/test_cli.py \
+		--reliability-table docs/reliability.md
+
+bench: $(STAMP)
+	$(BIN)/pinrl-bench
 
 clean:
 	rm -rf $(VENV) build *.egg-info

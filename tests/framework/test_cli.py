@@ -21,6 +21,9 @@ SUMMARY_FIELDS = {
     "success_rate": float, "final_value": list, "wall_time": float,
     "env_steps_per_second": float,
 }  # fmt: skip
+EXPERIMENTS = sorted(
+    p.stem for p in (Path(__file__).parents[2] / "conf" / "experiment").glob("*.yaml")
+)
 FIGURES = ["fig4_states", "fig5_value", "fig6_control", "fig7_td_error", "fig8_noise_std"]
 
 
@@ -91,16 +94,27 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         ("+learner.bar=2", "learner.bar=2 is invalid; allowed: a known key of learner: "),
         ("env.integrator=midpoint", "env.integrator='midpoint' is invalid; allowed: euler, rk4"),
         ("num_seeds=0", "num_seeds=0 is invalid; allowed: an integer ≥ 1"),
+        ("env.dt=inf", "env.dt=inf is invalid; allowed: a finite number of seconds > 0"),
+        ("env.dt=nan", "env.dt=nan is invalid"),
+        ("sim_time=-5", "sim_time=-5.0 is invalid; allowed: a finite number of seconds > 0"),
+        ("learner.gamma=1.0", "learner.gamma=1.0 is invalid; allowed: 0 < gamma < 1"),
+        ("learner.u_max=0", "learner.u_max=0.0 is invalid; allowed: a finite number > 0"),
+        ("learner.rbf.num_centres=[1,10]", "learner.rbf.num_centres=[1, 10] is invalid"),
+        ("experiment=nope", "'nope' is unknown; available: lqr_pendulum, paper_pendulum"),
     ],
 )
-def test_bad_input_exits_2_with_one_line_and_writes_nothing(tmp_path, override, expected):
-    proc = run(tmp_path, override, "sim_time=1")
+def test_bad_input_exits_2_with_one_line_and_writes_nothing(
+    tmp_path, override, expected, reliability
+):
+    proc = run(tmp_path, "sim_time=1", override)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1, proc.stderr
     assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0]
     assert "Traceback" not in proc.stderr + proc.stdout
     assert not (tmp_path / "outputs").exists()
+    reliability(f"`pinrl-train {override}`", "exit 2, one line naming field and allowed values, "
+                "no output directory", f"exit {proc.returncode}: {lines[0]}")  # fmt: skip
 
 
 def test_bad_value_in_a_sweep_is_refused_before_any_job_runs(tmp_path):
@@ -108,6 +122,11 @@ def test_bad_value_in_a_sweep_is_refused_before_any_job_runs(tmp_path):
     assert proc.returncode == 2
     assert "learner.gamma=1.2 is invalid; allowed: 0 < gamma < 1" in proc.stderr
     assert not (tmp_path / "outputs").exists()
+
+
+def test_debug_true_shows_the_traceback(tmp_path):
+    proc = run(tmp_path, "env.dt=-1", "debug=true")
+    assert proc.returncode != 0 and "Traceback" in proc.stderr and "env.dt=-1.0" in proc.stderr
 
 
 def test_stability_bound_warning_names_field_and_bound(tmp_path):
