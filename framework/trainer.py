@@ -116,7 +116,10 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         dt=env.dt,
         seeds=[cfg.seed + i for i in range(b)],
     )
-    return env, make_learner(cfg.learner, info)
+    learner = make_learner(cfg.learner, info)
+    if hasattr(learner, "bind"):  # model-based learners (lqr) linearise env.robot at env.dt
+        learner.bind(env)
+    return env, learner
 
 
 @dataclass

@@ -58,7 +58,7 @@ def reliability(request):
     rep = getattr(request.node, "rep_call", None)
     status = "pass" if rep is not None and rep.passed else "FAIL"
     for row in rows:
-        RELIABILITY_ROWS.append({**row, "status": status, "test": request.node.name})
+        RELIABILITY_ROWS.append({**row, "status": status, "test": request.node.originalname})
 
 
 def pytest_sessionfinish(session, exitstatus):

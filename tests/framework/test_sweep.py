@@ -79,12 +79,17 @@ def test_sweep_summary_with_jobs_in_other_processes(tmp_path, launcher):
         assert (tmp_path / "sweep" / ".submitit").is_dir()
 
 
-def test_failed_job_is_listed_and_the_multirun_exits_nonzero(tmp_path):
+def test_failed_job_is_listed_and_the_multirun_exits_nonzero(tmp_path, reliability):
     (tmp_path / "sweep" / "1" / "metrics.csv").mkdir(parents=True)  # job 1 cannot write it
     proc = run(tmp_path, "hydra.sweep.dir=sweep", *SWEEP)
     assert proc.returncode != 0
     check_sweep(tmp_path / "sweep", failed=frozenset({1}))
     assert "sweep summary: 2 jobs, 1 failed" in proc.stdout
+    reliability(
+        "multirun with one failing job",
+        "the other jobs run; the sweep summary lists it as failed; non-zero exit",
+        f"exit {proc.returncode}; sweep_summary.csv: job 0 ok, job 1 failed",
+    )
 
 
 def write_job(sweep_dir: Path, num: int, overrides: list[str], summary: dict | None) -> None:

@@ -1,0 +1,307 @@
+"""Linearisation at the robot's equilibrium: ẋ ≈ A δx + B δu, and its zero-order hold over dt.
+
+x = (q, v), u = τ, δx = x − x_eq, δu = u − u_eq. From Pinocchio's analytic ABA derivatives
+(Carpentier & Mansard, RSS 2018), at (q_eq, v_eq, τ_eq):
+
+    A = [[0, I], [∂ABA/∂q, ∂ABA/∂v]],   B = [[0], M(q_eq)⁻¹].
+
+The env holds τ over each control period (zero-order hold), so the exact discrete model of the
+linear system is Ad = e^{A dt}, Bd = ∫₀^dt e^{As} ds B, read off one exponential of the augmented
+matrix [[A, B], [0, 0]]·dt (Van Loan, IEEE TAC 1978). This replaces MapleSim's linearisation
+of the seed paper's Modelica model.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+PROG = "pinrl-linearize"
+
+
+@dataclass
+class Equilibrium:
+    """A state (q, v) and the torque τ that keeps it: ABA(q, v, τ) = 0."""
+
+    q: np.ndarray
+    v: np.ndarray
+    tau: np.ndarray
+
+
+@dataclass
+class Linearization:
+    """ẋ ≈ A δx + B δu at an equilibrium; (Ad, Bd) its zero-order hold over ``dt`` (or None)."""
+
+    q_eq: np.ndarray
+    v_eq: np.ndarray
+    tau_eq: np.ndarray
+    A: np.ndarray
+    B: np.ndarray
+    dt: float | None = None
+    Ad: np.ndarray | None = None
+    Bd: np.ndarray | None = None
+
+    @property
+    def x_eq(self) -> np.ndarray:
+        """The equilibrium state (q_eq, v_eq) [nq + nv]."""
+        return np.concatenate((self.q_eq, self.v_eq))
+
+    def eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of A, sorted by decreasing real part; Re > 0 is an unstable mode."""
+        return _sorted(np.linalg.eigvals(self.A), key=np.real)
+
+    def discrete_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of Ad (= e^{λ dt}), sorted by decreasing modulus; |z| > 1 is unstable."""
+        if self.Ad is None:
+            raise ValueError("this linearisation has no dt, so no discrete model")
+        return _sorted(np.linalg.eigvals(self.Ad), key=np.abs)
+
+    def to_dict(self) -> dict:
+        """Plain lists and numbers (JSON); eigenvalues as {"real": […], "imag": […]}."""
+        d = {f.name: _plain(getattr(self, f.name)) for f in dataclasses.fields(self)}
+        d["eigenvalues"] = _complex_json(self.eigenvalues())
+        if self.Ad is not None:
+            d["discrete_eigenvalues"] = _complex_json(self.discrete_eigenvalues())
+        return d
+
+
+def _sorted(values: np.ndarray, key) -> np.ndarray:
+    return values[np.argsort(-key(values), kind="stable")]
+
+
+def _plain(value):
+    return value.tolist() if isinstance(value, np.ndarray) else value
+
+
+def _complex_json(values: np.ndarray) -> dict:
+    return {"real": values.real.tolist(), "imag": values.imag.tolist()}
+
+
+def _model(robot) -> pin.Model:
+    """The Pinocchio model of a robot plugin, or the model itself."""
+    model = getattr(robot, "model", robot)
+    if model.nq != model.nv:
+        raise ValueError(
+            f"model {model.name!r} has nq={model.nq} != nv={model.nv}: x = (q, v) is linearised "
+            "additively, so only revolute/prismatic joints are supported"
+        )
+    return model
+
+
+def _vector(value, n: int, name: str) -> np.ndarray:
+    """``value`` (tensor, array or list) as a float64 vector of length n."""
+    if isinstance(value, torch.Tensor):
+        value = value.detach().cpu().numpy()
+    out = np.asarray(value, dtype=np.float64).reshape(-1).copy()
+    if out.shape != (n,):
+        raise ValueError(f"{name} has {out.size} entries; allowed: {n}")
+    return out
+
+
+def gravity_compensation(model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """τ = RNEA(q, v, 0) = C(q, v)v + g(q): the torque giving zero acceleration at (q, v)."""
+    data = model.createData()
+    return pin.rnea(model, data, q, v, np.zeros(model.nv)).copy()
+
+
+def equilibrium(robot) -> Equilibrium:
+    """Where to linearise: ``robot.equilibrium()`` if the robot defines it, else the neutral q.
+
+    ``robot.equilibrium()`` returns (q, v) or (q, v, τ) (tensors, arrays or lists). Without it,
+    q = pin.neutral (all zeros for revolute joints: the pendulum's upright x = 0) and v = 0;
+    τ defaults to gravity compensation, RNEA(q, v, 0) (0 for the upright pendulum).
+    """
+    model = _model(robot)
+    custom = getattr(robot, "equilibrium", None)
+    if callable(custom):
+        q, v, *tau = custom()
+    else:
+        q, v, tau = pin.neutral(model), np.zeros(model.nv), []
+    q, v = _vector(q, model.nq, "equilibrium q"), _vector(v, model.nv, "equilibrium v")
+    tau = _vector(tau[0], model.nv, "equilibrium tau") if tau else gravity_compensation(model, q, v)
+    return Equilibrium(q, v, tau)
+
+
+def zero_order_hold(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
+    """(Ad, Bd) = (e^{A dt}, ∫₀^dt e^{As} ds B): exp([[A, B], [0, 0]]·dt) = [[Ad, Bd], [0, I]]."""
+    n, m = B.shape
+    aug = np.zeros((n + m, n + m))
+    aug[:n, :n], aug[:n, n:] = A, B
+    e = torch.linalg.matrix_exp(torch.from_numpy(aug * dt)).numpy()
+    return e[:n, :n].copy(), e[:n, n:].copy()
+
+
+def linearize(robot, q_eq=None, v_eq=None, tau_eq=None, dt: float | None = None) -> Linearization:
+    """(A, B) of ẋ = f(x, u) at (q_eq, v_eq, τ_eq) from ABA derivatives; (Ad, Bd) if dt is given.
+
+    ``robot`` is a robot plugin or a bare ``pin.Model``. Unset q_eq/v_eq come from
+    :func:`equilibrium`; an unset τ_eq is the equilibrium's, or RNEA(q_eq, v_eq, 0) when q_eq or
+    v_eq is given. Torque limits are not part of the model (the env clips τ, this does not).
+    """
+    model = _model(robot)
+    nq, nv = model.nq, model.nv
+    eq = equilibrium(robot)
+    q = eq.q if q_eq is None else _vector(q_eq, nq, "q_eq")
+    v = eq.v if v_eq is None else _vector(v_eq, nv, "v_eq")
+    if tau_eq is not None:
+        tau = _vector(tau_eq, nv, "tau_eq")
+    else:
+        tau = eq.tau if q_eq is None and v_eq is None else gravity_compensation(model, q, v)
+    data = model.createData()  # the returned arrays are views into data: keep it alive
+    ddq_dq, ddq_dv, minv = pin.computeABADerivatives(model, data, q, v, tau)
+    A = np.zeros((nq + nv, nq + nv))
+    A[:nq, nq:] = np.eye(nv)  # q̇ = v
+    A[nq:, :nq], A[nq:, nq:] = ddq_dq, ddq_dv  # v̇ = ABA(q, v, τ)
+    B = np.zeros((nq + nv, nv))
+    B[nq:] = minv  # ∂ABA/∂τ = M(q)⁻¹
+    lin = Linearization(q, v, tau, A + 0.0, B + 0.0)  # + 0.0: no -0.0 in the output
+    if dt is not None:
+        if not (np.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt={dt!r} is invalid; allowed: a finite number of seconds > 0")
+        lin.dt = float(dt)
+        lin.Ad, lin.Bd = zero_order_hold(A, B, lin.dt)
+    return lin
+
+
+# --- console scripts ----------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line ``<prog>: error: …`` and exit status 2."""
+
+    def error(self, message: str):
+        """Print the one-line error and exit with status 2."""
+        fail(self.prog, message)
+
+
+def fail(prog: str, message: str) -> None:
+    """``<prog>: error: <message>`` on stderr, exit status 2 (as ``pinrl-train``)."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """A parser taking Hydra-style overrides (``robot=pendulum``) as positional arguments."""
+    p = _Parser(prog=prog, description=description)
+    p.add_argument("overrides", nargs="*", help="Hydra overrides of conf/config.yaml")
+    return p
+
+
+def load(prog: str, overrides: list[str]):
+    """(cfg, robot, learner) of ``overrides``; config mistakes exit via :func:`fail`.
+
+    ``learner`` is a bound learner (one member) if the configured one has ``bind`` (LQR), else
+    None: only the robot and ``env.dt`` are needed to linearise, so the RBF learner's grid
+    need not fit the robot.
+    """
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from framework.cli import _explain
+    from framework.config import compose_train_config
+    from framework.errors import ConfigError
+    from framework.learner import LEARNERS
+    from framework.registry import RegistryError
+    from framework.robot import make_robot
+
+    try:
+        cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
+        robot, learner = make_robot(cfg.robot), None
+        if hasattr(LEARNERS.get(cfg.learner.name), "bind"):
+            from framework.trainer import build
+
+            env, learner = build(cfg)
+            learner.bind(env)
+    except (HydraException, OmegaConfBaseException, ConfigError, RegistryError, ValueError) as exc:
+        message = _explain(exc)
+        if "experiment/paper_pendulum" in str(exc) and any(
+            o.startswith("learner=") for o in overrides
+        ):
+            message += " (experiment=paper_pendulum sets the RBF learner's fields; add "
+            message += "~experiment, or use a preset such as experiment=lqr_pendulum)"
+        fail(prog, message)
+    return cfg, robot, learner
+
+
+def format_matrix(m: np.ndarray) -> str:
+    """A matrix as aligned rows of numbers (6 significant digits)."""
+    with np.printoptions(precision=6, suppress=True, linewidth=100, floatmode="maxprec"):
+        return np.array2string(np.asarray(m), separator=", ")
+
+
+def format_eigenvalues(values: np.ndarray) -> str:
+    """Comma-separated eigenvalues, a ± bj only where the imaginary part is non-zero."""
+
+    def one(z: complex) -> str:
+        if abs(z.imag) <= 1e-12 * max(1.0, abs(z)):
+            return f"{z.real:.6g}"
+        return f"{z.real:.6g}{z.imag:+.6g}j"
+
+    return ", ".join(one(complex(z)) for z in values)
+
+
+def stability(lin: Linearization) -> str:
+    """One line: how many modes are unstable in continuous and in discrete time."""
+    n_c = int((lin.eigenvalues().real > 1e-12).sum())
+    text = f"{n_c} eigenvalue(s) of A with Re > 0"
+    if lin.Ad is not None:
+        n_d = int((np.abs(lin.discrete_eigenvalues()) > 1 + 1e-12).sum())
+        text += f", {n_d} of Ad with |z| > 1"
+    if n_c:
+        return text + ": unstable"
+    stable = bool((lin.eigenvalues().real < -1e-12).all())
+    return text + (": asymptotically stable" if stable else ": eigenvalues on the imaginary axis")
+
+
+def report(cfg, robot, lin: Linearization, learner=None) -> str:
+    """The text ``pinrl-linearize`` prints; with ``learner=lqr`` also the gain and closed loop."""
+    lines = [
+        f"robot={cfg.robot.name}, dt={lin.dt} s (zero-order hold), nq={robot.model.nq}",
+        f"x = ({', '.join(robot.state_names())}), u = ({', '.join(robot.action_names())})",
+        f"equilibrium: q_eq = {format_matrix(lin.q_eq)}, v_eq = {format_matrix(lin.v_eq)}, "
+        f"tau_eq = {format_matrix(lin.tau_eq)}",
+    ]
+    for name in ("A", "B", "Ad", "Bd"):
+        lines += [f"{name} =", format_matrix(getattr(lin, name))]
+    lines += [
+        f"eigenvalues of A:  {format_eigenvalues(lin.eigenvalues())}",
+        f"eigenvalues of Ad: {format_eigenvalues(lin.discrete_eigenvalues())}",
+        stability(lin),
+    ]
+    if learner is not None:
+        lines += [
+            f"LQR gain K ({'discrete' if getattr(cfg.learner, 'discrete', True) else 'continuous'}"
+            " Riccati), "
+            "u = u_eq - K (x - x_eq):",
+            format_matrix(learner.gain.numpy()),
+            f"closed-loop eigenvalues of Ad - Bd K: "
+            f"{format_eigenvalues(learner.closed_loop_eigenvalues())}",
+        ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point of ``pinrl-linearize``: print A, B, Ad, Bd and their eigenvalues."""
+    p = parser(PROG, "Linearise the configured robot at its equilibrium (A, B, Ad, Bd).")
+    p.add_argument("--json", metavar="PATH", help="also write the matrices as JSON")
+    args = p.parse_args(argv)
+    cfg, robot, learner = load(PROG, args.overrides)
+    lin = linearize(robot, dt=cfg.env.dt)
+    print(report(cfg, robot, lin, learner))
+    if args.json:
+        names = {"state_names": robot.state_names(), "action_names": robot.action_names()}
+        out = {"robot": cfg.robot.name, **names, **lin.to_dict()}
+        if learner is not None:
+            out["lqr_gain"] = learner.gain.tolist()
+        path = Path(args.json)
+        try:
+            path.write_text(json.dumps(out, indent=2) + "\n")
+        except OSError as exc:
+            fail(PROG, f"--json={args.json!r} cannot be written ({exc.strerror})")
+        print(f"-> {path}")
