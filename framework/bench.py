@@ -1,8 +1,8 @@
 """``pinrl-bench``: one table of speeds from one run, each against a baseline timed in that run.
 
-Rows: the paper run (B = 1 and a large batch) as loop wall time; env stepping alone at several
-batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA calls of the same physics
-(RK4: four ABA evaluations per control step), and against gymnasium's Pendulum-v1.
+Rows: the paper run and the LQR reference (B = 1 and a large batch) as loop wall time; env
+stepping alone at several batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA
+calls of the same physics (RK4: four ABA evaluations per step), and against gymnasium's Pendulum-v1.
 Machines are shared and noisy: every timing is the best of ``--repeat`` runs.
 """
 
@@ -41,7 +41,12 @@ def paper_run(batch: int, sim_time: float, robot_overrides: list[str]) -> dict:
     )  # fmt: skip
     result = train(cfg)
     steps = cfg.steps * batch
-    return {"wall_s": result.wall_time, "env_steps_per_s": steps / result.wall_time}
+    return {
+        "wall_s": result.wall_time,
+        "env_steps_per_s": steps / result.wall_time,
+        "success_rate": sum(result.success()) / batch,
+        "failures_median": result.failures.double().median().item(),
+    }
 
 
 def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]) -> dict:
@@ -142,17 +147,23 @@ def main(argv: list[str] | None = None) -> None:
             "torch": torch.__version__,
             "pinocchio": pin.__version__,
         },
-        "paper": {},
         "env": {},
     }
-    lines = ["| what | batch | wall (s) | env-steps/s |", "| --- | ---: | ---: | ---: |"]
-    for b in (1, args.batch):
-        r = paper_run(b, args.sim_time, [])
-        results["paper"][b] = r
-        lines.append(
-            f"| paper run, {args.sim_time:g} s learning | {b} | {r['wall_s']:.2f} | "
-            f"{r['env_steps_per_s']:,.0f} |"
-        )
+    lines = [
+        "| what | batch | wall (s) | env-steps/s | success rate | median failures |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    runs = [("paper run", "paper", []), ("LQR reference", "lqr", ["experiment=lqr_pendulum"])]
+    for label, key, overrides in runs:
+        results[key] = {}
+        for b in (1, args.batch):
+            r = paper_run(b, args.sim_time, overrides)
+            results[key][b] = r
+            lines.append(
+                f"| {label}, {args.sim_time:g} s | {b} | {r['wall_s']:.2f} | "
+                f"{r['env_steps_per_s']:,.0f} | {r['success_rate']:.2f} | "
+                f"{r['failures_median']:g} |"
+            )
     lines += [
         "",
         "| env stepping (pendulum, RK4) | batch | pinrl µs/env-step | raw ABA µs | pinrl / raw "

@@ -11,7 +11,8 @@ def test_bench_prints_one_table_with_ratios(capsys):
     bench.main(["--sim-time", "0.1", "--batch", "4", "--env-batches", "1,70",
                 "--env-steps", "4", "--repeat", "1"])  # fmt: skip
     out = capsys.readouterr().out
-    assert "| paper run, 0.1 s learning | 1 |" in out and "| paper run, 0.1 s learning | 4 |" in out
+    assert "| paper run, 0.1 s | 1 |" in out and "| paper run, 0.1 s | 4 |" in out
+    assert "| LQR reference, 0.1 s | 4 |" in out
     rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
     assert len(rows) == 2
     for row in rows:

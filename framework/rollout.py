@@ -1,0 +1,216 @@
+"""A finished run brought back to life: its env and learner from checkpoint.pt, and closed loops.
+
+Shared by ``pinrl-export`` and ``pinrl-animate``. The run is rebuilt from the config stored
+in the checkpoint (the exact TrainConfig it trained with, so later changes to ``conf/``
+do not alter it), then the learner's weights are loaded. The learned controller is the
+learner's deterministic policy (no exploration noise, no learning), clipped to the
+robot's effort limit as the env clips every torque.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import warnings
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import torch
+from omegaconf import OmegaConf
+
+from framework.config import TrainConfig, to_train_config
+from framework.env import PinocchioEnv
+from framework.errors import ConfigError
+from framework.learner import LEARNERS, Learner
+from framework.registry import RegistryError
+from framework.robot import ROBOTS, Robot
+
+CHECKPOINT = "checkpoint.pt"
+
+Controller = Callable[[torch.Tensor], torch.Tensor]
+"""obs [N, obs_dim] float64 → torque [N, nu] float64."""
+
+
+class RunError(Exception):
+    """A run directory, or an option about it, that the command cannot use; one line."""
+
+
+@dataclass
+class LoadedRun:
+    """A run directory's config, rebuilt env and learner (weights loaded)."""
+
+    run_dir: Path
+    checkpoint: dict
+    checkpoint_sha256: str
+    cfg: TrainConfig
+    env: PinocchioEnv
+    learner: Learner
+
+    @property
+    def robot(self) -> Robot:
+        """The run's robot plugin."""
+        return self.env.robot
+
+    def seed_of(self, member: int) -> int:
+        """The seed batch member ``member`` trained with (seed + member)."""
+        return self.cfg.seed + member
+
+
+def config_from_yaml(text: str) -> TrainConfig:
+    """The validated TrainConfig of a checkpoint's ``config`` YAML (raises RunError)."""
+    try:
+        raw = OmegaConf.create(text)
+        robot_cls = ROBOTS.get(raw.robot.name).config_class
+        learner_cls = LEARNERS.get(raw.learner.name).config_class
+        base = OmegaConf.structured(TrainConfig(robot=robot_cls(), learner=learner_cls()))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")  # e.g. critic_lr above the stability bound
+            return to_train_config(OmegaConf.merge(base, raw))
+    except (RegistryError, ConfigError) as exc:
+        raise RunError(f"the run's config cannot be used here: {exc}") from exc
+    except Exception as exc:  # a YAML or schema mismatch: report its first line
+        first = str(exc).strip().split("\n")[0]
+        raise RunError(f"the run's config cannot be read: {first}") from exc
+
+
+def load_run(run_dir: str | Path) -> LoadedRun:
+    """Rebuild env and learner of ``run_dir`` from its checkpoint.pt (raises RunError)."""
+    from framework.trainer import build
+
+    run_dir = Path(run_dir)
+    if not run_dir.is_dir():
+        raise RunError(
+            f"run directory {str(run_dir)!r} does not exist; allowed: a directory "
+            f"written by pinrl-train (with {CHECKPOINT})"
+        )
+    path = run_dir / CHECKPOINT
+    if not path.is_file():
+        raise RunError(
+            f"{str(run_dir)!r} has no {CHECKPOINT}; allowed: a run directory written by pinrl-train"
+        )
+    try:
+        data = path.read_bytes()
+        ckpt = torch.load(path, weights_only=True)
+    except Exception as exc:
+        raise RunError(f"{str(path)!r} is not a readable checkpoint: {exc}") from exc
+    if not isinstance(ckpt, dict) or not {"learner", "config"} <= set(ckpt):
+        raise RunError(f"{str(path)!r} lacks 'learner' or 'config'; allowed: a pinrl checkpoint")
+    cfg = config_from_yaml(ckpt["config"])
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env, learner = build(cfg)
+    try:
+        learner.load_state_dict(ckpt["learner"])
+    except (RuntimeError, KeyError) as exc:
+        first = str(exc).strip().split("\n")[0]
+        raise RunError(f"{str(path)!r} does not fit its own config: {first}") from exc
+    learner.eval()
+    sha = hashlib.sha256(data).hexdigest()
+    return LoadedRun(run_dir.resolve(), ckpt, sha, cfg, env, learner)
+
+
+def check_member(run: LoadedRun, member: int) -> int:
+    """``member`` if the run has that batch member (raises RunError)."""
+    b = run.cfg.num_seeds
+    if not 0 <= member < b:
+        allowed = "0" if b == 1 else f"0 … {b - 1}"
+        raise RunError(f"--member={member} is invalid; allowed: {allowed} (num_seeds={b})")
+    return member
+
+
+def joint_units(model: pin.Model) -> tuple[list[str], list[str], list[str]]:
+    """Units of q, v and τ per joint: rad, rad/s, N*m (revolute) or m, m/s, N (prismatic)."""
+    q_u, v_u, t_u = [], [], []
+    for j in range(1, model.njoints):
+        prismatic = "JointModelP" in model.joints[j].shortname()
+        for _ in range(model.joints[j].nv):
+            q_u.append("m" if prismatic else "rad")
+            v_u.append("m/s" if prismatic else "rad/s")
+            t_u.append("N" if prismatic else "N*m")
+    return q_u, v_u, t_u
+
+
+def torque_limit(run: LoadedRun) -> torch.Tensor:
+    """|τ| bound [nu] the env applies: the robot's effort limit."""
+    return run.env.tau_max.to(torch.float64)
+
+
+def member_policy(run: LoadedRun, member: int) -> Controller:
+    """The learner's deterministic ``policy`` of one member, clipped to the effort limit.
+
+    Each row of obs is evaluated by the learner's own ``policy`` on a [B, d] batch whose row
+    ``member`` holds it (the other rows: the re-initial state), so the reference is the
+    training code itself, for any learner with a ``policy(obs [B, d]) -> [B, nu]``.
+    """
+    learner = run.learner
+    if not callable(getattr(learner, "policy", None)):
+        raise RunError(
+            f"learner {run.cfg.learner.name!r} has no deterministic policy(obs); "
+            "allowed: a learner with one, e.g. rbf_actor_critic"
+        )
+    check_member(run, member)
+    limit = torque_limit(run)
+    env = run.env
+    batch = env.robot.observation(env.q_reinit, env.v_reinit)  # [B, d]
+
+    def policy(obs: torch.Tensor) -> torch.Tensor:
+        """Torque [N, nu] of member ``member`` for obs [N, d]."""
+        rows = []
+        with torch.no_grad():
+            for x in torch.as_tensor(obs, dtype=torch.float64).reshape(-1, env.obs_dim):
+                full = batch.clone()
+                full[member] = x
+                rows.append(learner.policy(full)[member])
+        u = torch.stack(rows)
+        return torch.maximum(torch.minimum(u, limit), -limit)
+
+    return policy
+
+
+@dataclass
+class Rollout:
+    """A closed-loop trajectory of one robot: S control steps of dt."""
+
+    dt: float
+    q: torch.Tensor
+    """[S + 1, nq] state before each step (the last: after the last step)."""
+    v: torch.Tensor
+    """[S + 1, nv]."""
+    u: torch.Tensor
+    """[S, nu] torque applied over each step (after the env's clip)."""
+    failure_steps: list[int]
+    """Steps k whose next state failed; x_{k+1} is then the re-initial state."""
+
+    @property
+    def times(self) -> np.ndarray:
+        """t_k = k·dt of the S + 1 states, s."""
+        return np.arange(len(self.q)) * self.dt
+
+
+def closed_loop(
+    run: LoadedRun, controller: Controller, seconds: float, reinit: bool = True
+) -> Rollout:
+    """Drive one robot from its initial state with ``controller`` for ``seconds`` (no learning).
+
+    A failure re-initialises the robot, as in training, and is recorded.
+    """
+    src = run.env
+    env = PinocchioEnv(src.robot, 1, src.dt, src.integrator, src.substeps)
+    steps = max(1, round(seconds / env.dt))
+    q, v = env.q_init.clone(), env.v_init.clone()
+    qs, vs, us, failed_at = [q[0]], [v[0]], [], []
+    tau_max = env.tau_max
+    for k in range(steps):
+        obs = env.robot.observation(q, v)
+        u = torch.as_tensor(controller(obs), dtype=torch.float64).reshape(1, env.nv)
+        us.append(torch.maximum(torch.minimum(u[0], tau_max), -tau_max))
+        q, v, _, failed = env.transition(q, v, u)
+        if bool(failed[0]):
+            failed_at.append(k)
+            if reinit:
+                q, v = env.reinit(q, v, failed)
+        qs.append(q[0])
+        vs.append(v[0])
+    return Rollout(env.dt, torch.stack(qs), torch.stack(vs), torch.stack(us), failed_at)
