@@ -55,7 +55,7 @@ class RunResult:
 
     def last_failure_time(self) -> list[float | None]:
         """Per member, the time of its last failure in s (None if it never failed)."""
-        return [(s[-1] + 1) * self.env.dt if s else None for s in self.failure_steps]
+        return [round((s[-1] + 1) * self.env.dt, 9) if s else None for s in self.failure_steps]
 
     def success(self) -> list[bool]:
         """Per member: no failure in the last half of sim_time."""
