@@ -44,6 +44,8 @@ class LogConfig:
     """metrics.csv holds every step of batch members 0 … members−1."""
     figures: bool = True
     """Write the paper's figures 4–8 as PNG."""
+    lqr_reference: bool = True
+    """Draw the LQR closed loop from the same initial state in the state and control figures."""
     stats_every: int = 10
     """With num_seeds > 1: every this many steps, record the 10/50/90 % quantiles over members."""
     td_gram_every: int = 0

@@ -32,11 +32,19 @@ def _columns(result: RunResult, spec) -> list[str]:
     return spec
 
 
-def _draw(ax, result: RunResult, names: list[str], member: int = 0) -> None:
+def _draw(ax, result: RunResult, names: list[str], member: int = 0, reference=None) -> None:
     cols = log_columns(result.env)
     t = np.arange(result.log.shape[0]) * result.env.dt
     for name in names:
         ax.plot(t, result.log[:, member, cols.index(name)].numpy(), lw=0.8, label=name)
+    robot = result.env.robot
+    ref_cols = {n: ("obs", i) for i, n in enumerate(robot.state_names())}
+    ref_cols.update({n: ("u", i) for i, n in enumerate(robot.action_names())})
+    for name in names if reference is not None else []:
+        if name in ref_cols:
+            which, i = ref_cols[name]
+            ax.plot(t, getattr(reference, which)[: len(t), i], "k--", lw=0.7, alpha=0.6,
+                    label=f"{name} (LQR reference)")  # fmt: skip
     for k in result.failure_steps[member]:
         ax.axvline((k + 1) * result.env.dt, color="red", lw=0.4, alpha=0.4)
     ax.set_xlabel("time (s)")
@@ -56,10 +64,17 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     if result.log.shape[1] == 0:
         return []
     paths = []
+    reference = None
+    if result.cfg.log.lqr_reference and result.cfg.learner.name != "lqr":
+        from framework.reference import lqr_reference
+
+        reference = lqr_reference(result.env, result.log.shape[0])
     caption = f"seed {result.cfg.seed}; red lines: failures ({len(result.failure_steps[0])})"
+    if reference is not None:
+        caption += "; dashed: LQR reference"
     for fname, title, spec, ylabel in PAPER_FIGURES:
         fig, ax = plt.subplots(figsize=(7, 3))
-        _draw(ax, result, _columns(result, spec))
+        _draw(ax, result, _columns(result, spec), reference=reference)
         ax.set_title(f"{title} — {caption}", fontsize=9)
         ax.set_ylabel(ylabel)
         fig.tight_layout()
@@ -67,7 +82,7 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
         _save(fig, paths[-1])
     fig, axes = plt.subplots(len(PAPER_FIGURES), 1, figsize=(8, 11), sharex=True)
     for ax, (_, title, spec, ylabel) in zip(axes, PAPER_FIGURES):
-        _draw(ax, result, _columns(result, spec))
+        _draw(ax, result, _columns(result, spec), reference=reference)
         ax.set_title(title, fontsize=9)
         ax.set_ylabel(ylabel)
     fig.suptitle(f"{result.cfg.robot.name} / {result.cfg.learner.name} — {caption}", fontsize=10)
