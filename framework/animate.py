@@ -34,6 +34,7 @@ from framework.robot import Robot
 from framework.rollout import (
     LoadedRun,
     Rollout,
+    RunArgumentParser,
     RunError,
     check_member,
     closed_loop,
@@ -327,17 +328,11 @@ def animate(run: LoadedRun, member: int, seconds: float, out: Path) -> tuple[Rol
             out.rmdir()  # a failed animation leaves no empty directory behind
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse whose errors are RunError (one line, no usage block)."""
-
-    def error(self, message: str):
-        """Raise instead of printing usage and exiting."""
-        raise RunError(message)
-
-
 def parser() -> argparse.ArgumentParser:
     """The command line of pinrl-animate."""
-    p = _Parser(prog=PROG, description="Animate a trained controller: 3-D HTML and a 2-D GIF.")
+    p = RunArgumentParser(
+        prog=PROG, description="Animate a trained controller: 3-D HTML and a 2-D GIF."
+    )
     p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
     p.add_argument("--seconds", type=float, default=10.0, help="simulated seconds (default 10)")
     p.add_argument("--member", type=int, default=0, help="batch member to animate (default 0)")

@@ -30,6 +30,7 @@ from torch import nn
 from framework.robot import Robot
 from framework.rollout import (
     LoadedRun,
+    RunArgumentParser,
     RunError,
     check_member,
     joint_units,
@@ -384,17 +385,11 @@ def export(run: LoadedRun, fmt: str, out: Path, member: int = 0) -> list[Path]:
             out.rmdir()  # a failed export leaves no empty directory behind
 
 
-class _Parser(argparse.ArgumentParser):
-    """argparse whose errors are RunError (one line, no usage block)."""
-
-    def error(self, message: str):
-        """Raise instead of printing usage and exiting."""
-        raise RunError(message)
-
-
 def parser() -> argparse.ArgumentParser:
     """The command line of pinrl-export."""
-    p = _Parser(prog=PROG, description="Export a trained controller as C99, TorchScript or ONNX.")
+    p = RunArgumentParser(
+        prog=PROG, description="Export a trained controller as C99, TorchScript or ONNX."
+    )
     p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
     p.add_argument("--format", required=True, help=f"one of: {', '.join(FORMATS)}")
     p.add_argument(

@@ -9,6 +9,7 @@ robot's effort limit as the env clips every torque.
 
 from __future__ import annotations
 
+import argparse
 import hashlib
 import warnings
 from collections.abc import Callable
@@ -35,6 +36,14 @@ Controller = Callable[[torch.Tensor], torch.Tensor]
 
 class RunError(Exception):
     """A run directory, or an option about it, that the command cannot use; one line."""
+
+
+class RunArgumentParser(argparse.ArgumentParser):
+    """argparse whose errors are RunError (one line, no usage block)."""
+
+    def error(self, message: str):
+        """Raise instead of printing usage and exiting."""
+        raise RunError(message)
 
 
 @dataclass
