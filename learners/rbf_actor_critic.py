@@ -19,7 +19,7 @@ from learners.critics import (
     stable_lr_bound,
 )
 from learners.features import RBFConfig, RBFFeatures
-from learners.noise import NoiseTable
+from learners.noise import NoiseTable, OUNoise
 
 FAILURE_VALUES = ("zero", "reinit", "next")
 
@@ -52,6 +52,16 @@ class RBFActorCriticConfig(LearnerConfig):
     """Control steps each noise sample n is held for (1 = a fresh sample every step)."""
     clip_action: bool = True
     """Clip u to ±u_max after adding the noise."""
+    actor_tanh_gradient: bool = False
+    """Actor step along ∂u/∂w_a = u_max(1 − tanh²A)φ instead of ∂A/∂w_a = φ (false = eq. 10)."""
+    actor_trace: float = 0.0
+    """λ_A: actor trace z ← γλ_A z + n ∂u/∂w_a, w_a ← w_a + η_A δ z, 0 at failure (0 = eq. 10)."""
+    critic_trace: float = 0.0
+    """λ of a critic trace z ← γλ z + (φ − γφ'), w ← w + η δ z, reset at failure (0 = eq. 9)."""
+    critic_lr_normalized: bool = False
+    """Critic step η/‖φ − γφ'‖² (NLMS; stable for 0 < η < 2) instead of η (false = eq. 9)."""
+    noise_time_constant: float = 0.0
+    """τ (s) of Ornstein–Uhlenbeck noise n_k = a n_{k−1} + √(1−a²) ε_k, a = e^{−dt/τ}; 0 = white."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -68,7 +78,20 @@ class RBFActorCriticConfig(LearnerConfig):
             raise ConfigError(f"{p}.failure_value", self.failure_value, ", ".join(FAILURE_VALUES))
         if self.noise_hold_steps < 1:
             raise ConfigError(f"{p}.noise_hold_steps", self.noise_hold_steps, "an integer ≥ 1")
+        for name in ("actor_trace", "critic_trace"):
+            if not (0.0 <= getattr(self, name) <= 1.0):
+                raise ConfigError(f"{p}.{name}", getattr(self, name), "0 ≤ lambda ≤ 1")
+        if not (math.isfinite(self.noise_time_constant) and self.noise_time_constant >= 0):
+            raise ConfigError(f"{p}.noise_time_constant", self.noise_time_constant, "τ ≥ 0 s")
+        if self.noise_time_constant and self.noise_hold_steps != 1:
+            raise ConfigError(
+                f"{p}.noise_hold_steps", self.noise_hold_steps, "1 when noise_time_constant > 0"
+            )
         self.rbf.validate(f"{p}.rbf", obs_dim)
+        if self.critic_lr_normalized:
+            if self.critic_lr >= 2.0:
+                raise ConfigError(f"{p}.critic_lr", self.critic_lr, "< 2 when critic_lr_normalized")
+            return
         bound = stable_lr_bound(self.gamma)
         if self.critic_lr >= bound:
             warnings.warn(
@@ -95,7 +118,15 @@ class RBFActorCritic(Learner):
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
         self.register_buffer("weight", torch.zeros(b, k, 1 + nu, dtype=torch.float64))
-        self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
+        if cfg.noise_time_constant:
+            decay = math.exp(-env.dt / cfg.noise_time_constant)
+            self.noise = OUNoise(env.seeds, nu, decay)
+        else:
+            self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
+        if cfg.actor_trace:
+            self.register_buffer("actor_trace", torch.zeros(b, k, nu, dtype=torch.float64))
+        if cfg.critic_trace:
+            self.register_buffer("critic_trace", torch.zeros(b, k, dtype=torch.float64))
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
         self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
@@ -174,8 +205,43 @@ class RBFActorCritic(Learner):
             next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
         direction = residual_direction(phi, next_phi, cfg.gamma, terminal)
         delta = reward - linear_value(direction, self.critic_weight)  # eq. 6
-        residual_gradient_step(self.critic_weight, delta, direction, cfg.critic_lr)  # eq. 9
-        actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)  # eq. 10
+        if (
+            cfg.critic_trace
+            or cfg.critic_lr_normalized
+            or cfg.actor_trace
+            or cfg.actor_tanh_gradient
+        ):
+            self._robust_steps(phi, direction, delta, td["noise"], failed)
+        else:
+            residual_gradient_step(self.critic_weight, delta, direction, cfg.critic_lr)  # eq. 9
+            actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)  # eq. 10
         td.set("td_error", delta)
         td.set("td_direction", direction)
         return td
+
+    def _robust_steps(self, phi, direction, delta, noise, failed) -> None:
+        """Eq. 9 and 10 with the optional switches: traces, normalized η, tanh gradient."""
+        cfg = self.cfg
+        lr = cfg.critic_lr
+        if cfg.critic_lr_normalized:  # η/‖φ − γφ'‖²: the step removes the fraction η of δ
+            lr = cfg.critic_lr / direction.square().sum(-1).clamp_min(1e-12)
+        critic_dir = direction
+        if cfg.critic_trace:
+            critic_dir = self.critic_trace.mul_(cfg.gamma * cfg.critic_trace).add_(direction)
+        residual_gradient_step(self.critic_weight, delta * lr, critic_dir, 1.0)  # eq. 9
+        n = noise
+        if cfg.actor_tanh_gradient:  # ∂u/∂w_a = u_max(1 − tanh²A)φ, folded into n per joint
+            pre = actor_preactivation(phi, self.actor_weight)
+            n = n * (cfg.u_max * (1.0 - torch.tanh(pre).square()))
+        if cfg.actor_trace:
+            z = self.actor_trace.mul_(cfg.gamma * cfg.actor_trace)
+            z.addcmul_(phi.unsqueeze(-1), n.unsqueeze(-2))
+            step = torch.nan_to_num(delta, nan=0.0, posinf=0.0, neginf=0.0).mul_(cfg.actor_lr)
+            self.actor_weight.add_(z * step[:, None, None])  # eq. 10 along the trace
+        else:
+            actor_step(self.actor_weight, delta, n, phi, cfg.actor_lr)  # eq. 10
+        if failed.any():  # a failure ends the trajectory the traces belong to
+            for name in ("actor_trace", "critic_trace"):
+                trace = getattr(self, name, None)
+                if isinstance(trace, torch.Tensor):
+                    trace[failed] = 0.0

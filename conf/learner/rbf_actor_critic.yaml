@@ -18,3 +18,9 @@ failure_value: zero       # V(x') at a failure: zero | reinit | next
 failure_penalty: 0.0
 noise_hold_steps: 1       # the noise "time lookup table": a fresh sample every control step
 clip_action: true         # u clipped to +-u_max
+# Learner switches beyond the paper (experiment=pendulum_robust); these defaults are the paper's eq. 9-11.
+actor_tanh_gradient: false  # true: actor step along u_max(1 - tanh^2 A) phi instead of phi
+actor_trace: 0.0            # lambda_A of the actor eligibility trace (0 = eq. 10)
+critic_trace: 0.0           # lambda of the critic trace along phi - gamma phi' (0 = eq. 9)
+critic_lr_normalized: false # true: critic step critic_lr / ||phi - gamma phi'||^2 (needs critic_lr < 2)
+noise_time_constant: 0.0    # tau in s of Ornstein-Uhlenbeck noise (0 = white, the paper's table)
