@@ -29,3 +29,12 @@ def test_gamma_study_writes_table_and_figure(tmp_path):
     assert all(float(r["relative_condition"]) >= 1.0 for r in rows)
     assert (tmp_path / "gamma_study.png").read_bytes()[:4] == b"\x89PNG"
     assert "| 0.9 |" in (tmp_path / "gamma_study.md").read_text()
+
+
+def test_ablation_prints_one_row_per_switch(tmp_path, capsys):
+    from framework import ablation
+
+    ablation.main(["--seeds", "2", "--sim-time", "0.3", "--out", str(tmp_path / "a.md")])
+    rows = [r for r in (tmp_path / "a.md").read_text().splitlines() if r.startswith("| ")]
+    assert len(rows) == 2 + len(ablation.ROWS)  # header, rule, one per configuration
+    assert rows[2].startswith("| pendulum_robust (all improvements) |")
