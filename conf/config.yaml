@@ -12,7 +12,7 @@ hydra:
     name: train
     chdir: false
   run:
-    dir: outputs/${hydra:runtime.choices.experiment}/${now:%Y-%m-%d_%H-%M-%S_%f}
+    dir: outputs/${pinrl_run_name:${hydra:runtime.choices.experiment},${hydra:runtime.choices.robot},${hydra:runtime.choices.learner}}/${now:%Y-%m-%d_%H-%M-%S_%f}
   sweep:
     dir: outputs/multirun/${now:%Y-%m-%d_%H-%M-%S_%f}
     subdir: ${hydra.job.num}

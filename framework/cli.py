@@ -145,8 +145,9 @@ def _run(cfg: DictConfig) -> dict:
             summary = write_run(result, run_dir, meta)
     except (RunDirError, CheckpointError) as exc:
         _fail(str(exc), exc, tc.debug)
+    label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
     print(
-        f"{meta['experiment']}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
+        f"{label}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
         f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
         f"failures (median) {summary['failures_median']:g}; "
         f"→ {run_dir}"
@@ -182,9 +183,12 @@ hydra_app = hydra.main(version_base="1.3", config_path="pkg://conf", config_name
 
 def main() -> None:
     """Console entry point of ``pinrl-train``."""
-    register_configs()
     argv = sys.argv[1:]
     debug = any(a in ("debug=true", "debug=True") for a in argv)
+    try:
+        register_configs()  # loads the plugins: a name registered twice stops here
+    except RegistryError as exc:
+        _fail(str(exc), exc, debug)
     try:
         argv = resume_argv(argv)
         precheck(argv)

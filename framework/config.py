@@ -9,6 +9,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from hydra.core.config_store import ConfigStore
@@ -108,13 +109,32 @@ class TrainConfig:
         return round(self.sim_time / self.env.dt)
 
 
+def run_name(experiment: str | None, robot: str, learner: str) -> str:
+    """Folder name of a run under outputs/: the experiment, or robot-learner without one."""
+    return experiment if experiment and experiment != "None" else f"{robot}-{learner}"
+
+
+OmegaConf.register_new_resolver("pinrl_run_name", run_name, replace=True)
+
+CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
+"""pinrl's Hydra config folder (the ``conf`` package)."""
+
+
 def register_configs() -> None:
-    """Put the top-level schema and every plugin's config schema into Hydra's ConfigStore."""
+    """Put the top-level schema and every plugin's config schema into Hydra's ConfigStore.
+
+    A plugin with no ``conf/<group>/<name>.yaml`` (a third-party one, found through its entry
+    point) is also stored as ``<group>/<name>``: its dataclass defaults are its config, so
+    ``robot=<name>`` selects it with no file in this repo.
+    """
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=TrainConfig)
     for group, registry in (("robot", ROBOTS), ("learner", LEARNERS)):
         for name in registry.names():
-            cs.store(group=group, name=f"{name}_schema", node=registry.get(name).config_class)
+            schema = registry.get(name).config_class
+            cs.store(group=group, name=f"{name}_schema", node=schema)
+            if not (CONF_DIR / group / f"{name}.yaml").is_file():
+                cs.store(group=group, name=name, node=schema)
 
 
 def _refuse_unknown_keys(node: DictConfig, prefix: str = "") -> None:

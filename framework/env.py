@@ -16,7 +16,8 @@ class PinocchioEnv(EnvBase):
     """B independent copies of a robot; action = joint torques within the effort limits.
 
     Keys: ``q``, ``v``, ``observation`` (the learner's x), ``action``, ``reward``,
-    ``terminated`` (= the robot's failure predicate), ``done``, ``truncated``.
+    ``terminated`` (= the robot's failure predicate), ``done``, ``truncated``, and ``sensors``
+    when the robot has sensor outputs (CoM, ZMP, ...: :meth:`Robot.sensors`).
     A failed member is re-initialised by ``reset`` with a ``_reset`` mask (TorchRL
     partial reset), or by :meth:`reinit` in the trainer's fast path.
 
@@ -56,6 +57,9 @@ class PinocchioEnv(EnvBase):
         qr, vr = robot.reinit_state()
         self.q_reinit, self.v_reinit = qr.expand(batch_size, -1), vr.expand(batch_size, -1)
         self.obs_dim = robot.observation(q0[None], v0[None]).shape[-1]
+        self.sensor_names = robot.sensor_names()
+        self.last_sensors = torch.zeros(batch_size, len(self.sensor_names), dtype=torch.float64)
+        """Sensor outputs of the last :meth:`transition` ``[B, S]`` (at its start state)."""
         self._q, self._v = self.q_init.clone(), self.v_init.clone()
         self._make_specs(batch_size)
         self.rng = torch.Generator()
@@ -69,6 +73,9 @@ class PinocchioEnv(EnvBase):
             diverged=Categorical(2, shape=(b, 1), dtype=torch.bool),
             shape=(b,),
         )
+        if self.sensor_names:
+            n = len(self.sensor_names)
+            self.observation_spec["sensors"] = Unbounded(shape=(b, n), dtype=f64)
         self.action_spec = Bounded(
             low=-self.tau_max.expand(b, -1), high=self.tau_max.expand(b, -1), dtype=f64
         )
@@ -82,10 +89,20 @@ class PinocchioEnv(EnvBase):
 
     # --- the fast path, shared by _step and the trainer ------------------------------------
     def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor):
-        """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits."""
+        """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits.
+
+        The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
+        fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
+        """
         tau = np.clip(tau.numpy(), self._tau_low, self._tau_high)
+        robot = self.robot
+        if self.sensor_names:
+            self.last_sensors = robot.sensors(q, v, torch.from_numpy(tau))
         q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
-        return q, v, self.robot.reward(q, v), self.robot.failure(q, v)
+        failed = robot.failure(q, v)
+        if self.sensor_names:
+            failed = failed | robot.sensor_failure(self.last_sensors)
+        return q, v, robot.reward(q, v), failed
 
     def diverged(
         self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
@@ -104,7 +121,7 @@ class PinocchioEnv(EnvBase):
     def _state_td(self, q, v, done: torch.Tensor, diverged: torch.Tensor | None = None):
         done = done.reshape(*self.batch_size, 1)
         diverged = torch.zeros_like(done) if diverged is None else diverged.reshape(done.shape)
-        return TensorDict(
+        td = TensorDict(
             {
                 "q": q,
                 "v": v,
@@ -116,6 +133,9 @@ class PinocchioEnv(EnvBase):
             },
             batch_size=self.batch_size,
         )
+        if self.sensor_names:
+            td.set("sensors", self.last_sensors)
+        return td
 
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
@@ -123,6 +143,8 @@ class PinocchioEnv(EnvBase):
             self._q, self._v = self.q_init.clone(), self.v_init.clone()
         else:
             self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))
+        if self.sensor_names:  # at a reset no torque has acted yet: the sensors under τ = 0
+            self.last_sensors = self.robot.sensors(self._q, self._v, torch.zeros_like(self._v))
         return self._state_td(self._q, self._v, torch.zeros(self.batch_size, dtype=torch.bool))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

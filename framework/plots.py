@@ -29,6 +29,8 @@ def _columns(result: RunResult, spec) -> list[str]:
         return robot.state_names()
     if spec == "actions":
         return robot.action_names()
+    if spec == "sensors":
+        return robot.sensor_names()
     return spec
 
 
@@ -72,7 +74,10 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     caption = f"seed {result.cfg.seed}; red lines: failures ({len(result.failure_steps[0])})"
     if reference is not None:
         caption += "; dashed: LQR reference"
-    for fname, title, spec, ylabel in PAPER_FIGURES:
+    figures = PAPER_FIGURES
+    if result.env.sensor_names:  # CoM, ZMP, ... of robots that have sensors
+        figures = [*figures, ("fig9_sensors", "sensors", "sensors", "sensor output")]
+    for fname, title, spec, ylabel in figures:
         fig, ax = plt.subplots(figsize=(7, 3))
         _draw(ax, result, _columns(result, spec), reference=reference)
         ax.set_title(f"{title} — {caption}", fontsize=9)

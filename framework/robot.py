@@ -122,6 +122,22 @@ class Robot:
         """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
         return torch.cat((q, v), dim=-1)
 
+    def sensor_names(self) -> list[str]:
+        """Names of the robot's sensor outputs (e.g. CoM, ZMP); none by default."""
+        return []
+
+    def sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        """Sensor outputs ``[B, len(sensor_names())]`` of the state (q, v) under the torque τ.
+
+        The env evaluates them at the start of each control period, with the (clipped) torque
+        held over it; they land in the tensordict as ``sensors`` and in metrics.csv.
+        """
+        return torch.zeros(q.shape[0], 0, dtype=torch.float64)
+
+    def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
+        """Bool ``[B]``: the sensors make the transition a failure (e.g. the ZMP off the foot)."""
+        return torch.zeros(sensors.shape[0], dtype=torch.bool)
+
     def state_names(self) -> list[str]:
         """Column names of the observation, for metrics.csv and figures."""
         joints = [self.model.names[i] for i in range(1, self.model.njoints)]

@@ -94,6 +94,7 @@ def log_columns(env: PinocchioEnv) -> list[str]:
         "value",
         "td_error",
         "noise_std",
+        *env.sensor_names,
         "failure",
         "diverged",
     ]
@@ -259,12 +260,15 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
             td.set(("next", "observation"), obs)
             td.set(("next", "reward"), reward)
             td.set(("next", "terminated"), failed)
+            if env.sensor_names:
+                td.set("sensors", env.last_sensors)
             learner.update(td)
 
             value = td["state_value"]
             if m:
                 row = (td["observation"], action, value[:, None], td["td_error"][:, None],
-                       td["noise_std"][:, None], failed[:, None], diverged[:, None])  # fmt: skip
+                       td["noise_std"][:, None], env.last_sensors, failed[:, None],
+                       diverged[:, None])  # fmt: skip
                 torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=state.log[k])
             if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
                 phi = td["features"]

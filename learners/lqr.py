@@ -211,13 +211,16 @@ class LQR(Learner):
             raise RuntimeError("learner=lqr has no linear model: call learner.bind(env) first")
         return self.linear_model
 
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """u = u_eq − K (x − x_eq), clipped to ±action_max."""
+        self._model()
+        u = self.u_eq - (obs - self.x_eq) @ self.gain.T
+        return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
+
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_eq − K (x − x_eq), clipped to ±action_max; V = −δxᵀPδx."""
-        self._model()
+        u = self.policy(td["observation"])
         dx = td["observation"] - self.x_eq
-        u = self.u_eq - dx @ self.gain.T
-        u_max = self.env_info.action_max
-        u = torch.clamp(u, -u_max, u_max)
         value = -((dx @ self.cost_to_go) * dx).sum(-1)
         zeros = torch.zeros_like(value)
         td.update({"action": u, "state_value": value, "noise": torch.zeros_like(u),

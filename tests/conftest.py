@@ -3,12 +3,38 @@
 from __future__ import annotations
 
 import dataclasses
+import importlib
+import subprocess
+import sys
+import tempfile
 from pathlib import Path
 
 import pytest
 
-from framework.config import compose_train_config, register_configs
-from framework.robot import ROBOTS
+PLUGIN_SOURCE = Path(__file__).parent / "plugins" / "pinrl_double_pendulum"
+
+
+def install_plugin() -> Path:
+    """pip-install the third-party plugin package under tests/ into a fresh folder on sys.path.
+
+    A real install (wheel build, dist-info with entry points), kept out of the venv: the
+    registries then find ``double_pendulum`` and ``pd_hold`` through their entry points, and
+    every test parametrized over the registered robots covers the plugin too.
+    """
+    target = Path(tempfile.mkdtemp(prefix="pinrl-plugin-"))
+    cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
+           "--target", str(target), str(PLUGIN_SOURCE)]  # fmt: skip
+    subprocess.run(cmd, check=True, capture_output=True)
+    sys.path.insert(0, str(target))
+    importlib.invalidate_caches()
+    return target
+
+
+PLUGIN_SITE = install_plugin()
+"""Where the plugin package is installed for this test session (put it on PYTHONPATH)."""
+
+from framework.config import compose_train_config, register_configs  # noqa: E402
+from framework.robot import ROBOTS  # noqa: E402
 
 register_configs()
 

@@ -38,3 +38,32 @@ def test_ablation_prints_one_row_per_switch(tmp_path, capsys):
     rows = [r for r in (tmp_path / "a.md").read_text().splitlines() if r.startswith("| ")]
     assert len(rows) == 2 + len(ablation.ROWS)  # header, rule, one per configuration
     assert rows[2].startswith("| pendulum_robust (all improvements) |")
+
+
+def test_disturbance_recovery_is_measured_for_each_preset(tmp_path, capsys):
+    from framework import disturbance
+
+    disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.5",
+                      "--out", str(tmp_path)])  # fmt: skip
+    table = (tmp_path / "disturbance.md").read_text()
+    assert "| paper_pendulum |" in table and "| pendulum_robust |" in table
+    assert "| lqr_pendulum | 2/2 | 0.2 |" in table  # the LQR reference catches the whole grid
+    assert (tmp_path / "disturbance.png").read_bytes()[:4] == b"\x89PNG"
+    rows = (tmp_path / "disturbance.csv").read_text().splitlines()
+    assert rows[0] == "kick,paper_pendulum,pendulum_robust,lqr_pendulum" and len(rows) == 4
+
+
+def test_a_zero_torque_policy_recovers_only_from_no_kick():
+    import torch
+
+    from framework.disturbance import recovers
+    from framework.trainer import build
+    from tests.conftest import train_config
+
+    env, _ = build(train_config("num_seeds=2"))
+
+    def zero(obs):
+        return torch.zeros(obs.shape[0], 1, dtype=torch.float64)
+
+    assert recovers(env, zero, 0.0, 100).all()  # x = 0 upright is an equilibrium
+    assert not recovers(env, zero, 0.5, 300).any()  # unstable: it falls

@@ -76,3 +76,29 @@ def test_failure_terminates_and_partial_reset_reinitialises_only_failed_members(
 def test_bad_integrator_is_refused():
     with pytest.raises(ValueError, match="env.integrator='midpoint'; allowed: euler, rk4"):
         make(integrator="midpoint")
+
+
+class _SensedPendulum(ROBOTS.get("pendulum")):
+    """The pendulum with one sensor, the torque it was given, failing above 1 N·m."""
+
+    def sensor_names(self):
+        return ["tau_seen"]
+
+    def sensors(self, q, v, tau):
+        return tau.clone()
+
+    def sensor_failure(self, sensors):
+        return sensors[:, 0].abs() > 1.0
+
+
+def test_sensors_are_read_under_the_clipped_torque_and_can_fail_a_transition():
+    robot = _SensedPendulum(ROBOTS.get("pendulum").config_class())
+    env = PinocchioEnv(robot, batch_size=3)
+    q, v = env.q_init.clone(), env.v_init.clone()
+    tau = torch.tensor([[0.5], [2.0], [50.0]], dtype=torch.float64)
+    _, _, _, failed = env.transition(q, v, tau)
+    assert env.last_sensors[:, 0].tolist() == [0.5, 2.0, 5.0]  # 50 clipped to the 5 N·m limit
+    assert failed.tolist() == [False, True, True]  # the state is fine; the sensor fails it
+    check_env_specs(env)
+    td = env.rand_step(env.reset())
+    assert td["next", "sensors"].shape == (3, 1)
