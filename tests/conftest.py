@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import shutil
 import subprocess
 import sys
 import tempfile
@@ -21,9 +22,11 @@ def install_plugin() -> Path:
     registries then find ``double_pendulum`` and ``pd_hold`` through their entry points, and
     every test parametrized over the registered robots covers the plugin too.
     """
-    target = Path(tempfile.mkdtemp(prefix="pinrl-plugin-"))
+    work = Path(tempfile.mkdtemp(prefix="pinrl-plugin-"))
+    source, target = work / "source", work / "site"
+    shutil.copytree(PLUGIN_SOURCE, source)  # the build writes build/ beside the sources: not here
     cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",
-           "--target", str(target), str(PLUGIN_SOURCE)]  # fmt: skip
+           "--target", str(target), str(source)]  # fmt: skip
     subprocess.run(cmd, check=True, capture_output=True)
     sys.path.insert(0, str(target))
     importlib.invalidate_caches()
