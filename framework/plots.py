@@ -74,10 +74,7 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     caption = f"seed {result.cfg.seed}; red lines: failures ({len(result.failure_steps[0])})"
     if reference is not None:
         caption += "; dashed: LQR reference"
-    figures = PAPER_FIGURES
-    if result.env.sensor_names:  # CoM, ZMP, ... of robots that have sensors
-        figures = [*figures, ("fig9_sensors", "sensors", "sensors", "sensor output")]
-    for fname, title, spec, ylabel in figures:
+    for fname, title, spec, ylabel in PAPER_FIGURES:
         fig, ax = plt.subplots(figsize=(7, 3))
         _draw(ax, result, _columns(result, spec), reference=reference)
         ax.set_title(f"{title} — {caption}", fontsize=9)
@@ -94,7 +91,24 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     fig.tight_layout()
     paths.append(out_dir / "overview.png")
     _save(fig, paths[-1])
+    if result.env.sensor_names:
+        paths.append(sensor_figure(result, out_dir / "fig9_sensors.png", caption))
     return paths
+
+
+def sensor_figure(result: RunResult, path: Path, caption: str = "") -> Path:
+    """``fig9_sensors.png``: one panel per sensor output (CoM, ZMP, ...) of batch member 0."""
+    names = result.env.sensor_names
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.9 * len(names) + 0.6), sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), names):
+        _draw(ax, result, [name])
+        ax.set_ylabel(name)
+        if ax is not np.atleast_1d(axes)[-1]:
+            ax.set_xlabel("")
+    fig.suptitle(f"sensors — {caption}", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    return path
 
 
 STAT_LABELS = {

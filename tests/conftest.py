@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
+import os
 import shutil
 import subprocess
 import sys
@@ -30,6 +31,10 @@ def install_plugin() -> Path:
     subprocess.run(cmd, check=True, capture_output=True)
     sys.path.insert(0, str(target))
     importlib.invalidate_caches()
+    # pinrl-train subprocesses of the tests see the same registered plugins
+    os.environ["PYTHONPATH"] = os.pathsep.join(
+        filter(None, [str(target), os.environ.get("PYTHONPATH")])
+    )
     return target
 
 

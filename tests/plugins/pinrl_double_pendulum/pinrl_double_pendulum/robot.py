@@ -43,9 +43,10 @@ class DoublePendulum(Robot):
         s = torch.tensor(self.cfg.reinit_state, dtype=torch.float64)
         return s[:2], s[2:]
 
-    def equilibrium(self) -> tuple[list[float], list[float], list[float]]:
-        """Upright at rest needs no torque."""
-        return [0.0, 0.0], [0.0, 0.0], [0.0, 0.0]
+    def equilibrium(self) -> tuple[list[float], list[float]]:
+        """Upright at rest; pinrl adds the RNEA holding torque (~1e-5 N·m: the links' CoMs are
+        slightly off their axes)."""
+        return [0.0, 0.0], [0.0, 0.0]
 
     def link_angles(self, q: torch.Tensor) -> torch.Tensor:
         """[B, 2]: angle of each link from the vertical, θ1 = q1 and θ2 = q1 + q2."""

@@ -1,0 +1,334 @@
+"""The leg chain standing on its foot, re-rooted at the ground: the humanoid's inverted pendulum.
+
+The seed paper named a simplified humanoid as its next target; this is it. The source robot's
+stance foot is welded to the ground (the universe) and the kinematic tree is turned around:
+
+    ground ─ joint 1 = ankle pitch ─ shank ─ joint 2 = knee ─ thigh ─ joint 3 = hip pitch ─ top
+
+"top" lumps the rest of the robot (pelvis, torso, arms, head, the other leg, the hip's yaw and
+roll links), frozen at the posture: its spatial inertia is the sum of the source's world-frame
+body inertias oMi.act(Y_i) at the posture. Each new joint sits where the source's joint is at
+the posture, with its axis reversed, so that q_new = q_source − q_posture: the re-rooted model at
+q = 0 is the source at the posture, and a positive angle bends the joint the same way. The world
+frame is the sole's: origin on the sole plane under the ankle, z along the sole's normal (up),
+x forward. Upright (the equilibrium) is the posture with the ankle turned so that the whole
+robot's CoM is above the ankle; it is unstable, like the paper's pendulum at x = 0.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from framework.errors import ConfigError
+from framework.robot import ROBOTS, Robot, RobotLoadError
+from robots.leg_chain import LegChainConfig, Source, check_state, limit_failure, load_source, vector
+
+_FLIP = {  # a rotation by π that reverses the joint axis of each aligned revolute type
+    "JointModelRX": (pin.JointModelRX, pin.utils.rotate("z", math.pi)),
+    "JointModelRY": (pin.JointModelRY, pin.utils.rotate("x", math.pi)),
+    "JointModelRZ": (pin.JointModelRZ, pin.utils.rotate("x", math.pi)),
+}
+
+
+@dataclass
+class LegBalanceConfig(LegChainConfig):
+    """Balance the re-rooted leg chain upright on its foot."""
+
+    name: str = "leg_balance"
+    sole_frame: str | None = None
+    """Source frame on the sole defining the ground; null: the foot's frame named *sole*."""
+    ankle_height: float | None = None
+    """Ankle above the ground in m, with the source's world axes, instead of a sole frame."""
+    support: list[float] = field(default_factory=lambda: [-0.1, 0.1])
+    """[heel, toe] in m along x from the ankle: the ZMP must stay inside (Talos's 0.21 m foot)."""
+    tilt_bound: float = 0.3
+    """Top-body tilt from upright (rad) at which the state fails; also the reward's scale."""
+    com_bound: float = 0.1
+    """|CoM x| from above the ankle (m) at which the state fails; also the reward's scale."""
+    limit_margin: float = 0.0
+    """q within this (rad) of a source position limit is a failure."""
+    reinit_offset: list[float] = field(default_factory=lambda: [0.011, 0, 0, 0.001, 0, 0])
+    """(δq, δv) from upright at the start and after a failure, model order (ankle, knee, hip)."""
+    reward_com_weight: float = 0.5
+    """w of r = (1 − w)·r_tilt + w·r_com."""
+
+
+@dataclass
+class ReRooted:
+    """The re-rooted chain and what stays outside it: the foot welded to the ground."""
+
+    model: pin.Model
+    foot: pin.Inertia
+    """The stance foot's spatial inertia in the world frame (the universe: no algorithm sees it)."""
+    ground: pin.SE3
+    """The new world frame in the source's world frame at the posture."""
+
+
+def reroot(
+    src: Source, sole_frame: str | None = None, ankle_height: float | None = None
+) -> ReRooted:
+    """The :class:`ReRooted` model of ``src``'s kept chain (hip → ankle) standing on its foot."""
+    model, q = src.model, src.posture
+    data = model.createData()
+    pin.forwardKinematics(model, data, q)
+    pin.updateFramePlacements(model, data)
+    chain = src.joint_ids
+    ground = _ground(src, data, sole_frame, ankle_height)
+    w_m_i = [ground.actInv(data.oMi[j]) for j in range(model.njoints)]
+
+    def inertia(joints) -> pin.Inertia:
+        total = pin.Inertia.Zero()
+        for j in joints:
+            total += w_m_i[j].act(model.inertias[j])
+        return total
+
+    subtree = [set(model.subtrees[j]) for j in chain]
+    moved = [subtree[k - 1] - subtree[k] for k in range(len(chain) - 1, 0, -1)]
+    moved.append(set(range(model.njoints)) - subtree[0])  # the top body: the rest of the robot
+    new = pin.Model()
+    new.name = f"{src.name}_stance_leg"
+    parent, parent_frame = 0, pin.SE3.Identity()
+    for body, j in zip(moved, reversed(chain), strict=True):
+        jmodel = model.joints[j]
+        kind = jmodel.shortname()
+        if kind in _FLIP:
+            joint_type, rot = _FLIP[kind]
+            new_joint, frame = joint_type(), w_m_i[j] * pin.SE3(rot, np.zeros(3))
+        else:  # revolute unaligned: reverse its axis
+            new_joint, frame = pin.JointModelRevoluteUnaligned(-jmodel.axis), w_m_i[j]
+        iq, iv = jmodel.idx_q, jmodel.idx_v
+        parent = new.addJoint(
+            parent,
+            new_joint,
+            parent_frame.actInv(frame),
+            model.names[j],
+            model.effortLimit[iv : iv + 1].copy(),
+            model.upperVelocityLimit[iv : iv + 1].copy(),
+            model.lowerPositionLimit[iq : iq + 1] - q[iq],
+            model.upperPositionLimit[iq : iq + 1] - q[iq],
+        )
+        new.appendBodyToJoint(parent, frame.actInv(inertia(body)), pin.SE3.Identity())
+        parent_frame = frame
+    new.lowerVelocityLimit = -new.upperVelocityLimit  # pin 4 sets lower = +upper
+    new.armature = np.array([model.armature[model.joints[j].idx_v] for j in reversed(chain)])
+    return ReRooted(new, inertia(subtree[-1]), ground)
+
+
+def _ground(src: Source, data: pin.Data, sole_frame: str | None, ankle_height: float | None):
+    """The world frame: on the sole plane under the ankle, the sole's axes (z up)."""
+    model, ankle = src.model, src.joint_ids[-1]
+    p_ankle = data.oMi[ankle].translation
+    if ankle_height is not None:
+        if sole_frame is not None or not (math.isfinite(ankle_height) and ankle_height > 0):
+            allowed = "a height > 0 in m, and null when robot.sole_frame is set"
+            raise ConfigError("robot.ankle_height", ankle_height, allowed)
+        return pin.SE3(np.eye(3), p_ankle - np.array([0.0, 0.0, ankle_height]))
+    foot = set(model.subtrees[ankle])
+    on_foot = [f for f in model.frames if f.parentJoint in foot]
+    if sole_frame is None:
+        soles = [f.name for f in on_foot if "sole" in f.name.lower()]
+        if not soles:
+            raise RobotLoadError(
+                f"robot.sole_frame=None: {src.name}'s foot has no frame named *sole*; name one of "
+                f"{', '.join(f.name for f in on_foot)}, or set robot.ankle_height"
+            )
+        sole_frame = soles[-1]
+    elif sole_frame not in [f.name for f in on_foot]:
+        raise RobotLoadError(
+            f"robot.sole_frame={sole_frame!r} is not a frame on {src.name}'s foot; its frames: "
+            f"{', '.join(f.name for f in on_foot)}"
+        )
+    sole = data.oMf[model.getFrameId(sole_frame)]
+    normal = sole.rotation[:, 2]
+    height = float(normal @ (p_ankle - sole.translation))
+    return pin.SE3(sole.rotation, p_ankle - height * normal)
+
+
+@ROBOTS.register("leg_balance")
+class LegBalance(Robot):
+    """Balance upright on one foot; fails off the foot (ZMP), tilted, CoM off or at a joint limit.
+
+    Reward r = (1 − w)·clip((cos θ − cos θ_f)/(1 − cos θ_f), 0, 1) + w·clip(1 − (x_c/x_cf)², 0, 1)
+    with θ the top body's tilt from upright (the angle of R_upᵀR_top) and x_c the CoM's x from
+    above the ankle: 1 upright, 0 at both bounds (the paper's pendulum reward on each).
+    Sensors (at the start of each period, under the held τ): the whole robot's CoM x and z, the
+    ZMP x on the ground and the ground's normal force; the ZMP off [heel, toe] or a normal force
+    ≤ 0 (the foot lifts) is a failure.
+    """
+
+    config_class = LegBalanceConfig
+
+    def __init__(self, cfg: LegBalanceConfig):
+        super().__init__(cfg)
+        heel, toe = vector(cfg.support, 2, "robot.support")
+        if not heel < 0 < toe:
+            raise ConfigError("robot.support", cfg.support, "[heel, toe] with heel < 0 < toe (m)")
+        for name in ("tilt_bound", "com_bound"):
+            if not (math.isfinite(getattr(cfg, name)) and getattr(cfg, name) > 0):
+                raise ConfigError(f"robot.{name}", getattr(cfg, name), "a finite number > 0")
+        if not 0 <= cfg.reward_com_weight <= 1:
+            raise ConfigError(
+                "robot.reward_com_weight", cfg.reward_com_weight, "a number in [0, 1]"
+            )
+        m, n = self.model, self.model.nq
+        self._data = m.createData()
+        self._chain = []  # per joint: E0 + sin q·E1 + (1 − cos q)·E2 = placement·exp(q [a]×)
+        for x, j, y in zip(m.jointPlacements[1:], m.joints[1:], m.inertias[1:], strict=True):
+            k = np.zeros((4, 4))
+            k[:3, :3] = pin.skew(_axis(j))
+            e0 = x.homogeneous
+            self._chain.append((e0, e0 @ k, e0 @ k @ k, y.mass, np.append(y.lever, 1.0)))
+        self._cache: tuple | None = None
+        self._masses = np.array([y.mass for y in m.inertias[1:]])
+        self._mass = self._masses.sum() + self.foot.mass
+        self.q_up = self._upright()
+        self._r_up = self._kinematics(self.q_up[None])[1][-1][0, :3, :3]
+        off = vector(cfg.reinit_offset, 2 * n, "robot.reinit_offset")
+        q0, v0 = self.q_up + off[:n], off[n:]
+        check_state(m, "robot.reinit_offset", cfg.reinit_offset, q0, v0, cfg.limit_margin)
+        self._reinit = np.concatenate((q0, v0))
+        self._foot_wrench = self.foot * (-m.gravity)  # the ground holds the foot's weight
+
+    def build_model(self) -> pin.Model:
+        """The stance leg re-rooted at the sole (see :func:`reroot`)."""
+        self.source = load_source(self.cfg)
+        rerooted = reroot(self.source, self.cfg.sole_frame, self.cfg.ankle_height)
+        self.foot, self.ground = rerooted.foot, rerooted.ground
+        return rerooted.model
+
+    # --- kinematics, batched ----------------------------------------------------------------
+    def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """(whole-robot CoM [B, 3], the joints' world placements [B, 4, 4] each) at q [B, n]."""
+        sin, cos = np.sin(q)[:, :, None, None], np.cos(q)[:, :, None, None]
+        weighted = self.foot.mass * self.foot.lever
+        frames = []
+        for k, (e0, e1, e2, mass, lever) in enumerate(self._chain):
+            local = e0 + sin[:, k] * e1 + (1.0 - cos[:, k]) * e2
+            frames.append(local if k == 0 else frames[-1] @ local)
+            weighted = weighted + mass * (frames[-1][:, :3] @ lever)
+        return weighted / self._mass, frames
+
+    def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray, list]:
+        """(cos tilt [B], CoM [B, 3], frames) at q; reused while q is the same, unmodified tensor.
+
+        The env asks failure, reward and (next period) sensors about the same q.
+        """
+        if self._cache is not None and self._cache[0] is q and self._cache[1] == q._version:
+            return self._cache[2]
+        com, frames = self._kinematics(q.numpy())
+        rot = frames[-1][:, :3, :3]
+        cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, rot) - 1.0) / 2.0, -1.0, 1.0)
+        self._cache = (q, q._version, (cos_tilt, com, frames))
+        return cos_tilt, com, frames
+
+    def _upright(self) -> np.ndarray:
+        """The posture with the ankle turned so that the whole robot's CoM is above the ankle."""
+        m, data = self.model, self._data
+        q = np.zeros(m.nq)
+        moving = self._masses.sum()
+        for _ in range(30):  # Newton on M·x_com(q_ankle) = 0
+            com = pin.centerOfMass(m, data, q)
+            slope = moving * pin.jacobianCenterOfMass(m, data, q)[0, 0]
+            step = (moving * com[0] + self.foot.mass * self.foot.lever[0]) / slope
+            q[0] -= step
+            if abs(step) < 1e-14:
+                break
+        com_x = self._kinematics(q[None])[0][0, 0]
+        if abs(com_x) > 1e-10 or limit_failure(m, q[None], q[None] * 0, self.cfg.limit_margin)[0]:
+            raise RobotLoadError(
+                f"robot.joints: no upright posture of {self.source.name} puts the CoM above the "
+                f"ankle within the joint limits (CoM x {com_x:.3g} m at ankle {q[0]:.3g} rad)"
+            )
+        return q
+
+    def equilibrium(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_up, 0, τ_up), τ_up = RNEA(q_up, 0, 0): the torques holding upright."""
+        v = np.zeros(self.model.nv)
+        tau = pin.rnea(self.model, self._data, self.q_up, v, v).copy()
+        return self.q_up.copy(), v, tau
+
+    def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Upright plus ``reinit_offset`` (the paper starts where it re-initialises)."""
+        x = torch.tensor(self._reinit, dtype=torch.float64)
+        return x[: self.model.nq].clone(), x[self.model.nq :].clone()
+
+    # --- task ---------------------------------------------------------------------------------
+    def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """r = (1 − w)·r_tilt + w·r_com ∈ [0, 1], each the pendulum's reward on its bound."""
+        cfg = self.cfg
+        cos_tilt, com, _ = self._state_kinematics(q)
+        com_x = com[:, 0]
+        cos_f = math.cos(cfg.tilt_bound)
+        r_tilt = np.clip((cos_tilt - cos_f) / (1.0 - cos_f), 0.0, 1.0)
+        r_com = np.clip(1.0 - (com_x / cfg.com_bound) ** 2, 0.0, 1.0)
+        w = cfg.reward_com_weight
+        return torch.from_numpy((1.0 - w) * r_tilt + w * r_com)
+
+    def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """Tilt ≥ tilt_bound, |CoM x| ≥ com_bound, or a source joint limit exceeded."""
+        cfg = self.cfg
+        cos_tilt, com, _ = self._state_kinematics(q)
+        com_x = com[:, 0]
+        failed = (cos_tilt <= math.cos(cfg.tilt_bound)) | (np.abs(com_x) >= cfg.com_bound)
+        failed |= limit_failure(self.model, q.numpy(), v.numpy(), cfg.limit_margin)
+        return torch.from_numpy(failed)
+
+    # --- sensors ------------------------------------------------------------------------------
+    def sensor_names(self) -> list[str]:
+        """Whole-robot CoM x, z and ZMP x (m, world frame); the ground normal force (N)."""
+        return ["com_x", "com_z", "zmp_x", "grf_z"]
+
+    def sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
+        """CoM, and the ZMP of the ground's wrench on the foot under τ.
+
+        a = ABA(q, v, τ); RNEA(q, v, a) gives the wrench f₁ the foot passes through joint 1
+        (in joint 1's frame; RNEA does not update ``data.oMi``, so joint 1's placement comes from
+        the batched kinematics); the ground's wrench on the foot is f₁, moved to the world
+        origin, plus the foot's weight held: (f, n). On the plane z = 0 the moment about
+        (p_x, 0, 0) has no y part where n_y + p_x f_z = 0: ZMP x = −n_y / f_z. f₁ is the bodies'
+        momentum rate less their weight; the motor rotors' own momentum (armature / gear ratio)
+        is neglected, and with armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
+        """
+        model, data = self.model, self._data
+        qn, vn, taun = q.numpy(), v.numpy(), tau.numpy()
+        _, com, frames = self._state_kinematics(q)
+        f1 = np.empty((qn.shape[0], 6))  # (force, moment) in joint 1's frame
+        for b in range(qn.shape[0]):
+            a = pin.aba(model, data, qn[b], vn[b], taun[b]).copy()
+            pin.rnea(model, data, qn[b], vn[b], a)
+            f1[b] = data.f[1].vector
+        rot, pos = frames[0][:, :3, :3], frames[0][:, :3, 3]
+        force = rot @ f1[:, :3, None]
+        moment = rot @ f1[:, 3:, None] + np.cross(pos, force[..., 0])[..., None]
+        force_z = force[:, 2, 0] + self._foot_wrench.linear[2]
+        moment_y = moment[:, 1, 0] + self._foot_wrench.angular[1]
+        out = np.stack((com[:, 0], com[:, 2], -moment_y / force_z, force_z), axis=-1)
+        return torch.from_numpy(out)
+
+    def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
+        """The ZMP off the foot's [heel, toe] or the foot lifting (normal force ≤ 0)."""
+        heel, toe = self.cfg.support
+        zmp, normal = sensors[:, 2], sensors[:, 3]
+        return (zmp < heel) | (zmp > toe) | ~(normal > 0)
+
+    def state_names(self) -> list[str]:
+        """q_<label> then v_<label>, model order: ankle, knee, hip."""
+        labels = self.source.labels[::-1]
+        return [f"q_{x}" for x in labels] + [f"v_{x}" for x in labels]
+
+    def action_names(self) -> list[str]:
+        """u_<label>: the joint torques, ankle first."""
+        return [f"u_{x}" for x in self.source.labels[::-1]]
+
+
+def _axis(joint: pin.JointModel) -> np.ndarray:
+    """The unit axis of a 1-DoF revolute joint in its own frame."""
+    kind = joint.shortname()
+    if kind == "JointModelRevoluteUnaligned":
+        return np.asarray(joint.axis, dtype=np.float64)
+    return np.eye(3)["XYZ".index(kind[-1])]

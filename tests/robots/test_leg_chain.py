@@ -1,0 +1,316 @@
+"""The Talos leg chain plugins against the full source model: masses, gravity, re-rooting, ZMP."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import torch
+
+from framework.errors import ConfigError
+from framework.linearize import linearize
+from framework.robot import ROBOTS, RobotLoadError, make_robot
+from robots.leg_chain import DEFAULT_JOINTS, load_model
+
+G = 9.81
+ROMEO = dict(
+    source_robot="romeo",
+    joints=["LHipPitch", "LKneePitch", "LAnklePitch"],
+    labels=None,
+    reference_posture=None,
+    posture={"LHipPitch": -0.3, "LKneePitch": 0.6, "LAnklePitch": -0.3},
+)
+
+
+def robot(name: str, **fields):
+    return make_robot(ROBOTS.get(name).config_class(**fields))
+
+
+@pytest.fixture(scope="module")
+def swing():
+    return robot("leg_swing")
+
+
+@pytest.fixture(scope="module")
+def balance():
+    return robot("leg_balance")
+
+
+def _random_chain_q(model: pin.Model, rng, n: int) -> np.ndarray:
+    """n joint vectors uniformly inside the model's position limits."""
+    return rng.uniform(model.lowerPositionLimit, model.upperPositionLimit, size=(n, model.nq))
+
+
+def _full_q(rob, q_chain_hip_first: np.ndarray) -> np.ndarray:
+    """The source configuration: the posture with the kept joints (hip first) set."""
+    src = rob.source
+    q = src.posture.copy()
+    for j, x in zip(src.joint_ids, q_chain_hip_first, strict=True):
+        q[src.model.joints[j].idx_q] = x
+    return q
+
+
+# --- (a) the swing model keeps the source's masses and gravity ---------------------------------
+def test_swing_model_keeps_the_source_link_masses(swing):
+    src = swing.source
+    full, (hip, knee, ankle) = src.model, src.joint_ids
+    sub = [set(full.subtrees[j]) for j in (hip, knee, ankle)]
+    expected = [
+        sum(full.inertias[j].mass for j in s) for s in (sub[0] - sub[1], sub[1] - sub[2], sub[2])
+    ]
+    masses = [swing.model.inertias[k].mass for k in (1, 2, 3)]
+    assert masses == pytest.approx(expected, abs=1e-12)
+    assert masses[:2] == pytest.approx([6.82734, 3.63668], abs=1e-12)  # URDF thigh, shank
+    foot_links = 1.24433 + 1.59457 + 0.01  # leg_left_5_link, leg_left_6_link, left_sole_link
+    assert masses[2] == pytest.approx(foot_links, abs=1e-9)
+    assert list(swing.model.names)[1:] == DEFAULT_JOINTS
+    assert swing.model.effortLimit.tolist() == [160.0, 300.0, 160.0]
+    assert np.array_equal(swing.model.lowerVelocityLimit, -swing.model.upperVelocityLimit)
+
+
+def test_swing_gravity_torques_equal_the_full_models(swing):
+    full, data = swing.source.model, swing.source.model.createData()
+    red = swing.model
+    idx = [full.joints[j].idx_v for j in swing.source.joint_ids]
+    rng = np.random.default_rng(0)
+    for q in _random_chain_q(red, rng, 20):
+        zero_full, zero = np.zeros(full.nv), np.zeros(red.nv)
+        tau_full = pin.rnea(full, data, _full_q(swing, q), zero_full, zero_full)[idx]
+        tau = pin.rnea(red, red.createData(), q, zero, zero)
+        np.testing.assert_allclose(tau, tau_full, atol=1e-9)
+
+
+def test_swing_task(swing):
+    q_star, v_star, tau_star = swing.equilibrium()
+    assert q_star.tolist() == [-0.4, 0.8, -0.4]
+    a = pin.aba(swing.model, swing.model.createData(), q_star, v_star, tau_star)
+    assert np.abs(a).max() < 1e-9
+    q0, v0 = swing.initial_state()
+    assert q0.tolist() == [0.0, 0.05, 0.0] and v0.tolist() == [0.0, 0.0, 0.0]
+    q = torch.tensor([[*q_star]] * 2 + [[0, -0.01, 0], [0, 0.05, 0]], dtype=torch.float64)
+    v = torch.tensor([[0, 0, 0], [2.0, 0, 0], [0, 0, 0], [0, 0, 7.5]], dtype=torch.float64)
+    r = swing.reward(q, v)
+    assert r[0].item() == 1.0 and r[1].item() == pytest.approx(np.exp(-0.5))  # s_v = 2 rad/s
+    d2 = 0.4**2 + 0.81**2 + 0.4**2
+    assert r[2].item() == pytest.approx(np.exp(-d2 / (2 * 0.25)))
+    assert swing.failure(q, v).tolist() == [False, False, True, True]  # knee < 0; |v| > 5.8
+    assert swing.state_names()[:3] == ["q_hip_pitch", "q_knee", "q_ankle_pitch"]
+
+
+# --- (b) the re-rooted model is the source robot standing on its foot --------------------------
+def test_rerooted_mass_and_com_equal_the_full_robots_on_its_foot(balance):
+    src, new = balance.source, balance.model
+    full, data = src.model, src.model.createData()
+    ankle = src.joint_ids[-1]
+    total = sum(y.mass for y in full.inertias)
+    rerooted = sum(y.mass for y in new.inertias[1:]) + balance.foot.mass
+    assert rerooted == pytest.approx(total, abs=1e-9)
+    assert total == pytest.approx(90.272192, abs=1e-6)
+    pin.forwardKinematics(full, data, src.posture)
+    foot_m_ground = data.oMi[ankle].actInv(balance.ground)  # the ground is fixed to the foot
+    new_data = new.createData()
+    pin.forwardKinematics(new, new_data, np.zeros(3))
+    top_m_pelvis = new_data.oMi[3].actInv(balance.ground.actInv(data.oMi[1]))
+    q_kept = src.posture[[full.joints[j].idx_q for j in src.joint_ids]]
+    rng = np.random.default_rng(1)
+    for dq in _random_chain_q(new, rng, 20):  # ankle, knee, hip
+        com = pin.centerOfMass(full, data, _full_q(balance, q_kept + dq[::-1]))
+        ground = data.oMi[ankle] * foot_m_ground
+        expected = ground.actInv(com)
+        np.testing.assert_allclose(balance._kinematics(dq[None])[0][0], expected, atol=1e-9)
+        moving = pin.centerOfMass(new, new_data, dq) * new_data.mass[0]
+        whole = (moving + balance.foot.mass * balance.foot.lever) / total
+        np.testing.assert_allclose(whole, expected, atol=1e-9)
+        # the pelvis moves with the top body: q_new = q_source − q_posture, no sign flip
+        pelvis = ground.actInv(data.oMi[1])
+        top = new_data.oMi[3] * top_m_pelvis
+        np.testing.assert_allclose(top.homogeneous, pelvis.homogeneous, atol=1e-9)
+
+
+def test_rerooted_joints_sit_at_the_sources(balance):
+    src, new = balance.source, balance.model
+    data, new_data = src.model.createData(), new.createData()
+    pin.forwardKinematics(src.model, data, src.posture)
+    pin.forwardKinematics(new, new_data, np.zeros(3))
+    for k, j in enumerate(reversed(src.joint_ids), start=1):
+        expected = balance.ground.actInv(data.oMi[j].translation)
+        np.testing.assert_allclose(new_data.oMi[k].translation, expected, atol=1e-12)
+    ankle = new_data.oMi[1].translation
+    assert ankle[:2] == pytest.approx([0, 0], abs=1e-12)
+    assert ankle[2] == pytest.approx(0.107, abs=1e-9)  # Talos: left_sole_link 0.107 m below
+    q_p = src.posture[[src.model.joints[j].idx_q for j in reversed(src.joint_ids)]]
+    np.testing.assert_allclose(new.lowerPositionLimit, [-1.309, 0.0, -2.095] - q_p)
+    np.testing.assert_allclose(new.upperVelocityLimit, [5.8, 7.0, 5.8])
+    assert new.effortLimit.tolist() == [160.0, 300.0, 160.0]
+    assert balance.state_names() == [
+        "q_ankle_pitch", "q_knee", "q_hip_pitch", "v_ankle_pitch", "v_knee", "v_hip_pitch",
+    ]  # fmt: skip
+
+
+# --- (c) upright is an unstable equilibrium; (d) ABA and RNEA agree -----------------------------
+def test_upright_is_an_unstable_equilibrium(balance):
+    q, v, tau = balance.equilibrium()
+    model, data = balance.model, balance.model.createData()
+    assert q[1:].tolist() == [0.0, 0.0]  # knee and hip at the posture
+    assert balance._kinematics(q[None])[0][0, 0] == pytest.approx(0.0, abs=1e-12)  # CoM over ankle
+    np.testing.assert_allclose(tau, pin.rnea(model, data, q, v, v), atol=1e-12)
+    assert np.abs(pin.aba(model, data, q, v, tau)).max() < 1e-9
+    foot = balance.foot
+    # it holds the foot's weight only (about an axis 0.0017 rad off y: the posture's ankle roll)
+    assert tau[0] == pytest.approx(-foot.mass * G * foot.lever[0], rel=1e-5)
+    lin = linearize(balance, dt=0.01)
+    assert lin.eigenvalues().real.max() > 1.0
+    assert np.abs(lin.discrete_eigenvalues()).max() > 1.0
+
+
+@pytest.mark.parametrize("name", ["leg_swing", "leg_balance"])
+def test_aba_and_rnea_agree(name, swing, balance):
+    rob = swing if name == "leg_swing" else balance
+    model, data = rob.model, rob.model.createData()
+    rng = np.random.default_rng(2)
+    for q in _random_chain_q(model, rng, 20):
+        v, tau = rng.normal(size=3), rng.uniform(-100, 100, size=3)
+        a = pin.aba(model, data, q, v, tau).copy()
+        mass_matrix = pin.crba(model, data, q)
+        mass_matrix = np.triu(mass_matrix) + np.triu(mass_matrix, 1).T
+        np.testing.assert_allclose(mass_matrix @ a + pin.nle(model, data, q, v), tau, atol=1e-8)
+        np.testing.assert_allclose(pin.rnea(model, data, q, v, a), tau, atol=1e-8)
+
+
+# --- (e) ZMP --------------------------------------------------------------------------------
+def _ground_wrench_from_momentum(rob, q, v, tau):
+    """(f, n) of the ground on the foot, at the world origin, from the centroidal momentum rate."""
+    model, data = rob.model, rob.model.createData()
+    a = pin.aba(model, data, q, v, tau).copy()
+    pin.computeCentroidalMomentumTimeVariation(model, data, q, v, a)
+    mass, com = data.mass[0], data.com[0]
+    gravity = model.gravity.linear
+    p_dot, l_dot = data.dhg.linear, data.dhg.angular  # moving bodies, about their CoM
+    f = p_dot - mass * gravity - rob.foot.mass * gravity
+    n = l_dot + np.cross(com, p_dot - mass * gravity)
+    n -= np.cross(rob.foot.lever, rob.foot.mass * gravity)
+    return f, n
+
+
+def test_zmp_equals_the_com_when_static_and_matches_the_momentum_rate(balance):
+    model, data = balance.model, balance.model.createData()
+    rng = np.random.default_rng(3)
+    qs = balance.q_up + rng.uniform(-0.2, 0.2, size=(10, 3))
+    qs[0] = balance.q_up  # upright: the ZMP under the ankle
+    zero = np.zeros((10, 3))
+    hold = np.stack([pin.rnea(model, data, q, z, z) for q, z in zip(qs, zero, strict=True)])
+    s = balance.sensors(torch.from_numpy(qs), torch.from_numpy(zero), torch.from_numpy(hold))
+    np.testing.assert_allclose(s[:, 2], s[:, 0], atol=1e-9)  # ZMP x = CoM x
+    assert s[0, 2].item() == pytest.approx(0.0, abs=1e-12)
+    np.testing.assert_allclose(s[:, 3], balance._mass * G, rtol=1e-12)  # f_z = M g
+    v, tau = rng.normal(size=(10, 3)), rng.uniform(-50, 50, size=(10, 3))
+    s = balance.sensors(torch.from_numpy(qs), torch.from_numpy(v), torch.from_numpy(tau))
+    for k in range(10):
+        f, n = _ground_wrench_from_momentum(balance, qs[k], v[k], tau[k])
+        assert s[k, 2].item() == pytest.approx(-n[1] / f[2], abs=1e-9)
+        assert s[k, 3].item() == pytest.approx(f[2], rel=1e-9)
+
+
+def test_zmp_under_zero_ankle_torque_is_at_the_ankle_up_to_foot_weight_and_shear():
+    """τ_ankle = 0: the leg's force passes through the ankle axis (height h); the foot adds its
+    weight at x_f: ZMP x = (m_f g x_f − h f_x) / f_z (axes exactly along y: ankle roll 0).
+
+    With armature I_a the joint passes τ − I_a q̈ about its axis: the rotor takes the rest.
+    """
+    rob = robot("leg_balance", posture={"leg_left_6_joint": 0.0})
+    rob.model.armature[:] = 0.0
+    h = rob.model.jointPlacements[1].translation[2]
+    rng = np.random.default_rng(4)
+    qs = rob.q_up + rng.uniform(-0.2, 0.2, size=(8, 3))
+    v = rng.normal(size=(8, 3))
+    tau = np.c_[np.zeros(8), rng.uniform(-150, 0, size=8), rng.uniform(-20, 20, size=8)]
+    s = rob.sensors(torch.from_numpy(qs), torch.from_numpy(v), torch.from_numpy(tau))
+    foot = rob.foot
+    for k in range(8):
+        f, _ = _ground_wrench_from_momentum(rob, qs[k], v[k], tau[k])
+        expected = (foot.mass * G * foot.lever[0] - h * f[0]) / f[2]
+        assert s[k, 2].item() == pytest.approx(expected, abs=1e-9)
+    up = torch.from_numpy(rob.equilibrium()[2])[None].clone()
+    up[0, 0] = 0.0  # upright, at rest, without the ankle's 0.46 N·m holding the foot's weight
+    zmp = rob.sensors(torch.from_numpy(rob.q_up)[None], torch.zeros(1, 3).double(), up)[0, 2]
+    assert abs(zmp.item()) < 1e-3  # at the ankle up to the 2.8 kg foot's weight (and shear)
+
+
+def test_balance_reward_failure_and_sensor_failure(balance):
+    q_up = torch.from_numpy(balance.q_up)
+    dq = torch.tensor([[0, 0, 0], [0.05, 0, 0], [0.15, 0, 0], [0, 0.4, 0]], dtype=torch.float64)
+    q, v = q_up + dq, torch.zeros(4, 3, dtype=torch.float64)
+    r = balance.reward(q, v)
+    assert r[0].item() == pytest.approx(1.0, abs=1e-12)
+    assert ((r >= 0) & (r <= 1)).all()
+    # the ankle turns the whole robot: CoM x = −0.77 m · sin δ; the knee tilts the top body
+    assert balance.failure(q, v).tolist() == [False, False, True, True]
+    _, com, _ = balance._state_kinematics(q)
+    assert com[2, 0] == pytest.approx(-0.7696 * np.sin(0.15), abs=1e-3)
+    s = [[0, 0.9, 0.0, 800], [0, 0.9, 0.11, 800], [0, 0.9, -0.1, 800], [0, 0.9, 0, -1]]
+    failed = balance.sensor_failure(torch.tensor(s, dtype=torch.float64))
+    assert failed.tolist() == [False, True, False, True]  # ZMP past the toe; the foot lifts
+    q0, v0 = balance.initial_state()
+    assert torch.allclose(q0 - q_up, torch.tensor([0.011, 0, 0], dtype=torch.float64))
+    assert v0.tolist() == [0.001, 0.0, 0.0]
+
+
+# --- (f) another humanoid; (g) errors ----------------------------------------------------------
+@pytest.mark.parametrize("name", ["leg_swing", "leg_balance"])
+def test_romeo_works_as_source(name):
+    rob = robot(name, **ROMEO)
+    assert list(rob.model.names)[1:] == (
+        ROMEO["joints"] if name == "leg_swing" else ROMEO["joints"][::-1]
+    )
+    q, v, tau = rob.equilibrium()
+    assert np.abs(pin.aba(rob.model, rob.model.createData(), q, v, tau)).max() < 1e-9
+    assert rob.state_names()[0] == ("q_LHipPitch" if name == "leg_swing" else "q_LAnklePitch")
+    if name == "leg_balance":
+        total = sum(y.mass for y in load_model("romeo").inertias)
+        assert rob._mass == pytest.approx(total, abs=1e-9)
+        assert linearize(rob).eigenvalues().real.max() > 1.0
+
+
+BAD_FIELDS = [
+    (
+        dict(source_robot="talosx"),
+        "robot.source_robot='talosx': not an example-robot-data robot; e.g. talos",
+    ),
+    (
+        dict(joints=["leg_left_9_joint"]),
+        "robot.joints: 'leg_left_9_joint' is not a joint of talos; its joints: root_joint, leg_",
+    ),
+    (
+        dict(joints=["root_joint"]),
+        "robot.joints: 'root_joint' of talos is a JointModelFreeFlyer, not a 1-DoF revolute",
+    ),
+    (
+        dict(joints=DEFAULT_JOINTS[::-1]),
+        "robot.joints: 'leg_left_5_joint' is not an ancestor of 'leg_left_4_joint'",
+    ),
+    (dict(labels=["a"]), "robot.labels=['a']: one label per kept joint (3), or null"),
+    (
+        dict(reference_posture="standing"),
+        "robot.reference_posture='standing': talos has no such SRDF posture (it has: half_sitting)",
+    ),
+    (dict(posture={"neck": 0.1}), "robot.posture: 'neck' is not a joint of talos"),
+]
+
+
+@pytest.mark.parametrize("fields,message", BAD_FIELDS)
+@pytest.mark.parametrize("name", ["leg_swing", "leg_balance"])
+def test_bad_source_or_joint_is_a_one_line_error(name, fields, message):
+    with pytest.raises(RobotLoadError) as err:
+        robot(name, **fields)
+    assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+def test_bad_task_values_are_refused():
+    with pytest.raises(ConfigError, match=r"robot.target=\[-0.4, -0.8, -0.4\] is invalid"):
+        robot("leg_swing", target=[-0.4, -0.8, -0.4])
+    with pytest.raises(ConfigError, match="robot.initial_state=.* a list of 6 finite numbers"):
+        robot("leg_swing", initial_state=[0.0, 0.1])
+    with pytest.raises(ConfigError, match="robot.support"):
+        robot("leg_balance", support=[0.05, 0.1])
+    with pytest.raises(RobotLoadError, match="robot.sole_frame='left_gripper'"):
+        robot("leg_balance", sole_frame="left_gripper")
