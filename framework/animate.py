@@ -182,16 +182,22 @@ def _hull(points: np.ndarray) -> np.ndarray:
 
 
 def side_axes(geom: Geometry, qs: np.ndarray) -> tuple[int, int]:
-    """World axes (horizontal, vertical) of the side view: z up, x or y (whichever moves more)."""
+    """World axes (horizontal, vertical) of the side view: z up, and x or y, whichever the
+    bodies move along more over the rollout (their extent breaks a tie: a robot at rest)."""
     data, gdata = geom.model.createData(), geom.visual.createData()
-    pts = []
+    frames = []
     for q in qs[:: max(1, len(qs) // 50)]:
         pin.forwardKinematics(geom.model, data, q)
         pin.updateFramePlacements(geom.model, data)
         pin.updateGeometryPlacements(geom.model, data, geom.visual, gdata)
-        pts += [m.translation for m in gdata.oMg] + [f.translation for f in data.oMf]
-    spread = np.ptp(np.array(pts), axis=0)
-    return (1 if spread[1] > spread[0] else 0), 2
+        frames.append(
+            [m.translation.copy() for m in gdata.oMg] + [f.translation.copy() for f in data.oMf]
+        )
+    pts = np.array(frames)  # [T, points, 3]
+    motion = np.ptp(pts, axis=0).mean(axis=0)
+    if abs(motion[0] - motion[1]) < 1e-9:
+        motion = np.ptp(pts.reshape(-1, 3), axis=0)
+    return (1 if motion[1] > motion[0] else 0), 2
 
 
 def gif_animation(

@@ -26,7 +26,15 @@ import torch
 
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, RobotLoadError
-from robots.leg_chain import LegChainConfig, Source, check_state, limit_failure, load_source, vector
+from robots.leg_chain import (
+    LegChainConfig,
+    Source,
+    check_state,
+    limit_failure,
+    load_source,
+    source_geometry,
+    vector,
+)
 
 _FLIP = {  # a rotation by π that reverses the joint axis of each aligned revolute type
     "JointModelRX": (pin.JointModelRX, pin.utils.rotate("z", math.pi)),
@@ -67,6 +75,10 @@ class ReRooted:
     """The stance foot's spatial inertia in the world frame (the universe: no algorithm sees it)."""
     ground: pin.SE3
     """The new world frame in the source's world frame at the posture."""
+    carrier: dict[int, int]
+    """Source joint id → the new joint whose body now carries that source body (0: the ground)."""
+    frames: list[pin.SE3]
+    """World placement of each new joint at q = 0, universe first (the source at the posture)."""
 
 
 def reroot(
@@ -93,6 +105,8 @@ def reroot(
     new = pin.Model()
     new.name = f"{src.name}_stance_leg"
     parent, parent_frame = 0, pin.SE3.Identity()
+    carrier = dict.fromkeys(subtree[-1], 0)
+    frames = [pin.SE3.Identity()]
     for body, j in zip(moved, reversed(chain), strict=True):
         jmodel = model.joints[j]
         kind = jmodel.shortname()
@@ -113,10 +127,28 @@ def reroot(
             model.upperPositionLimit[iq : iq + 1] - q[iq],
         )
         new.appendBodyToJoint(parent, frame.actInv(inertia(body)), pin.SE3.Identity())
+        carrier.update(dict.fromkeys(body, parent))
+        frames.append(frame)
         parent_frame = frame
     new.lowerVelocityLimit = -new.upperVelocityLimit  # pin 4 sets lower = +upper
     new.armature = np.array([model.armature[model.joints[j].idx_v] for j in reversed(chain)])
-    return ReRooted(new, inertia(subtree[-1]), ground)
+    return ReRooted(new, inertia(subtree[-1]), ground, carrier, frames)
+
+
+def reroot_geometry(src: Source, rerooted: ReRooted, geometry: pin.GeometryModel):
+    """``geometry`` of the source moved onto the re-rooted model: each object keeps its place
+    at the posture and follows the new joint that carries its body (the foot's: the ground)."""
+    data = src.model.createData()
+    pin.forwardKinematics(src.model, data, src.posture)
+    out = pin.GeometryModel()
+    for g in geometry.geometryObjects:
+        world = rerooted.ground.actInv(data.oMi[g.parentJoint] * g.placement)
+        joint = rerooted.carrier[g.parentJoint]
+        moved = g.copy()
+        moved.parentJoint, moved.parentFrame = joint, 0
+        moved.placement = rerooted.frames[joint].actInv(world)
+        out.addGeometryObject(moved)
+    return out
 
 
 def _ground(src: Source, data: pin.Data, sole_frame: str | None, ankle_height: float | None):
@@ -198,8 +230,13 @@ class LegBalance(Robot):
         """The stance leg re-rooted at the sole (see :func:`reroot`)."""
         self.source = load_source(self.cfg)
         rerooted = reroot(self.source, self.cfg.sole_frame, self.cfg.ankle_height)
-        self.foot, self.ground = rerooted.foot, rerooted.ground
+        self.foot, self.ground, self._rerooted = rerooted.foot, rerooted.ground, rerooted
         return rerooted.model
+
+    def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
+        """The source's meshes on the re-rooted chain, the foot on the ground (pinrl-animate)."""
+        visual, collision = source_geometry(self.source)
+        return tuple(reroot_geometry(self.source, self._rerooted, g) for g in (visual, collision))
 
     # --- kinematics, batched ----------------------------------------------------------------
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:

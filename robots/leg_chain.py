@@ -86,6 +86,16 @@ def load_model(name: str, field: str = "robot.source_robot") -> pin.Model:
     return model
 
 
+def source_geometry(src: Source) -> tuple[pin.GeometryModel, pin.GeometryModel]:
+    """Visual and collision models of the source robot, meshes included (~1 s for Talos)."""
+    import example_robot_data as erd
+
+    robot = erd.load(src.name)
+    if robot.model.njoints != src.model.njoints:
+        raise RobotLoadError(f"robot.source_robot={src.name!r}: its meshes fit another model")
+    return robot.visual_model, robot.collision_model
+
+
 def joint_id(model: pin.Model, name: str, field: str, source: str) -> int:
     """Id of joint ``name``; a one-line error listing the model's joints if there is none."""
     if not model.existJointName(name):

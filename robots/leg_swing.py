@@ -23,6 +23,7 @@ from robots.leg_chain import (
     limit_failure,
     load_source,
     reduced_model,
+    source_geometry,
     vector,
 )
 
@@ -79,6 +80,15 @@ class LegSwing(Robot):
         """The source with every joint but the kept chain locked at the posture."""
         self.source = load_source(self.cfg)
         return reduced_model(self.source)
+
+    def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
+        """The source's meshes on the reduced model (for pinrl-animate), locked as the model is."""
+        src = self.source
+        lock = [j for j in range(1, src.model.njoints) if j not in set(src.joint_ids)]
+        _, (visual, collision) = pin.buildReducedModel(
+            src.model, list(source_geometry(src)), lock, src.posture
+        )
+        return visual, collision
 
     def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """``initial_state`` split into (q, v)."""

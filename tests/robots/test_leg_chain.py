@@ -314,3 +314,30 @@ def test_bad_task_values_are_refused():
         robot("leg_balance", support=[0.05, 0.1])
     with pytest.raises(RobotLoadError, match="robot.sole_frame='left_gripper'"):
         robot("leg_balance", sole_frame="left_gripper")
+
+
+def test_meshes_follow_the_reduced_and_rerooted_chains(swing, balance):
+    """Each mesh sits where the full robot's does at the same joint angles (pinrl-animate)."""
+    import example_robot_data as erd
+
+    full = erd.load("talos")
+    fmodel, fvisual = full.model, full.visual_model
+    fdata, fgdata = fmodel.createData(), pin.GeometryData(fvisual)
+    rng = np.random.default_rng(3)
+    ankle = balance.source.joint_ids[-1]
+    pin.forwardKinematics(fmodel, fdata, balance.source.posture)
+    foot_m_ground = fdata.oMi[ankle].actInv(balance.ground)  # the ground is fixed to the foot
+    q_kept = balance.source.posture[[fmodel.joints[j].idx_q for j in balance.source.joint_ids]]
+    for rob in (swing, balance):
+        visual, _ = rob.geometry_models()
+        assert visual.ngeoms == fvisual.ngeoms
+        data, gdata = rob.model.createData(), pin.GeometryData(visual)
+        for q in _random_chain_q(rob.model, rng, 3):
+            pin.updateGeometryPlacements(rob.model, data, visual, gdata, q)
+            hip_first = q if rob is swing else q_kept + q[::-1]
+            pin.updateGeometryPlacements(fmodel, fdata, fvisual, fgdata, _full_q(rob, hip_first))
+            # leg_swing's world is the full robot's; leg_balance's is the ground under the foot
+            world = pin.SE3.Identity() if rob is swing else fdata.oMi[ankle] * foot_m_ground
+            for g in range(visual.ngeoms):
+                expected = world.actInv(fgdata.oMg[g]).homogeneous
+                np.testing.assert_allclose(gdata.oMg[g].homogeneous, expected, atol=1e-9)
