@@ -47,6 +47,19 @@ def td_gram_condition(result: RunResult) -> dict:
     }
 
 
+def task_summary(result: RunResult) -> dict:
+    """The robot's task error over the last 5 s per member, and who met its tolerance."""
+    err = result.final_task_error
+    if err is None:
+        return {}
+    out = {"final_task_error": err.tolist(), **quantiles(err.tolist(), "final_task_error")}
+    tol = result.env.robot.task_tolerance
+    if tol is not None:
+        met = [e <= tol for e in err.tolist()]
+        out.update(task_tolerance=tol, task_met=met, task_met_rate=sum(met) / len(met))
+    return out
+
+
 def summarize(result: RunResult, meta: dict) -> dict:
     """summary.json's content: per-member outcomes and run-level rates."""
     cfg, dt = result.cfg, result.env.dt
@@ -69,6 +82,7 @@ def summarize(result: RunResult, meta: dict) -> dict:
         "final_value": result.final_value.tolist(),
         **quantiles(result.final_value.tolist(), "final_value"),
         "v_max": getattr(result.learner, "v_max", None),
+        **task_summary(result),
         **td_gram_condition(result),
         "wall_time": result.wall_time,
         "env_steps_per_second": cfg.steps * cfg.num_seeds / result.wall_time,

@@ -122,6 +122,14 @@ class Robot:
         """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
         return torch.cat((q, v), dim=-1)
 
+    task_tolerance: float | None = None
+    """A member whose mean :meth:`task_error` over the last 5 s is at most this met the task."""
+
+    def task_error(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor | None:
+        """Distance ``[B]`` from the task's goal (e.g. the largest joint-angle error, rad), if the
+        task has one; its mean over the last 5 s goes to summary.json. None: no such measure."""
+        return None
+
     def sensor_names(self) -> list[str]:
         """Names of the robot's sensor outputs (e.g. CoM, ZMP); none by default."""
         return []

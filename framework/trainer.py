@@ -39,6 +39,8 @@ class RunResult:
     """Per member, the control steps k whose next state x_{k+1} failed."""
     final_value: torch.Tensor
     """[B] mean V̂ over the last 5 s."""
+    final_task_error: torch.Tensor | None
+    """[B] mean robot task error over the last 5 s; None if the task has no such measure."""
     stats: torch.Tensor | None
     """[S, 5, 3] quantiles (STAT_QUANTILES) over members of STAT_SIGNALS every ``stats_every``
     steps; None for a single member."""
@@ -140,6 +142,8 @@ class LoopState:
     stats: torch.Tensor | None
     moments: TDMoments | None
     wall_time: float
+    task_error_sum: torch.Tensor | None = None
+    """[B] sum of the robot's task error over the last 5 s (robots with :meth:`task_error`)."""
 
     @classmethod
     def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
@@ -202,6 +206,7 @@ def train(
         failures=state.failures,
         failure_steps=state.failure_steps,
         final_value=state.value_sum / window,
+        final_task_error=None if state.task_error_sum is None else state.task_error_sum / window,
         stats=state.stats,
         td_moments=state.moments,
         wall_time=state.wall_time,
@@ -276,6 +281,11 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 state.moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
             if k >= window_start:
                 state.value_sum += value
+                err = robot.task_error(q, v)  # the state reached, before any re-initialisation
+                if err is not None:
+                    state.task_error_sum = (
+                        0 if state.task_error_sum is None else state.task_error_sum
+                    ) + err
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if failed.any():

@@ -45,6 +45,9 @@ class LegSwingConfig(LegChainConfig):
     """s_v in rad/s of the reward's velocity term; null: no velocity term."""
     limit_margin: float = 0.0
     """q within this (rad) of a URDF position limit is a failure."""
+    hold_tolerance: float = 0.0872664626
+    """The posture is held if max_j |q_j − q*_j|, averaged over the last 5 s, is at most this
+    (rad; 5°): summary.json's task_met."""
 
 
 @ROBOTS.register("leg_swing")
@@ -75,6 +78,9 @@ class LegSwing(Robot):
         ):
             check_state(self.model, name, x.tolist(), x[:n], x[n:], margin)
         self._target_t = torch.from_numpy(self.target)
+        if not (np.isfinite(cfg.hold_tolerance) and cfg.hold_tolerance > 0):
+            raise ConfigError("robot.hold_tolerance", cfg.hold_tolerance, "a number > 0 (rad)")
+        self.task_tolerance = float(cfg.hold_tolerance)
 
     def build_model(self) -> pin.Model:
         """The source with every joint but the kept chain locked at the posture."""
@@ -111,6 +117,10 @@ class LegSwing(Robot):
         if cfg.reward_velocity_width is not None:
             exponent = exponent + (v**2).sum(-1) / (2 * cfg.reward_velocity_width**2)
         return torch.exp(-exponent)
+
+    def task_error(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """max_j |q_j − q*_j| in rad: the largest joint-angle error from the target posture."""
+        return (q - self._target_t).abs().amax(-1)
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """A URDF position limit (less the margin) or velocity limit exceeded."""

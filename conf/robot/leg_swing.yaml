@@ -15,4 +15,5 @@ reinit_state: null                   # (q, v) after a failure; null: initial_sta
 reward_width: 0.5                    # s_q (rad) of r = exp(-|q - q*|^2/(2 s_q^2) - |v|^2/(2 s_v^2))
 reward_velocity_width: 2.0           # s_v (rad/s); null: no velocity term
 limit_margin: 0.0                    # q within this (rad) of a URDF position limit fails
+hold_tolerance: 0.0872664626         # held: max |q - q*| averaged over the last 5 s <= this (5 deg)
 effort_limit: null                   # null: the URDF's (Talos 160/300/160 N·m)

@@ -341,3 +341,17 @@ def test_meshes_follow_the_reduced_and_rerooted_chains(swing, balance):
             for g in range(visual.ngeoms):
                 expected = world.actInv(fgdata.oMg[g]).homogeneous
                 np.testing.assert_allclose(gdata.oMg[g].homogeneous, expected, atol=1e-9)
+
+
+def test_swing_task_error_and_the_summary_of_who_holds_the_target(swing):
+    q = torch.tensor([[-0.3, 0.6, -0.4], [-0.4, 0.8, -0.4]], dtype=torch.float64)
+    assert swing.task_error(q, torch.zeros_like(q)).tolist() == pytest.approx([0.2, 0.0])
+    from framework.outputs import summarize
+    from framework.trainer import train
+    from tests.conftest import train_config
+
+    cfg = train_config("robot=leg_swing", "learner=lqr", "~experiment", "sim_time=6",
+                       "num_seeds=2", "log.figures=false")  # fmt: skip
+    s = summarize(train(cfg), {})
+    assert s["task_met"] == [True, True]  # the LQR reaches the target from hanging within 1 s
+    assert 0 < s["final_task_error_median"] < s["task_tolerance"]
