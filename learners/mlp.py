@@ -1,0 +1,85 @@
+"""B independent multilayer perceptrons evaluated as one batched product per layer.
+
+Layer l of member b maps h [in] to act(h W_b + c_b) with W_b [in, out]; all members run in
+one ``torch.baddbmm`` per layer. Member b's initial weights come from its own generator,
+seeded from its own seed, so they do not depend on the batch the member runs in.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Sequence
+
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
+    "tanh": torch.tanh,
+    "relu": F.relu,
+    "elu": F.elu,
+    "silu": F.silu,
+    "softplus": F.softplus,
+}
+"""Hidden-layer activation by config name."""
+
+
+def member_generator(seed: int, stream: int) -> torch.Generator:
+    """A generator for member ``seed``'s stream ``stream`` (e.g. 1 = critic, 2 = actor).
+
+    Mixing the stream in keeps a net's initial weights uncorrelated with the member's
+    exploration noise, whose generator is seeded with the bare seed.
+    """
+    mixed = (int(seed) * 0x9E3779B97F4A7C15 + int(stream) * 0xBF58476D1CE4E5B9) % 2**63
+    return torch.Generator().manual_seed(mixed)
+
+
+class BatchedMLP(nn.Module):
+    """B independent MLPs: [B, in] → [B, out], weights [B, fan_in, fan_out] per layer.
+
+    Initialisation per member and layer: W, c ~ U(−1/√fan_in, 1/√fan_in) (as ``nn.Linear``);
+    ``zero_output`` sets the last layer to 0, so the net starts at 0 everywhere, like the
+    paper's zero weights.
+    """
+
+    def __init__(
+        self,
+        seeds: Sequence[int],
+        sizes: Sequence[int],
+        activation: str = "tanh",
+        stream: int = 0,
+        zero_output: bool = False,
+        dtype: torch.dtype = torch.float64,
+    ):
+        super().__init__()
+        if len(sizes) < 2:
+            raise ValueError(f"sizes={list(sizes)}: need at least [in, out]")
+        if activation not in ACTIVATIONS:
+            raise ValueError(f"activation={activation!r}; allowed: {', '.join(ACTIVATIONS)}")
+        self.sizes, self.activation = list(sizes), activation
+        self._act = ACTIVATIONS[activation]
+        gens = [member_generator(s, stream) for s in seeds]
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for layer, (fan_in, fan_out) in enumerate(zip(sizes[:-1], sizes[1:])):
+            bound = 0.0 if zero_output and layer == len(sizes) - 2 else 1.0 / math.sqrt(fan_in)
+            w, c = [], []
+            for g in gens:  # once at construction: member b's numbers come from its own stream
+                w.append(torch.rand(fan_in, fan_out, generator=g, dtype=dtype))
+                c.append(torch.rand(1, fan_out, generator=g, dtype=dtype))
+            self.weights.append(nn.Parameter(torch.stack(w).mul_(2 * bound).sub_(bound)))
+            self.biases.append(nn.Parameter(torch.stack(c).mul_(2 * bound).sub_(bound)))
+
+    @property
+    def batch_size(self) -> int:
+        """B, the number of members."""
+        return self.weights[0].shape[0]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        """[B, in] → [B, out]; member b's row through member b's net."""
+        h = x.unsqueeze(-2)  # [B, 1, in]
+        last = len(self.weights) - 1
+        for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(c, h, w)
+            if layer < last:
+                h = self._act(h)
+        return h.squeeze(-2)

@@ -1,0 +1,359 @@
+"""The seed paper's actor-critic with MLPs: residual-gradient critic, noise-perturbed actor.
+
+Same algorithm as :mod:`learners.rbf_actor_critic`, with V̂(x) and A(x) each a
+:class:`learners.mlp.BatchedMLP` (one net per batch member) instead of φ(x)ᵀw, so it scales
+to several joints (state 2·nv, torque nv, a torque scale per joint). The critic minimises
+½δ² through both V̂(x) and V̂(x') by autograd (:class:`learners.losses.ResidualGradientLoss`);
+the actor takes the perturbation step of eq. 10 along ∂A/∂w_a, also by autograd.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import TensorDictModule
+from torch import nn
+
+from framework.errors import ConfigError
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from learners.actors import noise_std
+from learners.losses import ResidualGradientLoss
+from learners.mlp import ACTIVATIONS, BatchedMLP
+from learners.noise import NoiseTable, OUNoise
+
+FAILURE_VALUES = ("zero", "reinit", "next")
+REFERENCES = ("none", "equilibrium")
+"""Where the nets' input is centred and what the actor's torque is added to."""
+OPTIMIZERS = ("sgd", "adam")
+CRITIC_STREAM, ACTOR_STREAM = 1, 2
+"""Generator streams of the critic's and the actor's initial weights (see learners.mlp)."""
+
+
+@dataclass
+class MLPActorCriticConfig(LearnerConfig):
+    """Parameters of the MLP actor-critic (the paper's sec. I with MLPs for V̂ and A)."""
+
+    name: str = "mlp_actor_critic"
+    gamma: float = 0.8
+    """Discount factor γ, in (0, 1); V_max = 1/(1 − γ)."""
+    critic_lr: float = 0.01
+    """Critic learning rate η of the residual-gradient step on ½δ² (eq. 7–9)."""
+    actor_lr: float = 0.001
+    """Actor learning rate η_A of w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10); at start A moves
+    by η_A δ (‖h‖² + 1) n per step (h: last hidden layer), so keep η_A·width ≪ 1."""
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Hidden layer widths of both nets ([] = V̂ and A linear in the scaled observation)."""
+    activation: str = "tanh"
+    """Hidden-layer activation: tanh, relu, elu, silu or softplus."""
+    zero_output: bool = True
+    """Start each net's last layer at 0, so V̂ = A = 0 at start (the paper's zero weights)."""
+    obs_scale: list[float] | None = None
+    """The observation is divided by this [obs_dim] before both nets (null = 1)."""
+    obs_center: str = "none"
+    """none, or equilibrium: the nets see (x − x_eq)/obs_scale, x_eq the robot's equilibrium
+    (``robot.equilibrium()``, as pinrl-linearize uses)."""
+    action_offset: str = "none"
+    """none, or equilibrium: u = τ_eq + u_max tanh(A(x)) + σn, clipped to τ_eq ± u_max; τ_eq
+    holds the equilibrium (gravity compensation there; 0 for the paper's pendulum)."""
+    u_max: Any = None
+    """Torque scale u_max per joint (eq. 11): null = the robot's effort limits, a number for
+    every joint, or a list [nu]."""
+    sigma0: float = 0.106
+    """σ0 as a fraction of u_max, the same for every joint: σ_j = σ0·u_max_j·(schedule);
+    0.106 = the paper's 0.53 N·m at u_max = 5."""
+    sigma_floor: float = 0.08
+    """Lower clip of σ/σ0 (the paper's 0.08)."""
+    noise_time_constant: float = 0.0
+    """τ (s) of Ornstein–Uhlenbeck noise n_k = a n_{k−1} + √(1−a²) ε_k, a = e^{−dt/τ}; 0 = white."""
+    failure_value: str = "zero"
+    """V̂(x') at a failure: zero (terminal), reinit (bootstrap through the re-initial state)
+    or next (the failed state's own V̂, as if nothing happened)."""
+    failure_penalty: float = 0.0
+    """Subtracted from the reward on the failing step (0 = the paper's reward only)."""
+    clip_action: bool = True
+    """Clip u to ±u_max per joint after adding the noise."""
+    critic_optimizer: str = "sgd"
+    """sgd (w ← w − η ∂½δ²/∂w, eq. 9's rule) or adam (elementwise, so still per member)."""
+    critic_lr_normalized: bool = False
+    """sgd step η/‖∂δ/∂w‖² (NLMS: removes about the fraction η of δ; η < 2) instead of η."""
+    actor_trace: float = 0.0
+    """λ_A: actor trace z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a, w_a ← w_a + η_A δ z, 0 at failure
+    (0 = eq. 10)."""
+    grad_clip: float = 0.0
+    """Per-member bound on the norm of each net's step direction: the critic's (normalized)
+    ∂½δ²/∂w and the actor's δ·Σ_j n_j ∂A_j/∂w_a (δ·z with a trace); 0 = off."""
+
+    def validate(self, obs_dim: int | None = None, action_dim: int | None = None) -> None:
+        """Refuse values outside the algorithm's domain."""
+        p = "learner"
+        if not (0.0 < self.gamma < 1.0):
+            raise ConfigError(f"{p}.gamma", self.gamma, "0 < gamma < 1")
+        for name in ("critic_lr", "sigma0"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0):
+                raise ConfigError(f"{p}.{name}", value, "a finite number > 0")
+        for name in ("actor_lr", "grad_clip", "noise_time_constant"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value >= 0):
+                raise ConfigError(f"{p}.{name}", value, "a finite number ≥ 0")
+        if not (0.0 <= self.sigma_floor <= 1.0):
+            raise ConfigError(f"{p}.sigma_floor", self.sigma_floor, "0 ≤ sigma_floor ≤ 1")
+        if any(int(h) < 1 for h in self.hidden):
+            raise ConfigError(f"{p}.hidden", self.hidden, "a list of widths ≥ 1")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
+        if self.failure_value not in FAILURE_VALUES:
+            raise ConfigError(f"{p}.failure_value", self.failure_value, ", ".join(FAILURE_VALUES))
+        for name in ("obs_center", "action_offset"):
+            if getattr(self, name) not in REFERENCES:
+                raise ConfigError(f"{p}.{name}", getattr(self, name), ", ".join(REFERENCES))
+        if self.critic_optimizer not in OPTIMIZERS:
+            raise ConfigError(f"{p}.critic_optimizer", self.critic_optimizer, ", ".join(OPTIMIZERS))
+        if not (0.0 <= self.actor_trace <= 1.0):
+            raise ConfigError(f"{p}.actor_trace", self.actor_trace, "0 ≤ lambda ≤ 1")
+        if self.critic_lr_normalized and (self.critic_optimizer != "sgd" or self.critic_lr >= 2):
+            raise ConfigError(
+                f"{p}.critic_lr_normalized", True, "only with critic_optimizer=sgd, critic_lr < 2"
+            )
+        if self.obs_scale is not None:
+            ok = all(math.isfinite(s) and s > 0 for s in self.obs_scale)
+            if not ok or (obs_dim is not None and len(self.obs_scale) != obs_dim):
+                raise ConfigError(
+                    f"{p}.obs_scale", self.obs_scale, f"null or {obs_dim} numbers > 0"
+                )
+        if self.u_max is not None:
+            u = list(self.u_max) if isinstance(self.u_max, list | tuple) else [self.u_max]
+            ok = all(isinstance(x, int | float) and math.isfinite(x) and x > 0 for x in u)
+            if not ok or (action_dim is not None and len(u) not in (1, action_dim)):
+                raise ConfigError(
+                    f"{p}.u_max", self.u_max, f"null, a number > 0 or {action_dim} numbers > 0"
+                )
+
+
+class ValueNet(nn.Module):
+    """V̂(x) [B] = MLP((x − x_c) / obs_scale): the critic, one net per member."""
+
+    def __init__(self, mlp: BatchedMLP, obs_scale: torch.Tensor, obs_center: torch.Tensor):
+        super().__init__()
+        self.mlp, self.obs_scale, self.obs_center = mlp, obs_scale, obs_center
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        """[B, obs_dim] → [B]."""
+        return self.mlp((observation - self.obs_center) / self.obs_scale).squeeze(-1)
+
+
+def _rows(per_member: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """[B] viewed as [B, 1, …] to broadcast against ``like``."""
+    return per_member.view(-1, *([1] * (like.dim() - 1)))
+
+
+def member_norm(tensors: list[torch.Tensor]) -> torch.Tensor:
+    """‖(t_1[b], t_2[b], …)‖ [B]: each member's norm over all its tensors.
+
+    The tensors' squared norms are added one after the other, not by a reduction over a
+    stacked dim, whose order of summation would depend on B.
+    """
+    total = tensors[0].flatten(1).square().sum(1)
+    for t in tensors[1:]:
+        total = total + t.flatten(1).square().sum(1)
+    return total.sqrt()
+
+
+@LEARNERS.register("mlp_actor_critic")
+class MLPActorCritic(Learner):
+    """Critic V̂(x) and actor A(x) as B independent MLPs; u = u_max ⊙ (tanh A(x) + σn/u_max).
+
+    ``critic_loss`` (a TorchRL ``LossModule``) owns the critic; its value network reads
+    ``observation`` and writes ``state_value``. The critic's optimizer state (adam) is
+    kept in the learner's ``state_dict`` as extra state, so checkpoints resume exactly.
+    """
+
+    config_class = MLPActorCriticConfig
+
+    def __init__(self, cfg: MLPActorCriticConfig, env: EnvInfo):
+        super().__init__(cfg, env)
+        cfg.validate(env.obs_dim, env.action_dim)
+        f64, nu = torch.float64, env.action_dim
+        scale = torch.ones(env.obs_dim) if cfg.obs_scale is None else torch.tensor(cfg.obs_scale)
+        self.obs_scale = scale.to(f64)
+        self.obs_center = torch.zeros(env.obs_dim, dtype=f64)  # x_c; set by bind()
+        self.action_offset = torch.zeros(nu, dtype=f64)  # τ_eq; set by bind()
+        if cfg.u_max is None:
+            u_max = torch.as_tensor(env.action_max, dtype=f64).reshape(nu)
+        else:
+            u_max = torch.as_tensor(cfg.u_max, dtype=f64).reshape(-1).expand(nu).clone()
+        self.u_max = u_max  # [nu]
+        sizes = [env.obs_dim, *cfg.hidden]
+        critic = BatchedMLP(env.seeds, [*sizes, 1], cfg.activation, CRITIC_STREAM, cfg.zero_output)
+        self.actor = BatchedMLP(
+            env.seeds, [*sizes, nu], cfg.activation, ACTOR_STREAM, cfg.zero_output
+        )
+        value_net = TensorDictModule(
+            ValueNet(critic, self.obs_scale, self.obs_center),
+            in_keys=["observation"],
+            out_keys=["state_value"],
+        )
+        self.critic_loss = ResidualGradientLoss(value_net, cfg.gamma)
+        optim = torch.optim.Adam if cfg.critic_optimizer == "adam" else torch.optim.SGD
+        self.critic_optimizer = optim(self.critic.parameters(), lr=cfg.critic_lr)
+        if cfg.noise_time_constant:
+            self.noise = OUNoise(env.seeds, nu, math.exp(-env.dt / cfg.noise_time_constant))
+        else:
+            self.noise = NoiseTable(env.seeds, nu)
+        if cfg.actor_trace:
+            for i, p in enumerate(self.actor.parameters()):
+                self.register_buffer(f"actor_trace_{i}", torch.zeros_like(p))
+        self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
+        self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
+
+    def bind(self, env) -> MLPActorCritic:
+        """Read the robot's equilibrium if ``obs_center`` or ``action_offset`` asks for it."""
+        cfg = self.cfg
+        if "equilibrium" not in (cfg.obs_center, cfg.action_offset):
+            return self
+        from framework.linearize import equilibrium
+
+        eq = equilibrium(env.robot)
+        f64 = torch.float64
+        if cfg.obs_center == "equilibrium":
+            q, v = torch.as_tensor(eq.q, dtype=f64), torch.as_tensor(eq.v, dtype=f64)
+            self.obs_center.copy_(env.robot.observation(q[None], v[None])[0])
+        if cfg.action_offset == "equilibrium":
+            self.action_offset.copy_(torch.as_tensor(eq.tau, dtype=f64))
+        return self
+
+    @property
+    def actor_traces(self) -> list[torch.Tensor]:
+        """z per actor weight tensor (empty without ``actor_trace``)."""
+        n = len(self.actor.weights) * 2 if self.cfg.actor_trace else 0
+        return [getattr(self, f"actor_trace_{i}") for i in range(n)]
+
+    @property
+    def critic(self) -> BatchedMLP:
+        """The critic's nets (held by ``critic_loss``): scaled x [B, obs_dim] → V̂ [B, 1]."""
+        return self.critic_loss.value_network.module.mlp
+
+    def value(self, obs: torch.Tensor) -> torch.Tensor:
+        """V̂(x) [B] with the current weights."""
+        return self.critic((obs - self.obs_center) / self.obs_scale).squeeze(-1)
+
+    def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
+        """A(x) [B, nu]."""
+        return self.actor((obs - self.obs_center) / self.obs_scale)
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, nu] (no noise)."""
+        return self.action_offset + self.u_max * torch.tanh(self.preactivation(obs))
+
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """u = u_max ⊙ tanh(A(x)) + σ ⊙ n (eq. 11), σ = u_max·σ0·clip((V_max − V̂)/V_max).
+
+        ``noise_std`` is σ/u_max [B] (a fraction of u_max, the same for every joint).
+        """
+        cfg = self.cfg
+        obs = td["observation"]
+        value = self.value(obs)
+        sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)  # fraction of u_max
+        n = self.noise.next()
+        u = self.u_max * torch.addcmul(torch.tanh(self.preactivation(obs)), sigma[:, None], n)
+        if cfg.clip_action:
+            u = torch.minimum(torch.maximum(u, -self.u_max), self.u_max)
+        u = u + self.action_offset
+        td.update({"state_value": value, "noise_std": sigma, "noise": n, "action": u})
+        return td
+
+    def update(self, td: TensorDictBase) -> TensorDictBase:
+        """δ (eq. 6) by the residual-gradient loss, then the critic and actor steps.
+
+        A member whose δ is not finite (a diverged transition) gets a zero gradient (with
+        adam its moments still move it); its ``td_error`` is NaN.
+        """
+        cfg = self.cfg
+        failed = td["next", "terminated"].reshape(-1)
+        reward = td["next", "reward"].reshape(-1)
+        if cfg.failure_penalty:
+            reward = reward - cfg.failure_penalty * failed
+        finite = torch.isfinite(reward)
+        next_obs = td["next", "observation"]
+        terminated = failed if cfg.failure_value == "zero" else torch.zeros_like(failed)
+        if cfg.failure_value == "reinit":
+            next_obs = torch.where(failed[:, None], self.reinit_observation, next_obs)
+        transition = TensorDict(
+            {
+                "observation": td["observation"],
+                ("next", "observation"): next_obs,
+                ("next", "reward"): torch.where(finite, reward, 0.0),
+                ("next", "terminated"): terminated,
+            },
+            batch_size=td.batch_size,
+        )
+        critic_params, actor_params = list(self.critic.parameters()), list(self.actor.parameters())
+        with torch.enable_grad():
+            loss = self.critic_loss(transition)  # ½δ² through V̂(x) and V̂(x') (eq. 7)
+            # Σ_j n_j A_j(x): its gradient is Σ_j n_j ∂A_j/∂w_a (eq. 10)
+            perturbation = (td["noise"] * self.preactivation(td["observation"])).sum()
+            # one backward pass for both: the two nets share no weights
+            grads = torch.autograd.grad(
+                loss["loss_critic"] + perturbation, critic_params + actor_params
+            )
+        critic_grads, actor_grads = grads[: len(critic_params)], grads[len(critic_params) :]
+        delta = loss["td_error"]
+        if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
+            norm2 = member_norm(list(critic_grads)).square().clamp_min(1e-300)
+            critic_grads = [g * _rows(delta.square() / norm2, g) for g in critic_grads]
+        actor_dirs = actor_grads
+        if cfg.actor_trace:  # z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a
+            actor_dirs = self.actor_traces
+            for z, g in zip(actor_dirs, actor_grads):
+                z.mul_(cfg.gamma * cfg.actor_trace).add_(g)
+        # the actor step is step_b · actor_dirs[b]; the clip only rescales step_b
+        step = torch.where(finite, delta, 0.0)
+        critic_scale = self._clip_scale(critic_grads, finite)
+        if critic_scale is not None:
+            critic_grads = [g * _rows(critic_scale, g) for g in critic_grads]
+        actor_scale = self._clip_scale(actor_dirs, finite, step.abs())
+        if actor_scale is not None:
+            step = step * actor_scale
+        self._critic_step(critic_params, critic_grads)
+        for p, z in zip(actor_params, actor_dirs):  # w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10)
+            p.data.addcmul_(z, _rows(step, z), value=cfg.actor_lr)
+        if cfg.actor_trace and failed.any():  # a failure ends the trajectory z belongs to
+            for z in actor_dirs:
+                z[failed] = 0.0
+        td.set("td_error", torch.where(finite, delta, torch.nan))
+        return td
+
+    def _clip_scale(self, grads, keep: torch.Tensor, factor: torch.Tensor | None = None):
+        """[B] scale that bounds each member's ‖factor_b · grads[b]‖ by grad_clip and zeroes the
+        members not in ``keep``; None when it would be 1 for every member."""
+        clip = self.cfg.grad_clip
+        if not clip and bool(keep.all()):
+            return None
+        scale = keep.to(torch.float64)
+        if clip:
+            norm = member_norm(list(grads))
+            if factor is not None:
+                norm = norm * factor
+            scale = scale * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
+        return scale
+
+    def _critic_step(self, params, grads) -> None:
+        """One optimizer step along the residual gradient ∂½δ²/∂w (eq. 9 for sgd)."""
+        for p, g in zip(params, grads):
+            p.grad = g
+        self.critic_optimizer.step()
+        for p in params:
+            p.grad = None
+
+    def get_extra_state(self) -> dict:
+        """The critic optimizer's state (adam's moments and step count; empty for sgd)."""
+        return {"critic_optimizer": copy.deepcopy(self.critic_optimizer.state_dict())}
+
+    def set_extra_state(self, state: dict) -> None:
+        """Inverse of :meth:`get_extra_state`."""
+        self.critic_optimizer.load_state_dict(state["critic_optimizer"])
