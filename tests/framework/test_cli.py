@@ -21,9 +21,6 @@ SUMMARY_FIELDS = {
     "success_rate": float, "final_value": list, "wall_time": float,
     "env_steps_per_second": float,
 }  # fmt: skip
-EXPERIMENTS = sorted(
-    p.stem for p in (Path(__file__).parents[2] / "conf" / "experiment").glob("*.yaml")
-)
 FIGURES = ["fig4_states", "fig5_value", "fig6_control", "fig7_td_error", "fig8_noise_std"]
 
 

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
+import pytest
 import torch
 
 from framework.trainer import log_columns, train
@@ -42,3 +45,26 @@ def test_value_estimate_grows_from_zero_toward_v_max():
     assert value[0] == 0.0
     assert value[-500:].mean() > 1.0  # learnt: far above the initial 0, below V_max = 5
     assert value.max() < 5.0 * 1.5
+
+
+EXPERIMENTS = sorted(
+    p.stem for p in (Path(__file__).parents[2] / "conf" / "experiment").glob("*.yaml")
+)
+
+
+@pytest.mark.parametrize("experiment", EXPERIMENTS)
+def test_every_experiment_preset_composes_and_trains(experiment):
+    r = train(train_config(f"experiment={experiment}", "sim_time=0.2", "num_seeds=2"))
+    assert r.cfg.steps == 20 and torch.isfinite(r.log[:, :, 0]).all()
+
+
+def test_short_training_run_every_robot(robot_name):
+    """Every registered robot (third-party ones included) trains under the MLP learner."""
+    cfg = train_config(f"robot={robot_name}", "learner=mlp_actor_critic", "~experiment",
+                       "sim_time=0.3", "num_seeds=2", "log.members=2")  # fmt: skip
+    r = train(cfg)
+    assert r.log.shape[:2] == (30, 2)
+    assert torch.isfinite(r.log).all()  # states, torques, V̂, δ, σ, sensors: no NaN, no inf
+    assert (r.diverged == 0).all()
+    u = r.log[:, :, r.env.obs_dim : r.env.obs_dim + r.env.nv]
+    assert (u.abs() <= r.env.tau_max + 1e-12).all()
