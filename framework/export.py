@@ -1,7 +1,8 @@
 """``pinrl-export``: a trained controller as dependency-free C99, TorchScript or ONNX.
 
 ``pinrl-export <run dir> --format c|torchscript|onnx [--out DIR] [--member i]`` rebuilds the
-run from its checkpoint.pt and writes member i's deterministic torque (no noise, clipped
+run from its checkpoint.pt and writes member i's deterministic torque (learners
+``rbf_actor_critic`` here and ``mlp_actor_critic`` in :mod:`framework.export_mlp`) (no noise, clipped
 to ±u_max and to the effort limit) in the chosen format:
 
 - ``c``: ``pinrl_policy.h`` + ``pinrl_policy.c`` with weights, centres and sizes embedded as
@@ -100,8 +101,15 @@ def rbf_actor_critic_policy(run: LoadedRun, member: int) -> RBFPolicy:
     return RBFPolicy(feats.centres, feats.size, learner.actor_weight[member], u_max, limit)
 
 
-EXPORTERS: dict[str, Callable[[LoadedRun, int], RBFPolicy]] = {
+def _mlp_policy(run: LoadedRun, member: int) -> nn.Module:
+    from framework.export_mlp import mlp_actor_critic_policy
+
+    return mlp_actor_critic_policy(run, member)
+
+
+EXPORTERS: dict[str, Callable[[LoadedRun, int], nn.Module]] = {
     "rbf_actor_critic": rbf_actor_critic_policy,
+    "mlp_actor_critic": _mlp_policy,
 }
 """Learner name → the policy module of one member."""
 
@@ -139,15 +147,16 @@ def c_double(x: float) -> str:
     return s if any(ch in s for ch in ".eE") else s + ".0"
 
 
-def _c_rows(rows: list[list[float]], indent: str = "    ") -> str:
+def c_rows(rows: list[list[float]], indent: str = "    ") -> str:
     """Rows of a C initializer, one ``{…}`` per row."""
     return ",\n".join(f"{indent}{{{', '.join(c_double(x) for x in row)}}}" for row in rows)
 
 
-def c_sources(policy: RBFPolicy, info: ExportInfo) -> dict[str, str]:
-    """``pinrl_policy.h`` and ``pinrl_policy.c`` (ASCII, C99, only ``<math.h>``)."""
-    k, d = policy.centres.shape
-    nu = policy.actor_weight.shape[1]
+def c_header(info: ExportInfo, d: int, nu: int, limits: list[float], doc: str, extra: str = ""):
+    """(``pinrl_policy.h``, the C signature) for a policy of ``d`` inputs and ``nu`` torques.
+
+    ``doc`` is the header's lines (each `` *   …``) saying how u is computed from x.
+    """
     scalar = nu == 1
     signature = (
         "double pinrl_policy(const double *obs)"
@@ -159,7 +168,7 @@ def c_sources(policy: RBFPolicy, info: ExportInfo) -> dict[str, str]:
     )
     act_doc = "\n".join(
         f" *   {'return value' if scalar else f'torque[{i}]'} = {n} [{u}], "
-        f"|.| <= {c_double(float(policy.limit[i]))}"
+        f"|.| <= {c_double(float(limits[i]))}"
         for i, (n, u) in enumerate(zip(info.action_names, info.action_units))
     )
     what = (
@@ -173,9 +182,7 @@ def c_sources(policy: RBFPolicy, info: ExportInfo) -> dict[str, str]:
  * {signature};
  *
  * Deterministic torque of the trained actor (no exploration noise, no learning):
- *   u = clip(u_max * tanh(sum_k phi_k(x) * w_k), -limit, limit),
- *   phi_k = a_k / sum_l a_l,  a_k = exp(-sum_d (s_d * (x_d - c_kd))^2),
- * with u_max = {c_double(policy.u_max)} and limit = min(u_max, the robot's effort limit).
+{doc}
  *
  * Input: obs[{d}] (doubles, finite), {what}:
 {obs_doc}
@@ -188,7 +195,6 @@ def c_sources(policy: RBFPolicy, info: ExportInfo) -> dict[str, str]:
  *   (batch member {info.member} of {info.num_seeds}),
  *   run directory {info.run_dir},
  *   checkpoint.pt sha256 {info.checkpoint_sha256}.
- * Basis: {k} normalized Gaussian RBFs over {d} dimensions.
  */
 #ifndef PINRL_POLICY_H
 #define PINRL_POLICY_H
@@ -199,8 +205,7 @@ extern "C" {{
 
 #define PINRL_OBS_DIM {d}
 #define PINRL_ACTION_DIM {nu}
-#define PINRL_NUM_FEATURES {k}
-
+{extra}
 {signature};
 
 #ifdef __cplusplus
@@ -209,6 +214,23 @@ extern "C" {{
 
 #endif /* PINRL_POLICY_H */
 """
+    return header, signature
+
+
+def c_sources(policy: RBFPolicy, info: ExportInfo) -> dict[str, str]:
+    """``pinrl_policy.h`` and ``pinrl_policy.c`` (ASCII, C99, only ``<math.h>``)."""
+    k, d = policy.centres.shape
+    nu = policy.actor_weight.shape[1]
+    scalar = nu == 1
+    doc = (
+        " *   u = clip(u_max * tanh(sum_k phi_k(x) * w_k), -limit, limit),\n"
+        " *   phi_k = a_k / sum_l a_l,  a_k = exp(-sum_d (s_d * (x_d - c_kd))^2),\n"
+        f" * with u_max = {c_double(policy.u_max)}, limit = min(u_max, the robot's effort limit).\n"
+        f" * Basis: {k} normalized Gaussian RBFs over {d} dimensions."
+    )
+    header, signature = c_header(
+        info, d, nu, policy.limit.tolist(), doc, f"#define PINRL_NUM_FEATURES {k}\n"
+    )
     centres = policy.centres.tolist()
     weights = policy.actor_weight.tolist()
     limits = ", ".join(c_double(x) for x in policy.limit.tolist())
@@ -231,7 +253,7 @@ extern "C" {{
 
 /* centre c_k of each basis function, row k = feature k */
 static const double centres[PINRL_NUM_FEATURES][PINRL_OBS_DIM] = {{
-{_c_rows(centres)}
+{c_rows(centres)}
 }};
 
 /* size s_d per observation dimension */
@@ -239,7 +261,7 @@ static const double size[PINRL_OBS_DIM] = {{{sizes}}};
 
 /* actor weights w_k, row k = feature k */
 static const double weight[PINRL_NUM_FEATURES][PINRL_ACTION_DIM] = {{
-{_c_rows(weights)}
+{c_rows(weights)}
 }};
 
 static const double u_max = {c_double(policy.u_max)};
@@ -295,8 +317,10 @@ static double clip(double u, double bound)
 
 
 # --- TorchScript and ONNX -------------------------------------------------------------------
-def _example_obs(policy: RBFPolicy) -> torch.Tensor:
+def _example_obs(policy: nn.Module) -> torch.Tensor:
     """A few observations around the basis, for tracing and the export-time check."""
+    if hasattr(policy, "example_obs"):
+        return policy.example_obs()
     c = policy.centres
     return torch.cat((c[:: max(1, len(c) // 7)], c.mean(0, keepdim=True) + 0.123))
 
@@ -364,7 +388,8 @@ def export(run: LoadedRun, fmt: str, out: Path, member: int = 0) -> list[Path]:
     tmp = {name: out / f".{name}.tmp" for name in OUTPUTS[fmt]}
     try:
         if fmt == "c":
-            for name, text in c_sources(policy, export_info(run, member)).items():
+            make = getattr(policy, "c_sources", None) or (lambda i: c_sources(policy, i))
+            for name, text in make(export_info(run, member)).items():
                 tmp[name].write_text(text, encoding="ascii")
         elif fmt == "torchscript":
             write_torchscript(policy, tmp["policy.pt"])
