@@ -1,9 +1,9 @@
 """``pinrl-export``: a trained controller as dependency-free C99, TorchScript or ONNX.
 
 ``pinrl-export <run dir> --format c|torchscript|onnx [--out DIR] [--member i]`` rebuilds the
-run from its checkpoint.pt and writes member i's deterministic torque (learners
-``rbf_actor_critic`` here and ``mlp_actor_critic`` in :mod:`framework.export_mlp`) (no noise, clipped
-to ±u_max and to the effort limit) in the chosen format:
+run from its checkpoint.pt and writes member i's deterministic torque (no noise, clipped
+to ±u_max and to the effort limit) in the chosen format, for ``rbf_actor_critic`` (here) and
+``mlp_actor_critic`` (:mod:`framework.export_mlp`):
 
 - ``c``: ``pinrl_policy.h`` + ``pinrl_policy.c`` with weights, centres and sizes embedded as
   ``%.17g`` literals (doubles round-trip exactly); only ``<math.h>`` is needed.
