@@ -135,8 +135,12 @@ def main(argv: list[str] | None = None) -> None:
     p.add_argument("--batch", type=int, default=1024, help="seeds in the batched paper run")
     p.add_argument("--env-batches", default="1,1024,8192", help="batch sizes for env stepping")
     p.add_argument("--env-steps", type=int, default=200, help="control steps per env timing")
+    p.add_argument(
+        "--env-robots", default="pendulum,leg_swing,leg_balance", help="robots for env stepping"
+    )
     p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
     p.add_argument("--json", help="also write the results to this JSON file")
+    p.add_argument("--no-runs", action="store_true", help="only the env-stepping table")
     args = p.parse_args(argv)
 
     results: dict = {
@@ -154,6 +158,8 @@ def main(argv: list[str] | None = None) -> None:
         "| --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     runs = [("paper run", "paper", []), ("LQR reference", "lqr", ["experiment=lqr_pendulum"])]
+    if args.no_runs:
+        runs, lines = [], []
     for label, key, overrides in runs:
         results[key] = {}
         for b in (1, args.batch):
@@ -166,21 +172,29 @@ def main(argv: list[str] | None = None) -> None:
             )
     lines += [
         "",
-        "| env stepping (pendulum, RK4) | batch | pinrl µs/env-step | raw ABA µs | pinrl / raw "
+        "| env stepping (RK4) | batch | pinrl µs/env-step | raw ABA µs | pinrl / raw "
         "| TorchRL EnvBase.step µs | gymnasium Pendulum-v1 µs |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for b in (int(x) for x in args.env_batches.split(",")):
-        steps = max(2, args.env_steps // max(1, b // 1024))
-        r = env_stepping(b, steps, args.repeat, [])
-        gym_us = gymnasium_pendulum(min(b, 1024), max(2, steps // 4), args.repeat)
-        r["gymnasium_us"] = gym_us
-        results["env"][b] = r
-        gym_cell = "n/a" if gym_us is None else f"{gym_us:.2f}" + (" (1024)" if b > 1024 else "")
-        lines.append(
-            f"| pendulum | {b} | {r['pinrl_us']:.3f} | {r['raw_aba_us']:.3f} | "
-            f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
-        )
+    for robot in args.env_robots.split(","):
+        # the pendulum under the default experiment; other robots under the LQR (any dimension)
+        overrides = [] if robot == "pendulum" else ["~experiment", f"robot={robot}", "learner=lqr"]
+        results["env"][robot] = {}
+        for b in (int(x) for x in args.env_batches.split(",")):
+            steps = max(2, args.env_steps // max(1, b // 1024))
+            r = env_stepping(b, steps, args.repeat, overrides)
+            gym_us = None
+            if robot == "pendulum":
+                gym_us = gymnasium_pendulum(min(b, 1024), max(2, steps // 4), args.repeat)
+            r["gymnasium_us"] = gym_us
+            results["env"][robot][b] = r
+            gym_cell = "–" if robot != "pendulum" else "n/a" if gym_us is None else (
+                f"{gym_us:.2f}" + (" (1024)" if b > 1024 else "")
+            )  # fmt: skip
+            lines.append(
+                f"| {robot} | {b} | {r['pinrl_us']:.3f} | {r['raw_aba_us']:.3f} | "
+                f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
+            )
     h = results["host"]
     print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "
           f"torch {h['torch']}, pinocchio {h['pinocchio']}")  # fmt: skip

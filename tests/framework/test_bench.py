@@ -19,6 +19,9 @@ def test_bench_prints_one_table_with_ratios(capsys):
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[4].rstrip("×")) > 0  # pinrl / raw ratio
         assert cells[6] != "n/a"  # gymnasium ran
+    for robot in ("leg_swing", "leg_balance"):  # the leg chain's physics, without gymnasium
+        rows = [line for line in out.splitlines() if line.startswith(f"| {robot} |")]
+        assert len(rows) == 2 and all(float(r.split("|")[5].strip().rstrip("×")) > 0 for r in rows)
 
 
 def test_gamma_study_writes_table_and_figure(tmp_path):
