@@ -164,3 +164,25 @@ def test_trainer_runs_lqr_without_failure(monkeypatch):
     result = trainer.train(dataclasses.replace(cfg, num_seeds=2))
     assert result.failures.tolist() == [0, 0]
     assert abs(result.q).max() < 1e-6
+
+
+def test_lqr_balances_the_leg_balance_chain_on_its_foot():
+    """The humanoid counterpart: ankle, knee and hip offsets, the ZMP kept on the foot, 20 s."""
+    from tests.conftest import train_config
+
+    env, lqr = trainer.build(train_config("robot=leg_balance", "learner=lqr", "~experiment",
+                                          "num_seeds=4"))  # fmt: skip
+    q_eq = torch.as_tensor(lqr.x_eq[:3], dtype=torch.float64)
+    offsets = torch.tensor([[0.011, 0, 0], [0.03, 0, 0], [-0.03, 0.05, 0], [0, 0.1, -0.1]],
+                           dtype=torch.float64)  # fmt: skip
+    q, v = q_eq + offsets, torch.zeros(4, 3, dtype=torch.float64)
+    td = TensorDict({}, batch_size=[4])
+    zmp = torch.zeros(4, dtype=torch.float64)
+    for _ in range(round(20.0 / env.dt)):
+        td.set("observation", env.robot.observation(q, v))
+        lqr.act(td)
+        q, v, _, failed = env.transition(q, v, td["action"])
+        assert not failed.any()
+        zmp = torch.maximum(zmp, env.last_sensors[:, 2].abs())
+    assert zmp.max() < 0.1  # inside the foot's [-0.1, 0.1] m all along
+    assert (q - q_eq).abs().max() < 1e-6 and v.abs().max() < 1e-6  # back at rest upright
