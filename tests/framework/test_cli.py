@@ -21,6 +21,9 @@ SUMMARY_FIELDS = {
     "success_rate": float, "final_value": list, "wall_time": float,
     "env_steps_per_second": float,
 }  # fmt: skip
+EXPERIMENTS = sorted(
+    p.stem for p in (Path(__file__).parents[2] / "conf" / "experiment").glob("*.yaml")
+)
 FIGURES = ["fig4_states", "fig5_value", "fig6_control", "fig7_td_error", "fig8_noise_std"]
 
 
@@ -97,7 +100,7 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         ("learner.gamma=1.0", "learner.gamma=1.0 is invalid; allowed: 0 < gamma < 1"),
         ("learner.u_max=0", "learner.u_max=0.0 is invalid; allowed: a finite number > 0"),
         ("learner.rbf.num_centres=[1,10]", "learner.rbf.num_centres=[1, 10] is invalid"),
-        ("experiment=nope", "'nope' is unknown; available: lqr_pendulum, paper_pendulum"),
+        ("experiment=nope", f"'nope' is unknown; available: {', '.join(EXPERIMENTS)}"),
     ],
 )
 def test_bad_input_exits_2_with_one_line_and_writes_nothing(
@@ -112,6 +115,25 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
     assert not (tmp_path / "outputs").exists()
     reliability(f"`pinrl-train {override}`", "exit 2, one line naming field and allowed values, "
                 "no output directory", f"exit {proc.returncode}: {lines[0]}")  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "override,expected",
+    [
+        ("robot.joints=[leg_left_3_joint,leg_left_9_joint]",
+         "robot.joints: 'leg_left_9_joint' is not a joint of talos; its joints: root_joint, "),
+        ("robot.source_robot=talosx",
+         "robot.source_robot='talosx': not an example-robot-data robot; e.g. talos"),
+    ],
+)  # fmt: skip
+def test_bad_reduced_chain_exits_2_naming_the_joint(tmp_path, override, expected, reliability):
+    proc = run(tmp_path, "robot=leg_swing", "learner=lqr", "~experiment", "sim_time=1", override)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0]
+    assert not (tmp_path / "outputs").exists()
+    reliability(f"`pinrl-train robot=leg_swing {override}`", "exit 2, one line naming the field "
+                "and the joint or robot, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
 
 
 def test_bad_value_in_a_sweep_is_refused_before_any_job_runs(tmp_path):
