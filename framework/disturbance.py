@@ -34,6 +34,8 @@ def recovers(env: PinocchioEnv, policy, kick: float, steps: int) -> torch.Tensor
         for _ in range(steps):
             q, v, _, failed = env.transition(q, v, policy(env.robot.observation(q, v)))
             alive &= ~failed
+            if not alive.any():
+                break
     return alive
 
 
@@ -51,7 +53,6 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
         ok = recovers(env, r.learner.policy, k, steps) & recovers(env, r.learner.policy, -k, steps)
         fractions.append(float(ok[learned].double().mean()) if learned.any() else float("nan"))
     fr = np.array(fractions)
-    passing = kicks[fr >= 0.95]
     # the largest k such that every k' ≤ k also passes (a contiguous range from 0)
     first_fail = np.argmax(fr < 0.95) if (fr < 0.95).any() else len(kicks)
     return {
@@ -60,7 +61,6 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
         "seeds": seeds,
         "fractions": fr,
         "largest_kick": float(kicks[first_fail - 1]) if first_fail > 0 else 0.0,
-        "any_passing": float(passing.max()) if len(passing) else 0.0,
     }
 
 

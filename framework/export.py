@@ -64,6 +64,15 @@ class RBFPolicy(nn.Module):
         self.register_buffer("limit", torch.as_tensor(limit, dtype=f64).clone())  # [nu]
         self.u_max = float(u_max)
 
+    def example_obs(self) -> torch.Tensor:
+        """A few observations around the basis, for tracing and the export-time check."""
+        c = self.centres
+        return torch.cat((c[:: max(1, len(c) // 7)], c.mean(0, keepdim=True) + 0.123))
+
+    def c_sources(self, info: ExportInfo) -> dict[str, str]:
+        """``pinrl_policy.h`` and ``pinrl_policy.c`` (see :func:`c_sources`)."""
+        return c_sources(self, info)
+
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """Torque [N, nu] for obs [N, d] (float64)."""
         z = -((obs.unsqueeze(-2) - self.centres) * self.size).square().sum(-1)  # log a_k
@@ -111,7 +120,8 @@ EXPORTERS: dict[str, Callable[[LoadedRun, int], nn.Module]] = {
     "rbf_actor_critic": rbf_actor_critic_policy,
     "mlp_actor_critic": _mlp_policy,
 }
-"""Learner name → the policy module of one member."""
+"""Learner name → the policy module of one member: an ``nn.Module`` (obs [N, d] → torque
+[N, nu]) with ``example_obs()`` and ``c_sources(info)``."""
 
 
 def export_info(run: LoadedRun, member: int) -> ExportInfo:
@@ -317,14 +327,6 @@ static double clip(double u, double bound)
 
 
 # --- TorchScript and ONNX -------------------------------------------------------------------
-def _example_obs(policy: nn.Module) -> torch.Tensor:
-    """A few observations around the basis, for tracing and the export-time check."""
-    if hasattr(policy, "example_obs"):
-        return policy.example_obs()
-    c = policy.centres
-    return torch.cat((c[:: max(1, len(c) // 7)], c.mean(0, keepdim=True) + 0.123))
-
-
 def write_torchscript(policy: RBFPolicy, path: Path) -> None:
     """Script ``policy`` and save it to ``path``; reload and compare before returning."""
     with warnings.catch_warnings():
@@ -332,7 +334,7 @@ def write_torchscript(policy: RBFPolicy, path: Path) -> None:
         scripted = torch.jit.script(policy)
         scripted.save(str(path))
         loaded = torch.jit.load(str(path))
-    x = _example_obs(policy)
+    x = policy.example_obs()
     if not torch.allclose(loaded(x), policy(x), rtol=0, atol=1e-12):
         raise RuntimeError("the reloaded TorchScript policy differs from the torch policy")
 
@@ -348,7 +350,7 @@ def onnx_missing() -> str | None:
 
 def write_onnx(policy: RBFPolicy, path: Path) -> None:
     """Export ``policy`` (float64, dynamic batch) to ONNX; check with onnxruntime if installed."""
-    x = _example_obs(policy)
+    x = policy.example_obs()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # the TorchScript-based exporter is deprecated in 2.13
         torch.onnx.export(
@@ -388,8 +390,7 @@ def export(run: LoadedRun, fmt: str, out: Path, member: int = 0) -> list[Path]:
     tmp = {name: out / f".{name}.tmp" for name in OUTPUTS[fmt]}
     try:
         if fmt == "c":
-            make = getattr(policy, "c_sources", None) or (lambda i: c_sources(policy, i))
-            for name, text in make(export_info(run, member)).items():
+            for name, text in policy.c_sources(export_info(run, member)).items():
                 tmp[name].write_text(text, encoding="ascii")
         elif fmt == "torchscript":
             write_torchscript(policy, tmp["policy.pt"])

@@ -163,6 +163,11 @@ class LoopState:
             stats=torch.zeros(steps // every, 5, 3, dtype=torch.float64) if b > 1 else None,
             moments=None,
             wall_time=0.0,
+            task_error_sum=(
+                None
+                if env.robot.task_error(env.q_init, env.v_init) is None
+                else torch.zeros(b, dtype=torch.float64)
+            ),
         )
 
     def to_dict(self) -> dict:
@@ -281,11 +286,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 state.moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
             if k >= window_start:
                 state.value_sum += value
-                err = robot.task_error(q, v)  # the state reached, before any re-initialisation
-                if err is not None:
-                    state.task_error_sum = (
-                        0 if state.task_error_sum is None else state.task_error_sum
-                    ) + err
+                if state.task_error_sum is not None:  # the state reached, before any re-init
+                    state.task_error_sum += robot.task_error(q, v)
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if failed.any():

@@ -25,8 +25,8 @@ from learners.actors import noise_std
 from learners.losses import ResidualGradientLoss
 from learners.mlp import ACTIVATIONS, BatchedMLP
 from learners.noise import NoiseTable, OUNoise
+from learners.rbf_actor_critic import FAILURE_VALUES
 
-FAILURE_VALUES = ("zero", "reinit", "next")
 REFERENCES = ("none", "equilibrium")
 """Where the nets' input is centred and what the actor's torque is added to."""
 OPTIMIZERS = ("sgd", "adam")

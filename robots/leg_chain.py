@@ -152,11 +152,15 @@ def load_source(cfg: LegChainConfig) -> Source:
     return Source(cfg.source_robot, model, posture(model, cfg), ids, labels)
 
 
+def locked_joints(src: Source) -> list[int]:
+    """Ids of every joint but the kept ones (the root included): fixed at the posture."""
+    kept = set(src.joint_ids)
+    return [j for j in range(1, src.model.njoints) if j not in kept]
+
+
 def reduced_model(src: Source) -> pin.Model:
     """``pin.buildReducedModel`` locking all joints but the kept ones (root included) at posture."""
-    kept = set(src.joint_ids)
-    lock = [j for j in range(1, src.model.njoints) if j not in kept]
-    model = pin.buildReducedModel(src.model, lock, src.posture)
+    model = pin.buildReducedModel(src.model, locked_joints(src), src.posture)
     # buildReducedModel re-adds the joints, and pin 4's addJoint sets lower = +upper again
     model.lowerVelocityLimit = -model.upperVelocityLimit
     model.name = f"{src.name}_leg_chain"

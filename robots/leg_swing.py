@@ -22,6 +22,7 @@ from robots.leg_chain import (
     check_state,
     limit_failure,
     load_source,
+    locked_joints,
     reduced_model,
     source_geometry,
     vector,
@@ -90,9 +91,8 @@ class LegSwing(Robot):
     def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
         """The source's meshes on the reduced model (for pinrl-animate), locked as the model is."""
         src = self.source
-        lock = [j for j in range(1, src.model.njoints) if j not in set(src.joint_ids)]
         _, (visual, collision) = pin.buildReducedModel(
-            src.model, list(source_geometry(src)), lock, src.posture
+            src.model, list(source_geometry(src)), locked_joints(src), src.posture
         )
         return visual, collision
 
