@@ -120,6 +120,7 @@ def precheck(argv: list[str]) -> None:
 
 def _run(cfg: DictConfig) -> dict:
     """The Hydra task: one run into Hydra's output directory."""
+    from framework.control.evaluation import evaluate_run
     from framework.outputs import write_run
     from framework.trainer import train
 
@@ -142,15 +143,18 @@ def _run(cfg: DictConfig) -> dict:
                 same_config(tc, payload, path)
                 print(f"resuming {run_dir} from {path.name} at step {payload['step']}")
             result = train(tc, resume=payload, on_checkpoint=lambda p: save_checkpoint(run_dir, p))
-            summary = write_run(result, run_dir, meta)
+            extra = evaluate_run(result, run_dir / "figures" if tc.log.figures else None)
+            summary = write_run(result, run_dir, meta, extra)
     except (RunDirError, CheckpointError) as exc:
         _fail(str(exc), exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
+    basin = summary.get("basin_vs_lqr_median")
     print(
         f"{label}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
         f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
         f"failures (median) {summary['failures_median']:g}; "
-        f"→ {run_dir}"
+        + ("" if basin is None else f"basin_vs_lqr (median) {basin:.2f}; ")
+        + f"→ {run_dir}"
     )
     return summary
 

@@ -19,6 +19,7 @@ from framework.dynamics import INTEGRATORS
 from framework.errors import ConfigError
 from framework.learner import LEARNERS
 from framework.robot import ROBOTS
+from framework.starts import EVAL_STARTS, PushConfig, StartConfig
 
 
 @dataclass
@@ -57,6 +58,46 @@ class LogConfig:
 
 
 @dataclass
+class EvalConfig:
+    """The evaluation after learning: each member's deterministic policy from test starts."""
+
+    enabled: bool = True
+    """Evaluate every run (basin in summary.json, figures/basin.png)."""
+    seconds: float = 5.0
+    """A start is held if the policy does not fail from it within this many s."""
+    starts: str = "auto"
+    """grid (grid_points per state entry), sample (``samples`` uniform draws) or auto: a grid
+    for a 1-joint robot, a sample otherwise."""
+    grid_points: int = 11
+    """Points per state entry of the grid over the box (11 × 11 = 121 for the pendulum); an
+    entry whose low equals its high gets one."""
+    samples: int = 256
+    """Number of uniform draws over the box (starts=sample)."""
+    seed: int = 0
+    """Seed of the sample: every run and member is tested from the same starts."""
+    low: list[float] | None = None
+    """Lower corner of the box of offsets (δq, δv) from the equilibrium; null: the robot's."""
+    high: list[float] | None = None
+    """Upper corner; null: the robot's start box."""
+    kicks: list[float] = field(default_factory=list)
+    """Extra starts at the equilibrium with one joint's velocity kicked by ±k (rad/s or m/s)."""
+
+    def validate(self) -> None:
+        """Refuse values the evaluation cannot use (the box is checked against the robot)."""
+        if not (isinstance(self.seconds, float | int) and math.isfinite(self.seconds)
+                and self.seconds > 0):  # fmt: skip
+            raise ConfigError("eval.seconds", self.seconds, "a finite number of seconds > 0")
+        if self.starts not in EVAL_STARTS:
+            raise ConfigError("eval.starts", self.starts, ", ".join(EVAL_STARTS))
+        if self.grid_points < 1:
+            raise ConfigError("eval.grid_points", self.grid_points, "an integer ≥ 1")
+        if self.samples < 1:
+            raise ConfigError("eval.samples", self.samples, "an integer ≥ 1")
+        if not all(math.isfinite(k) and k > 0 for k in self.kicks):
+            raise ConfigError("eval.kicks", list(self.kicks), "finite numbers > 0 (rad/s)")
+
+
+@dataclass
 class TrainConfig:
     """The whole experiment: robot, learner, env and run length."""
 
@@ -64,6 +105,9 @@ class TrainConfig:
     learner: Any = MISSING
     env: EnvConfig = field(default_factory=EnvConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    starts: StartConfig = field(default_factory=StartConfig)
+    pushes: PushConfig = field(default_factory=PushConfig)
+    eval: EvalConfig = field(default_factory=EvalConfig)
     seed: int = 0
     """Seed of batch member 0; member i uses seed + i."""
     num_seeds: int = 1
@@ -102,6 +146,9 @@ class TrainConfig:
             raise ConfigError("log.td_gram_every", self.log.td_gram_every, "an integer ≥ 0")
         if self.log.stats_every < 1:
             raise ConfigError("log.stats_every", self.log.stats_every, "an integer ≥ 1")
+        self.starts.validate()
+        self.pushes.validate()
+        self.eval.validate()
 
     @property
     def steps(self) -> int:

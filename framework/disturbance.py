@@ -18,6 +18,7 @@ import numpy as np
 import torch
 
 from framework.config import compose_train_config
+from framework.control.rollout import closed_loop
 from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
 from framework.trainer import train
@@ -29,14 +30,7 @@ def recovers(env: PinocchioEnv, policy, kick: float, steps: int) -> torch.Tensor
     """Bool [B]: member b, started at x = 0, ẋ = kick, does not fail within ``steps``."""
     q = torch.zeros_like(env.q_init)
     v = torch.full_like(env.v_init, kick)
-    alive = torch.ones(env.batch_size[0], dtype=torch.bool)
-    with torch.no_grad():
-        for _ in range(steps):
-            q, v, _, failed = env.transition(q, v, policy(env.robot.observation(q, v)))
-            alive &= ~failed
-            if not alive.any():
-                break
-    return alive
+    return closed_loop(env, policy, q, v, steps, reinit=False, record=False).held
 
 
 def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: float) -> dict:

@@ -50,8 +50,8 @@ class Dynamics:
             torch.set_num_threads(threads)  # Pinocchio's OpenMP shares torch's libgomp
             return a
         a = np.empty_like(v)
-        for i, data in enumerate(self.datas):
-            a[i] = pin.aba(self.model, data, q[i], v[i], tau[i])
+        for i in range(len(q)):  # up to B rows (a closed loop may step only its live robots)
+            a[i] = pin.aba(self.model, self.datas[i], q[i], v[i], tau[i])
         return a
 
     def step(

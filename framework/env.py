@@ -10,6 +10,7 @@ from torchrl.envs import EnvBase
 
 from framework.dynamics import INTEGRATORS, Dynamics, effort_limit
 from framework.robot import Robot
+from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
 
 class PinocchioEnv(EnvBase):
@@ -28,6 +29,8 @@ class PinocchioEnv(EnvBase):
         integrator: ``"euler"`` (semi-implicit) or ``"rk4"``.
         substeps: integrator steps per control period.
         max_acceleration: a mean |Δv|/dt above this over one period counts as diverged.
+        starts: where members start and are re-initialised; default: the robot's fixed states.
+        pushes: the random pushes the trainer applies; default: none.
     """
 
     def __init__(
@@ -39,6 +42,8 @@ class PinocchioEnv(EnvBase):
         substeps: int = 1,
         parallel_threshold: int = 64,
         max_acceleration: float = 1e4,
+        starts: StartDistribution | None = None,
+        pushes: Pushes | None = None,
     ):
         if integrator not in INTEGRATORS:
             raise ValueError(f"env.integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
@@ -52,15 +57,21 @@ class PinocchioEnv(EnvBase):
         self.tau_max = torch.as_tensor(effort_limit(model))
         self._tau_high = effort_limit(model)
         self._tau_low = -self._tau_high
-        q0, v0 = robot.initial_state()
-        self.q_init, self.v_init = q0.expand(batch_size, -1), v0.expand(batch_size, -1)
-        qr, vr = robot.reinit_state()
-        self.q_reinit, self.v_reinit = qr.expand(batch_size, -1), vr.expand(batch_size, -1)
-        self.obs_dim = robot.observation(q0[None], v0[None]).shape[-1]
+        seeds = list(range(batch_size))
+        self.starts = starts or StartDistribution(StartConfig(), robot, seeds)
+        self.pushes = pushes or Pushes(PushConfig(), model, seeds, dt)
+        s = self.starts
+        self.q_init, self.v_init, self.q_reinit, self.v_reinit = (
+            s.q_init,
+            s.v_init,
+            s.q_reinit,
+            s.v_reinit,
+        )  # the robot's fixed initial and re-initial states [B, nq], [B, nv]
+        self.obs_dim = robot.observation(s.q_init[:1], s.v_init[:1]).shape[-1]
         self.sensor_names = robot.sensor_names()
         self.last_sensors = torch.zeros(batch_size, len(self.sensor_names), dtype=torch.float64)
         """Sensor outputs of the last :meth:`transition` ``[B, S]`` (at its start state)."""
-        self._q, self._v = self.q_init.clone(), self.v_init.clone()
+        self._q, self._v = self.starts.initial()
         self._make_specs(batch_size)
         self.rng = torch.Generator()
 
@@ -113,9 +124,8 @@ class PinocchioEnv(EnvBase):
         return bad | ~torch.isfinite(v_next).all(-1) | (accel > self.max_acceleration)
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
-        """(q, v) with the members in ``mask`` [B] put back to the robot's re-initial state."""
-        m = mask[:, None]
-        return torch.where(m, self.q_reinit, q), torch.where(m, self.v_reinit, v)
+        """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""
+        return self.starts.reinit(q, v, mask)
 
     # --- EnvBase ------------------------------------------------------------------------
     def _state_td(self, q, v, done: torch.Tensor, diverged: torch.Tensor | None = None):
@@ -140,7 +150,7 @@ class PinocchioEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
         if mask is None:
-            self._q, self._v = self.q_init.clone(), self.v_init.clone()
+            self._q, self._v = self.starts.initial()
         else:
             self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))
         if self.sensor_names:  # at a reset no torque has acted yet: the sensors under τ = 0

@@ -67,6 +67,16 @@ class Learner(nn.Module):
         """Learn from the transition in ``td``; write ``td_error``."""
         raise NotImplementedError
 
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The deterministic controller: action [B, …, nu] for obs [B, …, d], no noise.
+
+        Row b (and everything under it) is evaluated with member b's weights, so
+        ``obs [B, S, d]`` gives each member's action at S states at once: the evaluation
+        (:mod:`framework.control.evaluation`), animation and export use it. A learner
+        without one raises NotImplementedError and is trained but not evaluated.
+        """
+        raise NotImplementedError(f"learner {self.cfg.name!r} has no deterministic policy(obs)")
+
 
 def make_learner(cfg: LearnerConfig, env: EnvInfo) -> Learner:
     """Instantiate the registered learner named ``cfg.name``."""

@@ -113,18 +113,17 @@ def gravity_compensation(model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.n
 
 
 def equilibrium(robot) -> Equilibrium:
-    """Where to linearise: ``robot.equilibrium()`` if the robot defines it, else the neutral q.
+    """Where to linearise: ``robot.equilibrium()`` (:meth:`framework.robot.Robot.equilibrium`).
 
-    ``robot.equilibrium()`` returns (q, v) or (q, v, τ) (tensors, arrays or lists). Without it,
+    It returns (q, v) or (q, v, τ) (tensors, arrays or lists). For a bare model and by default,
     q = pin.neutral (all zeros for revolute joints: the pendulum's upright x = 0) and v = 0;
     τ defaults to gravity compensation, RNEA(q, v, 0) (0 for the upright pendulum).
     """
     model = _model(robot)
-    custom = getattr(robot, "equilibrium", None)
-    if callable(custom):
-        q, v, *tau = custom()
-    else:
+    if isinstance(robot, pin.Model):
         q, v, tau = pin.neutral(model), np.zeros(model.nv), []
+    else:
+        q, v, *tau = robot.equilibrium()
     q, v = _vector(q, model.nq, "equilibrium q"), _vector(v, model.nv, "equilibrium v")
     tau = _vector(tau[0], model.nv, "equilibrium tau") if tau else gravity_compensation(model, q, v)
     return Equilibrium(q, v, tau)

@@ -60,8 +60,9 @@ def task_summary(result: RunResult) -> dict:
     return out
 
 
-def summarize(result: RunResult, meta: dict) -> dict:
-    """summary.json's content: per-member outcomes and run-level rates."""
+def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
+    """summary.json's content: per-member outcomes and run-level rates, then ``extra`` (e.g. the
+    evaluation's fields)."""
     cfg, dt = result.cfg, result.env.dt
     last, success = result.last_failure_time(), result.success()
     return {
@@ -84,6 +85,7 @@ def summarize(result: RunResult, meta: dict) -> dict:
         "v_max": getattr(result.learner, "v_max", None),
         **task_summary(result),
         **td_gram_condition(result),
+        **(extra or {}),
         "wall_time": result.wall_time,
         "env_steps_per_second": cfg.steps * cfg.num_seeds / result.wall_time,
         "metrics_members": result.log.shape[1],
@@ -122,8 +124,9 @@ def write_stats(result: RunResult, path: Path) -> None:
     atomic_write(path, write)
 
 
-def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
-    """Write every output of a finished run into ``run_dir``; returns the summary."""
+def write_run(result: RunResult, run_dir: Path, meta: dict, extra: dict | None = None) -> dict:
+    """Write every output of a finished run into ``run_dir``; returns the summary (with
+    ``extra`` fields added)."""
     from framework import plots  # matplotlib import only when writing
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -135,7 +138,7 @@ def write_run(result: RunResult, run_dir: Path, meta: dict) -> dict:
         if result.stats is not None:
             plots.seed_statistics(result, run_dir / "figures")
     save_checkpoint(run_dir, result.final_checkpoint)
-    summary = summarize(result, meta)
+    summary = summarize(result, meta, extra)
     atomic_write(
         run_dir / "summary.json", lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n")
     )

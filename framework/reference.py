@@ -10,8 +10,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
+from framework.control.lqr import lqr_controller
+from framework.control.rollout import closed_loop
 from framework.env import PinocchioEnv
 
 
@@ -27,28 +28,11 @@ class Reference:
 
 def lqr_reference(env: PinocchioEnv, steps: int) -> Reference | None:
     """LQR closed loop of ``env.robot`` for ``steps`` control periods; None if no LQR exists."""
-    from framework.linearize import linearize
-    from learners.lqr import RiccatiError, lqr_gain
-
-    robot = env.robot
-    try:
-        lin = linearize(robot, dt=env.dt)
-        nx, nu = lin.B.shape
-        k, _ = lqr_gain(lin, np.eye(nx), np.eye(nu), discrete=True)
-    except (RiccatiError, ValueError, np.linalg.LinAlgError):
+    controller = lqr_controller(env.robot, env.dt)
+    if controller is None:
         return None
-    one = PinocchioEnv(robot, 1, env.dt, env.integrator, env.substeps)
-    gain, x_eq, u_eq = torch.from_numpy(k), torch.from_numpy(lin.x_eq), torch.from_numpy(lin.tau_eq)
-    q, v = one.q_init.clone(), one.v_init.clone()
-    obs = np.empty((steps, one.obs_dim))
-    u = np.empty((steps, nu))
-    failures = []
-    for i in range(steps):
-        x = robot.observation(q, v)
-        tau = torch.clamp(u_eq - (x - x_eq) @ gain.T, -one.tau_max, one.tau_max)
-        obs[i], u[i] = x[0].numpy(), tau[0].numpy()
-        q, v, _, failed = one.transition(q, v, tau)
-        if bool(failed[0]):
-            failures.append(i)
-            q, v = one.reinit(q, v, failed)
-    return Reference(obs, u, failures, k)
+    one = PinocchioEnv(env.robot, 1, env.dt, env.integrator, env.substeps)
+    roll = closed_loop(one, controller, one.q_init, one.v_init, steps, reinit=True)
+    t = roll.trajectory(0)
+    obs = env.robot.observation(t.q[:-1], t.v[:-1]).numpy()
+    return Reference(obs, t.u.numpy(), t.failure_steps, controller.gain)

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from xml.etree import ElementTree
 
+import numpy as np
 import pinocchio as pin
 import torch
 
@@ -118,6 +119,21 @@ class Robot:
         raise NotImplementedError
 
     # --- with defaults --------------------------------------------------------------
+    def equilibrium(self) -> tuple:
+        """(q, v) or (q, v, τ) the task balances at: where it is linearised, and the centre of
+        the start box. Default: the neutral configuration at rest (τ: gravity compensation)."""
+        return pin.neutral(self.model), np.zeros(self.model.nv)
+
+    def start_box(self) -> tuple[list[float], list[float]]:
+        """(low, high) offsets (δq, δv) [nq + nv] from :meth:`equilibrium` that a learned
+        controller is evaluated from (and training starts may be drawn over).
+
+        Default: ±0.1 rad (or m) and ±0.5 rad/s (or m/s) on every joint.
+        """
+        nq, nv = self.model.nq, self.model.nv
+        high = [0.1] * nq + [0.5] * nv
+        return [-h for h in high], high
+
     def observation(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
         return torch.cat((q, v), dim=-1)

@@ -12,16 +12,16 @@ from __future__ import annotations
 import argparse
 import hashlib
 import warnings
-from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 import torch
 from omegaconf import OmegaConf
 
 from framework.config import TrainConfig, to_train_config
+from framework.control.rollout import Controller, Trajectory
+from framework.control.rollout import closed_loop as control_loop
 from framework.env import PinocchioEnv
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, Learner
@@ -30,8 +30,8 @@ from framework.robot import ROBOTS, Robot
 
 CHECKPOINT = "checkpoint.pt"
 
-Controller = Callable[[torch.Tensor], torch.Tensor]
-"""obs [N, obs_dim] float64 → torque [N, nu] float64."""
+Rollout = Trajectory
+"""One robot's closed loop (the name the export and animation tools use)."""
 
 
 class RunError(Exception):
@@ -149,58 +149,32 @@ def torque_limit(run: LoadedRun) -> torch.Tensor:
 def member_policy(run: LoadedRun, member: int) -> Controller:
     """The learner's deterministic ``policy`` of one member, clipped to the effort limit.
 
-    Each row of obs is evaluated by the learner's own ``policy`` on a [B, d] batch whose row
-    ``member`` holds it (the other rows: the re-initial state), so the reference is the
-    training code itself, for any learner with a ``policy(obs [B, d]) -> [B, nu]``.
+    obs [N, d] is handed to the learner's own ``policy`` as [B, N, d] (every member sees the
+    N states) and member ``member``'s rows are kept, so the reference is the training code
+    itself, for any learner with a deterministic policy.
     """
-    learner = run.learner
-    if not callable(getattr(learner, "policy", None)):
-        raise RunError(
-            f"learner {run.cfg.learner.name!r} has no deterministic policy(obs); "
-            "allowed: a learner with one, e.g. rbf_actor_critic"
-        )
+    learner, env = run.learner, run.env
     check_member(run, member)
+    b = run.cfg.num_seeds
+    try:
+        learner.policy(env.robot.observation(env.q_reinit, env.v_reinit))
+    except NotImplementedError as exc:
+        raise RunError(f"{exc}; allowed: a learner with one, e.g. rbf_actor_critic") from exc
     limit = torque_limit(run)
-    env = run.env
-    batch = env.robot.observation(env.q_reinit, env.v_reinit)  # [B, d]
 
     def policy(obs: torch.Tensor) -> torch.Tensor:
         """Torque [N, nu] of member ``member`` for obs [N, d]."""
-        rows = []
+        x = torch.as_tensor(obs, dtype=torch.float64).reshape(-1, env.obs_dim)
         with torch.no_grad():
-            for x in torch.as_tensor(obs, dtype=torch.float64).reshape(-1, env.obs_dim):
-                full = batch.clone()
-                full[member] = x
-                rows.append(learner.policy(full)[member])
-        u = torch.stack(rows)
+            u = learner.policy(x.expand(b, -1, -1))[member]
         return torch.maximum(torch.minimum(u, limit), -limit)
 
     return policy
 
 
-@dataclass
-class Rollout:
-    """A closed-loop trajectory of one robot: S control steps of dt."""
-
-    dt: float
-    q: torch.Tensor
-    """[S + 1, nq] state before each step (the last: after the last step)."""
-    v: torch.Tensor
-    """[S + 1, nv]."""
-    u: torch.Tensor
-    """[S, nu] torque applied over each step (after the env's clip)."""
-    failure_steps: list[int]
-    """Steps k whose next state failed; x_{k+1} is then the re-initial state."""
-
-    @property
-    def times(self) -> np.ndarray:
-        """t_k = k·dt of the S + 1 states, s."""
-        return np.arange(len(self.q)) * self.dt
-
-
 def closed_loop(
     run: LoadedRun, controller: Controller, seconds: float, reinit: bool = True
-) -> Rollout:
+) -> Trajectory:
     """Drive one robot from its initial state with ``controller`` for ``seconds`` (no learning).
 
     A failure re-initialises the robot, as in training, and is recorded.
@@ -208,18 +182,5 @@ def closed_loop(
     src = run.env
     env = PinocchioEnv(src.robot, 1, src.dt, src.integrator, src.substeps)
     steps = max(1, round(seconds / env.dt))
-    q, v = env.q_init.clone(), env.v_init.clone()
-    qs, vs, us, failed_at = [q[0]], [v[0]], [], []
-    tau_max = env.tau_max
-    for k in range(steps):
-        obs = env.robot.observation(q, v)
-        u = torch.as_tensor(controller(obs), dtype=torch.float64).reshape(1, env.nv)
-        us.append(torch.maximum(torch.minimum(u[0], tau_max), -tau_max))
-        q, v, _, failed = env.transition(q, v, u)
-        if bool(failed[0]):
-            failed_at.append(k)
-            if reinit:
-                q, v = env.reinit(q, v, failed)
-        qs.append(q[0])
-        vs.append(v[0])
-    return Rollout(env.dt, torch.stack(qs), torch.stack(vs), torch.stack(us), failed_at)
+    roll = control_loop(env, controller, env.q_init, env.v_init, steps, reinit=reinit)
+    return roll.trajectory(0)

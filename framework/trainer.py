@@ -22,6 +22,7 @@ from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
 from framework.robot import make_robot
+from framework.starts import Pushes, StartDistribution, test_starts
 
 
 @dataclass
@@ -90,6 +91,7 @@ def stat_signals(td: TensorDict) -> torch.Tensor:
 def log_columns(env: PinocchioEnv) -> list[str]:
     """Names of the per-step record's columns."""
     robot = env.robot
+    pushes = [f"push_{a.removeprefix('u_')}" for a in robot.action_names()]
     return [
         *robot.state_names(),
         *robot.action_names(),
@@ -97,6 +99,7 @@ def log_columns(env: PinocchioEnv) -> list[str]:
         "td_error",
         "noise_std",
         *env.sensor_names,
+        *(pushes if env.pushes.active else []),
         "failure",
         "diverged",
     ]
@@ -107,9 +110,15 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     b = cfg.num_seeds
     robot = make_robot(cfg.robot)
     e = cfg.env
+    seeds = [cfg.seed + i for i in range(b)]
+    starts = StartDistribution(cfg.starts, robot, seeds)
+    pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt)
+    if cfg.eval.enabled:
+        test_starts(cfg.eval, robot)  # a box that does not fit the robot stops here
     env = PinocchioEnv(
-        robot, b, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration
-    )
+        robot, b, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,
+        starts, pushes,
+    )  # fmt: skip
     info = EnvInfo(
         batch_size=b,
         obs_dim=env.obs_dim,
@@ -117,7 +126,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         action_max=env.tau_max,
         reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
         dt=env.dt,
-        seeds=[cfg.seed + i for i in range(b)],
+        seeds=seeds,
     )
     learner = make_learner(cfg.learner, info)
     if hasattr(learner, "bind"):  # model-based learners (lqr) linearise env.robot at env.dt
@@ -151,10 +160,11 @@ class LoopState:
         b, steps = cfg.num_seeds, cfg.steps
         m = min(b, cfg.log.members)
         every = cfg.log.stats_every
+        q, v = env.starts.initial()
         return cls(
             step=0,
-            q=env.q_init.clone(),
-            v=env.v_init.clone(),
+            q=q,
+            v=v,
             log=torch.zeros(steps, m, len(log_columns(env)), dtype=torch.float64),
             failures=torch.zeros(b, dtype=torch.long),
             diverged=torch.zeros(b, dtype=torch.long),
@@ -201,6 +211,8 @@ def train(
         learner.load_state_dict(resume["learner"])
         state = LoopState.from_dict(resume["state"])
         torch.set_rng_state(resume["torch_rng_state"])
+        env.starts.load_state_dict(resume["starts"])
+        env.pushes.load_state_dict(resume["pushes"])
     _loop(cfg, env, learner, state, on_checkpoint)
     window = min(cfg.steps, round(5.0 / env.dt))
     return RunResult(
@@ -218,17 +230,20 @@ def train(
         q=state.q,
         v=state.v,
         diverged=state.diverged,
-        final_checkpoint=checkpoint(cfg, learner, state),
+        final_checkpoint=checkpoint(cfg, env, learner, state),
     )
 
 
-def checkpoint(cfg: TrainConfig, learner: Learner, state: LoopState) -> dict:
-    """A checkpoint: loop state, learner weights and noise state, config, torch RNG state."""
+def checkpoint(cfg: TrainConfig, env: PinocchioEnv, learner: Learner, state: LoopState) -> dict:
+    """A checkpoint: loop state, learner weights and noise state, the start and push
+    generators, config, torch RNG state."""
     return {
         "format": CHECKPOINT_FORMAT,
         "step": state.step,
         "state": state.to_dict(),
         "learner": learner.state_dict(),
+        "starts": env.starts.state_dict(),
+        "pushes": env.pushes.state_dict(),
         "config": OmegaConf.to_yaml(OmegaConf.structured(cfg)),
         "torch_rng_state": torch.get_rng_state(),
     }
@@ -236,7 +251,7 @@ def checkpoint(cfg: TrainConfig, learner: Learner, state: LoopState) -> dict:
 
 def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
-    b, steps, robot = cfg.num_seeds, cfg.steps, env.robot
+    b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     m = state.log.shape[1]
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
@@ -259,6 +274,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
             learner.act(td)
             action = td["action"]
             q_next, v_next, reward, failed = env.transition(q, v, action)
+            if pushes.active:  # an impulse at the end of the period: Δv = M(q')⁻¹p
+                push = pushes.next()
+                v_next = pushes.apply(q_next, v_next, push)
             diverged = env.diverged(v, action, q_next, v_next)
             if diverged.any():  # end the member's episode; its transition is not learnt from
                 state.diverged += diverged
@@ -277,7 +295,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
             value = td["state_value"]
             if m:
                 row = (td["observation"], action, value[:, None], td["td_error"][:, None],
-                       td["noise_std"][:, None], env.last_sensors, failed[:, None],
+                       td["noise_std"][:, None], env.last_sensors,
+                       *((push,) if pushes.active else ()), failed[:, None],
                        diverged[:, None])  # fmt: skip
                 torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=state.log[k])
             if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
@@ -300,7 +319,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
                 state.step, state.q, state.v = k + 1, q, v
                 state.wall_time += time.perf_counter() - t0
-                on_checkpoint(checkpoint(cfg, learner, state))
+                on_checkpoint(checkpoint(cfg, env, learner, state))
                 t0 = time.perf_counter()
     bar.close()
     state.step, state.q, state.v = steps, q, v

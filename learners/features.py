@@ -79,13 +79,13 @@ class RBFFeatures(nn.Module):
         return self.centres.shape[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """φ(x) for x [B, d]."""
+        """φ(x) [..., K] for x [..., d]."""
         z = ((x.unsqueeze(-1) - self.axis_centres) * self.size.unsqueeze(-1)).square_().neg_()
         if self.axis_pad is not None:
             z = z.masked_fill(self.axis_pad, float("-inf"))
-        p = (z - z.amax(-1, keepdim=True)).exp_()  # [B, d, n_max]: a 1-D softmax per dimension
+        p = (z - z.amax(-1, keepdim=True)).exp_()  # [..., d, n_max]: a 1-D softmax per dim
         p = p.div_(p.sum(-1, keepdim=True))
-        phi = p[:, 0]
-        for i in range(1, p.shape[1]):
-            phi = (phi.unsqueeze(-1) * p[:, i].unsqueeze(-2)).flatten(-2)
-        return phi if self.keep is None else phi[:, self.keep]
+        phi = p[..., 0, :]
+        for i in range(1, p.shape[-2]):
+            phi = (phi.unsqueeze(-1) * p[..., i, :].unsqueeze(-2)).flatten(-2)
+        return phi if self.keep is None else phi[..., self.keep]

@@ -1,10 +1,7 @@
 """Linear-quadratic regulator at the robot's equilibrium: a model-based baseline, learning nothing.
 
-u = u_eq − K (x − x_eq), K minimising Σ_k δx_kᵀQδx_k + δu_kᵀRδu_k on the zero-order-hold model
-(Ad, Bd) of framework/linearize.py (discrete Riccati equation), or ∫ δxᵀQδx + δuᵀRδu dt on (A, B)
-(continuous one). The Riccati equations are solved in numpy (no scipy): the discrete one by the
-structure-preserving doubling algorithm (Chu, Fan & Lin 2005), the continuous one by the matrix
-sign function of the Hamiltonian (Roberts 1971; Byers 1987); both are checked by their residual.
+u = u_eq − K (x − x_eq), K from the Riccati equations of framework/control/lqr.py (discrete on the
+zero-order hold at env.dt, or continuous) with the config's weights Q and R.
 
 The gain needs the robot's model, which :class:`~framework.learner.EnvInfo` does not carry:
 :meth:`LQR.bind` takes the env (``env.robot``, ``env.dt``) and linearises it;
@@ -21,9 +18,12 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from framework.control.lqr import RiccatiError, lqr_gain, solve_care, solve_dare
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from framework.linearize import Linearization, linearize
+
+__all__ = ["LQR", "LQRConfig", "RiccatiError", "lqr_gain", "solve_care", "solve_dare"]
 
 
 @dataclass
@@ -51,90 +51,6 @@ class LQRConfig(LearnerConfig):
                 raise ConfigError("learner.q_weights", w, "finite numbers ≥ 0, or null")
         if not (math.isfinite(self.r_weight) and self.r_weight > 0):
             raise ConfigError("learner.r_weight", self.r_weight, "a finite number > 0")
-
-
-class RiccatiError(ValueError):
-    """The Riccati equation has no stabilising solution for these (A, B, Q, R)."""
-
-    def __init__(self, what: str):
-        self.what = what
-        super().__init__(
-            f"the {what} Riccati equation has no stabilising solution: is (A, B) stabilisable "
-            "and (A, Q) detectable?"
-        )
-
-
-def _check(p: np.ndarray, residual: np.ndarray, closed_loop: np.ndarray, what: str) -> None:
-    """Refuse a P that is not finite, leaves a residual, or does not stabilise the loop."""
-    scale = max(1.0, float(np.abs(p).max()))
-    if not (np.all(np.isfinite(p)) and float(np.abs(residual).max()) <= 1e-8 * scale):
-        raise RiccatiError(what)
-    eig = np.linalg.eigvals(closed_loop)
-    if (np.abs(eig).max() >= 1.0) if what == "discrete" else (eig.real.max() >= 0.0):
-        raise RiccatiError(what)
-
-
-def solve_dare(A, B, Q, R, tol: float = 1e-14, max_iter: int = 100) -> np.ndarray:
-    """P = AᵀPA − AᵀPB(R + BᵀPB)⁻¹BᵀPA + Q by structure-preserving doubling (quadratic rate)."""
-    eye = np.eye(A.shape[0])
-    a, g, h = A.copy(), B @ np.linalg.solve(R, B.T), Q.copy()
-    with np.errstate(over="ignore", invalid="ignore"):  # a divergence is refused by _check
-        for _ in range(max_iter):
-            w = eye + g @ h
-            w_a, w_g = np.linalg.solve(w, a), np.linalg.solve(w, g)
-            a, g, h_next = a @ w_a, g + a @ w_g @ a.T, h + a.T @ h @ w_a
-            done = np.abs(h_next - h).max() <= tol * max(1.0, np.abs(h_next).max())
-            h = h_next
-            if done or not np.all(np.isfinite(h)):
-                break
-        p = 0.5 * (h + h.T)
-        if not np.all(np.isfinite(p)):
-            raise RiccatiError("discrete")
-        bp = B.T @ p
-        k = np.linalg.solve(R + bp @ B, bp @ A)
-        _check(p, A.T @ p @ A - p - A.T @ p @ B @ k + Q, A - B @ k, "discrete")
-    return p
-
-
-def solve_care(A, B, Q, R, tol: float = 1e-13, max_iter: int = 100) -> np.ndarray:
-    """P of AᵀP + PA − PBR⁻¹BᵀP + Q = 0 from W = sign([[A, −G], [−Q, −Aᵀ]]), G = BR⁻¹Bᵀ.
-
-    [I; P] spans the stable invariant subspace of the Hamiltonian, where W = −I, so
-    [W12; W22 + I] P = −[W11 + I; W21] (least squares).
-    """
-    n, eye = A.shape[0], np.eye(A.shape[0])
-    g = B @ np.linalg.solve(R, B.T)
-    z = np.block([[A, -g], [-Q, -A.T]])
-    try:
-        for _ in range(max_iter):
-            c = abs(np.linalg.det(z)) ** (-1.0 / (2 * n))  # determinant scaling: fewer steps
-            z_next = 0.5 * (c * z + np.linalg.inv(z) / c)
-            done = np.abs(z_next - z).max() <= tol * np.abs(z_next).max()
-            z = z_next
-            if done:
-                break
-    except (np.linalg.LinAlgError, ZeroDivisionError):  # an eigenvalue on the imaginary axis
-        raise RiccatiError("continuous") from None
-    w11, w12, w21, w22 = z[:n, :n], z[:n, n:], z[n:, :n], z[n:, n:]
-    p = np.linalg.lstsq(np.vstack((w12, w22 + eye)), -np.vstack((w11 + eye, w21)), rcond=None)[0]
-    p = 0.5 * (p + p.T)
-    _check(p, A.T @ p + p @ A - p @ g @ p + Q, A - g @ p, "continuous")
-    return p
-
-
-def lqr_gain(
-    lin: Linearization, Q: np.ndarray, R: np.ndarray, discrete: bool = True
-) -> tuple[np.ndarray, np.ndarray]:
-    """(K, P): K = (R + BdᵀPBd)⁻¹BdᵀPAd (discrete) or R⁻¹BᵀP (continuous)."""
-    if discrete:
-        if lin.Ad is None:
-            raise ValueError("a discrete LQR gain needs the linearisation's dt")
-        p = solve_dare(lin.Ad, lin.Bd, Q, R)
-        k = np.linalg.solve(R + lin.Bd.T @ p @ lin.Bd, lin.Bd.T @ p @ lin.Ad)
-    else:
-        p = solve_care(lin.A, lin.B, Q, R)
-        k = np.linalg.solve(R, lin.B.T @ p)
-    return k, p
 
 
 @LEARNERS.register("lqr")

@@ -14,6 +14,8 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from framework.seeding import member_generator
+
 ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "tanh": torch.tanh,
     "relu": F.relu,
@@ -22,16 +24,6 @@ ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "softplus": F.softplus,
 }
 """Hidden-layer activation by config name."""
-
-
-def member_generator(seed: int, stream: int) -> torch.Generator:
-    """A generator for member ``seed``'s stream ``stream`` (e.g. 1 = critic, 2 = actor).
-
-    Mixing the stream in keeps a net's initial weights uncorrelated with the member's
-    exploration noise, whose generator is seeded with the bare seed.
-    """
-    mixed = (int(seed) * 0x9E3779B97F4A7C15 + int(stream) * 0xBF58476D1CE4E5B9) % 2**63
-    return torch.Generator().manual_seed(mixed)
 
 
 class BatchedMLP(nn.Module):
@@ -75,11 +67,11 @@ class BatchedMLP(nn.Module):
         return self.weights[0].shape[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """[B, in] → [B, out]; member b's row through member b's net."""
-        h = x.unsqueeze(-2)  # [B, 1, in]
+        """[B, in] → [B, out] (or [B, S, in] → [B, S, out]); member b's rows through its net."""
+        h = x.unsqueeze(-2) if x.dim() == 2 else x  # [B, 1 or S, in]
         last = len(self.weights) - 1
         for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(c, h, w)
             if layer < last:
                 h = self._act(h)
-        return h.squeeze(-2)
+        return h.squeeze(-2) if x.dim() == 2 else h

@@ -247,7 +247,7 @@ class MLPActorCritic(Learner):
         return self.actor((obs - self.obs_center) / self.obs_scale)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, nu] (no noise)."""
+        """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, (S,) nu] (no noise)."""
         return self.action_offset + self.u_max * torch.tanh(self.preactivation(obs))
 
     def act(self, td: TensorDictBase) -> TensorDictBase:

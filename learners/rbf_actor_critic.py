@@ -164,8 +164,12 @@ class RBFActorCritic(Learner):
         return linear_value(self.features(obs), self.critic_weight)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic torque u_max·tanh(A(x)) [B, nu] (no noise)."""
-        pre = actor_preactivation(self.features(obs), self.actor_weight)
+        """The deterministic torque u_max·tanh(A(x)) [B, …, nu] for obs [B, …, d] (no noise)."""
+        phi = self.features(obs)
+        if phi.dim() == 2:
+            pre = actor_preactivation(phi, self.actor_weight)
+        else:  # [B, S, K] @ [B, K, nu]: member b's weights at its S states
+            pre = torch.matmul(phi.flatten(1, -2), self.actor_weight).reshape(*phi.shape[:-1], -1)
         return self.cfg.u_max * torch.tanh(pre)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:

@@ -42,6 +42,12 @@ class Pendulum(Robot):
         x, xdot = self.cfg.reinit_state
         return torch.tensor([x], dtype=torch.float64), torch.tensor([xdot], dtype=torch.float64)
 
+    def start_box(self) -> tuple[list[float], list[float]]:
+        """|x| ≤ x_f − 0.05 rad (0.25 at the paper's 0.3), |ẋ| ≤ 1 rad/s: the region the
+        paper's re-initial state leads to before a failure, and the LQR almost all holds."""
+        high = [self.cfg.failure_angle - 0.05, 1.0]
+        return [-h for h in high], high
+
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = (cos x − cos x_f)/(1 − cos x_f): 1 upright, 0 at the failure angle."""
         cos_f = math.cos(self.cfg.failure_angle)

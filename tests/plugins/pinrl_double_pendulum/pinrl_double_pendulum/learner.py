@@ -35,7 +35,7 @@ class PDHold(Learner):
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
         """u = −kp q − kd v, within ±action_max."""
-        q, v = obs[:, : self.nv], obs[:, self.nv :]
+        q, v = obs[..., : self.nv], obs[..., self.nv :]
         u = -self.cfg.kp * q - self.cfg.kd * v
         return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
 

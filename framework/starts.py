@@ -1,0 +1,294 @@
+"""Where members start and are re-initialised, and the pushes they get while they learn.
+
+The paper starts and re-initialises every run at one state, [x, ẋ] = [0.011, 0.001], so the
+learner only ever sees the states that one start leads to. Two config fields widen that:
+
+- ``starts``: ``fixed`` (the robot's initial / re-initial state, the paper's), ``uniform``
+  over a box of offsets (δq, δv) around the robot's equilibrium, or ``gaussian`` around it;
+- ``pushes``: a generalized impulse p at random times (a Poisson process of ``rate`` per s),
+  each entry uniform in [−size, size]; it changes the velocity by Δv = M(q)⁻¹p at the end of
+  the control period it falls in.
+
+Every draw of member i comes from its own generators, seeded from ``seed + i``, so a member
+does not depend on the batch it runs in (as its exploration noise does not).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from framework.errors import ConfigError
+from framework.seeding import member_generator
+
+START_MODES = ("fixed", "uniform", "gaussian")
+START_STREAM, PUSH_STREAM = 11, 12
+"""Stream numbers mixed into a member's seed (:func:`~framework.seeding.member_generator`)."""
+MAX_REDRAWS = 100
+"""A drawn start that already fails is drawn again, at most this many times."""
+
+
+@dataclass
+class StartConfig:
+    """Where each member starts and is re-initialised after a failure."""
+
+    mode: str = "fixed"
+    """fixed: the robot's initial and re-initial state (the paper's); uniform: over the box
+    low … high; gaussian: N(0, std²) per entry; both as offsets (δq, δv) from the equilibrium."""
+    low: list[float] | None = None
+    """Lower corner of the box of offsets (δq, δv) [nq + nv]; null: the robot's start box."""
+    high: list[float] | None = None
+    """Upper corner of the box; null: the robot's start box."""
+    std: list[float] | None = None
+    """Standard deviations (gaussian) [nq + nv]; null: half of the box's half-widths."""
+
+    def validate(self) -> None:
+        """Refuse an unknown mode (the box is checked against the robot in :func:`box`)."""
+        if self.mode not in START_MODES:
+            raise ConfigError("starts.mode", self.mode, ", ".join(START_MODES))
+
+
+@dataclass
+class PushConfig:
+    """Random pushes while the members learn (off by default)."""
+
+    rate: float = 0.0
+    """Expected pushes per simulated second per member (a Poisson process); 0: none."""
+    size: list[float] = field(default_factory=lambda: [0.0])
+    """Bound of each impulse entry, N·m·s (revolute) or N·s per joint: p_j ~ U(−size, size);
+    one number for every joint, or one per joint."""
+
+    def validate(self) -> None:
+        """Refuse negative or non-finite rates and sizes."""
+        if not (isinstance(self.rate, float | int) and math.isfinite(self.rate) and self.rate >= 0):
+            raise ConfigError("pushes.rate", self.rate, "a finite number of pushes per s ≥ 0")
+        sizes = list(self.size)
+        if not sizes or not all(math.isfinite(s) and s >= 0 for s in sizes):
+            raise ConfigError("pushes.size", self.size, "finite numbers ≥ 0 (N·m·s)")
+
+
+def state_vector(value, n: int, field: str, allowed: str) -> torch.Tensor:
+    """``value`` as a float64 vector of length n (raises ConfigError naming ``field``)."""
+    t = torch.as_tensor(np.asarray(value, dtype=np.float64)).reshape(-1)
+    if t.numel() != n or not torch.isfinite(t).all():
+        raise ConfigError(field, list(value) if value is not None else value, allowed)
+    return t
+
+
+def box(robot, low, high, field: str) -> tuple[torch.Tensor, torch.Tensor]:
+    """The box of offsets (low, high) [nq + nv]: the given corners or the robot's start box."""
+    n = robot.model.nq + robot.model.nv
+    default_low, default_high = robot.start_box()
+    allowed = f"{n} finite numbers (δq then δv of {robot.cfg.name}), or null"
+    lo = state_vector(default_low if low is None else low, n, f"{field}.low", allowed)
+    hi = state_vector(default_high if high is None else high, n, f"{field}.high", allowed)
+    if not (hi >= lo).all():
+        raise ConfigError(f"{field}.high", hi.tolist(), f"each ≥ the matching {field}.low")
+    return lo, hi
+
+
+def equilibrium_state(robot) -> tuple[torch.Tensor, torch.Tensor]:
+    """(q_eq [nq], v_eq [nv]) of ``robot.equilibrium()`` as float64 tensors."""
+    q, v, *_ = robot.equilibrium()
+    f64 = torch.float64
+    return torch.as_tensor(np.asarray(q), dtype=f64), torch.as_tensor(np.asarray(v), dtype=f64)
+
+
+class StartDistribution:
+    """Initial and re-initial states of B members: fixed, or drawn per member (see module doc)."""
+
+    def __init__(self, cfg: StartConfig, robot, seeds: list[int]):
+        cfg.validate()
+        self.cfg, self.robot, self.seeds = cfg, robot, list(seeds)
+        self.nq, b = robot.model.nq, len(self.seeds)
+        q0, v0 = robot.initial_state()
+        self.q_init, self.v_init = q0.expand(b, -1), v0.expand(b, -1)
+        qr, vr = robot.reinit_state()
+        self.q_reinit, self.v_reinit = qr.expand(b, -1), vr.expand(b, -1)
+        if cfg.mode == "fixed":
+            self.generators = []
+            return
+        self.low, self.high = box(robot, cfg.low, cfg.high, "starts")
+        n = len(self.low)
+        std = (self.high - self.low) / 4 if cfg.std is None else cfg.std
+        self.std = state_vector(std, n, "starts.std", f"{n} finite numbers ≥ 0, or null")
+        if (self.std < 0).any():
+            raise ConfigError("starts.std", self.std.tolist(), f"{n} finite numbers ≥ 0, or null")
+        q_eq, v_eq = equilibrium_state(robot)
+        self.centre = torch.cat((q_eq, v_eq))
+        self.generators = [member_generator(s, START_STREAM) for s in self.seeds]
+        state = self.generators[0].get_state()
+        self.draw(0)  # a box whose every start already fails is refused before the run
+        self.generators[0].set_state(state)
+
+    def draw(self, member: int) -> torch.Tensor:
+        """One start x = (q, v) [nq + nv] of ``member``, redrawn while it already fails."""
+        g, lo, hi = self.generators[member], self.low, self.high
+        for _ in range(MAX_REDRAWS):
+            if self.cfg.mode == "uniform":
+                x = lo + (hi - lo) * torch.rand(len(lo), generator=g, dtype=torch.float64)
+            else:
+                x = self.std * torch.randn(len(lo), generator=g, dtype=torch.float64)
+            x = self.centre + x
+            q, v = x[None, : self.nq], x[None, self.nq :]
+            if not bool(self.robot.failure(q, v)[0]):
+                return x
+        raise ConfigError(
+            "starts", f"{self.cfg.mode} over {lo.tolist()} … {hi.tolist()}",
+            f"a start set whose states do not all fail already ({MAX_REDRAWS} draws failed)",
+        )  # fmt: skip
+
+    def initial(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(q, v) [B, nq], [B, nv] at step 0."""
+        if not self.generators:
+            return self.q_init.clone(), self.v_init.clone()
+        x = torch.stack([self.draw(i) for i in range(len(self.seeds))])
+        return x[:, : self.nq].contiguous(), x[:, self.nq :].contiguous()
+
+    def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
+        """(q, v) with the members in ``mask`` [B] re-initialised."""
+        if not self.generators:
+            m = mask[:, None]
+            return torch.where(m, self.q_reinit, q), torch.where(m, self.v_reinit, v)
+        q, v = q.clone(), v.clone()
+        for i in mask.nonzero().flatten().tolist():
+            x = self.draw(i)
+            q[i], v[i] = x[: self.nq], x[self.nq :]
+        return q, v
+
+    def state_dict(self) -> dict:
+        """Generator states (a resumed run draws the same starts)."""
+        return {"generators": [g.get_state() for g in self.generators]}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+        for g, s in zip(self.generators, state["generators"]):
+            g.set_state(s)
+
+
+class Pushes:
+    """Per member and control step, the impulse p [nv] it gets (mostly 0), drawn in chunks."""
+
+    def __init__(self, cfg: PushConfig, model: pin.Model, seeds: list[int], dt: float,
+                 chunk: int = 1024):  # fmt: skip
+        cfg.validate()
+        self.cfg, self.model, self.chunk = cfg, model, chunk
+        nv = model.nv
+        sizes = list(cfg.size)
+        if len(sizes) not in (1, nv):
+            raise ConfigError("pushes.size", cfg.size, f"one number or {nv} numbers ≥ 0")
+        self.size = torch.tensor(sizes, dtype=torch.float64).expand(nv).clone()
+        self.probability = 1.0 - math.exp(-cfg.rate * dt)  # P(≥ 1 event of the process in dt)
+        self.active = cfg.rate > 0 and bool((self.size > 0).any())
+        self.generators = [member_generator(s, PUSH_STREAM) for s in seeds] if self.active else []
+        self._table = torch.zeros(len(seeds), chunk, nv, dtype=torch.float64)
+        self._pos = chunk
+        self._data = model.createData()
+
+    def _refill(self) -> None:
+        for i, g in enumerate(self.generators):
+            hit = torch.rand(self.chunk, 1, generator=g, dtype=torch.float64) < self.probability
+            p = 2 * torch.rand(self.chunk, self.model.nv, generator=g, dtype=torch.float64) - 1
+            self._table[i] = torch.where(hit, p * self.size, 0.0)
+        self._pos = 0
+
+    def next(self) -> torch.Tensor:
+        """The impulses p [B, nv] of this control step (zeros when pushes are off)."""
+        if not self.active:
+            return self._table[:, 0]
+        if self._pos == self.chunk:
+            self._refill()
+        self._pos += 1
+        return self._table[:, self._pos - 1]
+
+    def apply(self, q: torch.Tensor, v: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
+        """v + M(q)⁻¹p for the members with p ≠ 0 (a generalized impulse changes v by M⁻¹p)."""
+        hit = (p != 0).any(-1).nonzero().flatten().tolist()
+        if not hit:
+            return v
+        v = v.clone()
+        for i in hit:
+            minv = pin.computeMinverse(self.model, self._data, q[i].numpy())
+            minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle
+            v[i] += torch.from_numpy(minv @ p[i].numpy())
+        return v
+
+    def state_dict(self) -> dict:
+        """Generator states, table and position (a resumed run draws the same pushes)."""
+        return {"generators": [g.get_state() for g in self.generators], "pos": self._pos,
+                "table": self._table.clone()}  # fmt: skip
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+        for g, s in zip(self.generators, state["generators"]):
+            g.set_state(s)
+        self._pos = state["pos"]
+        self._table.copy_(state["table"])
+
+
+EVAL_STARTS = ("auto", "grid", "sample")
+
+
+@dataclass
+class TestStarts:
+    """The fixed set of S starts a learned controller is evaluated from."""
+
+    q: torch.Tensor
+    """[S, nq]."""
+    v: torch.Tensor
+    """[S, nv]."""
+    offset: torch.Tensor
+    """[S, nq + nv] offset (δq, δv) of each start from the equilibrium."""
+    kick: torch.Tensor
+    """[S] the kick k of a kick start (its velocity offset ±k on one joint), 0 for box starts."""
+    box_low: torch.Tensor
+    box_high: torch.Tensor
+    grid: bool
+    """The box starts are a grid (else a uniform sample)."""
+
+    @property
+    def in_box(self) -> torch.Tensor:
+        """Bool [S]: the start is one of the box's (not a kick)."""
+        return self.kick == 0
+
+
+def test_starts(cfg, robot) -> TestStarts:
+    """The starts of ``cfg`` (an :class:`~framework.config.EvalConfig`) for ``robot``.
+
+    Box starts that already fail are left out; a set left empty is refused (ConfigError).
+    """
+    lo, hi = box(robot, cfg.low, cfg.high, "eval")
+    n, nq = len(lo), robot.model.nq
+    grid = cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
+    if grid:
+        axes = [torch.linspace(a, b, cfg.grid_points if b > a else 1, dtype=torch.float64)
+                for a, b in zip(lo, hi)]  # fmt: skip
+        offset = torch.cartesian_prod(*axes).reshape(-1, n)
+    else:
+        g = torch.Generator().manual_seed(int(cfg.seed))
+        offset = lo + (hi - lo) * torch.rand(cfg.samples, n, generator=g, dtype=torch.float64)
+    kicks = []
+    for k in cfg.kicks:
+        for j in range(robot.model.nv):
+            for sign in (1.0, -1.0):
+                d = torch.zeros(n, dtype=torch.float64)
+                d[nq + j] = sign * k
+                kicks.append((d, k))
+    kick = torch.zeros(len(offset), dtype=torch.float64)
+    if kicks:
+        offset = torch.cat((offset, torch.stack([d for d, _ in kicks])))
+        kick = torch.cat((kick, torch.tensor([k for _, k in kicks], dtype=torch.float64)))
+    q_eq, v_eq = equilibrium_state(robot)
+    x = torch.cat((q_eq, v_eq)) + offset
+    q, v = x[:, :nq].contiguous(), x[:, nq:].contiguous()
+    keep = ~robot.failure(q, v)
+    if not keep.any():
+        raise ConfigError(
+            "eval", f"box {lo.tolist()} … {hi.tolist()}",
+            "a start set with at least one start that does not already fail",
+        )  # fmt: skip
+    return TestStarts(q[keep], v[keep], offset[keep], kick[keep], lo, hi, grid)

@@ -1,0 +1,1 @@
+"""Commands built on the framework: one module per console script."""

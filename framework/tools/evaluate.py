@@ -1,0 +1,109 @@
+"""``pinrl-eval RUN``: the basin of a finished run's learned controllers, from chosen starts.
+
+The run is rebuilt from its checkpoint (:func:`framework.rollout.load_run`) and each member's
+deterministic policy is evaluated as ``pinrl-train`` does after learning
+(:mod:`framework.control.evaluation`), with the run's own ``eval`` settings unless options
+replace them. Writes ``eval.json`` (the summary fields: basin, basin_lqr, basin_vs_lqr, kicks)
+and ``basin.png`` into ``--out`` (default ``RUN/eval``); eval.json last, so a folder with it is
+complete. A directory that is not a finished run gets one line and nothing is written.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+from framework.control.basin_plot import basin_figure
+from framework.control.evaluation import evaluate
+from framework.errors import ConfigError
+from framework.outputs import atomic_write
+from framework.rollout import RunArgumentParser, RunError, load_run
+from framework.starts import EVAL_STARTS
+
+PROG = "pinrl-eval"
+OPTIONS = {
+    "seconds": "--seconds",
+    "starts": "--starts",
+    "grid_points": "--grid-points",
+    "samples": "--samples",
+    "seed": "--seed",
+    "low": "--low",
+    "high": "--high",
+    "kicks": "--kicks",
+}
+"""EvalConfig field → the option that sets it (errors name the option)."""
+
+
+def parser() -> RunArgumentParser:
+    """The command line of pinrl-eval."""
+    p = RunArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
+    p.add_argument("--seconds", type=float, help="hold time per start, s")
+    p.add_argument("--starts", help=f"one of: {', '.join(EVAL_STARTS)}")
+    p.add_argument("--grid-points", type=int, help="grid points per state entry")
+    p.add_argument("--samples", type=int, help="number of uniform draws over the box")
+    p.add_argument("--seed", type=int, help="seed of the sample")
+    p.add_argument("--low", type=float, nargs="+", help="box lower corner (δq, δv)")
+    p.add_argument("--high", type=float, nargs="+", help="box upper corner (δq, δv)")
+    p.add_argument("--kicks", type=float, nargs="*", help="velocity kicks ±k from equilibrium")
+    p.add_argument("--no-lqr", action="store_true", help="skip the LQR reference")
+    p.add_argument("--out", type=Path, help="output folder (default: RUN/eval)")
+    return p
+
+
+def eval_config(run, args):
+    """The run's EvalConfig with the options given on the command line (raises RunError)."""
+    given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
+    cfg = dataclasses.replace(run.cfg.eval, **given)
+    try:
+        cfg.validate()
+    except ConfigError as exc:
+        option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
+        raise RunError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
+    return cfg
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of ``pinrl-eval``; returns the exit status (0, or 2 on bad input)."""
+    try:
+        args = parser().parse_args(argv)
+        if not (args.run_dir / "summary.json").is_file():
+            raise RunError(
+                f"{str(args.run_dir)!r} is not a finished run (no summary.json); allowed: a "
+                "run directory that pinrl-train completed"
+            )
+        run = load_run(args.run_dir)
+        cfg = eval_config(run, args)
+        out = args.out or run.run_dir / "eval"
+        if out.exists() and not out.is_dir():
+            raise RunError(f"--out={str(out)!r} is a file; allowed: a directory")
+        try:
+            basin = evaluate(run.env, run.learner, cfg, lqr=not args.no_lqr)
+        except NotImplementedError as exc:
+            raise RunError(str(exc)) from exc
+        except ConfigError as exc:
+            option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
+            raise RunError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
+    except RunError as exc:
+        print(f"{PROG}: error: {exc}", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    basin_figure(basin, run.robot.state_names(), out / "basin.png")
+    report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
+              **basin.summary()}  # fmt: skip
+    atomic_write(out / "eval.json", lambda t: t.write_text(json.dumps(report, indent=2) + "\n"))
+    vs, lqr = report.get("basin_vs_lqr_median"), report["basin_lqr"]
+    print(
+        f"{PROG}: {len(basin.held)} member(s) × {report['eval_starts']} starts, "
+        f"{cfg.seconds:g} s: basin (median) {report['basin_median']:.2f}"
+        + ("" if lqr is None else f", LQR {lqr:.2f}")
+        + ("" if vs is None else f", basin_vs_lqr (median) {vs:.2f}")
+        + f" → {out}/"
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,151 @@
+"""The evaluation: basin against hand-computed cases, the LQR's kick bound, summary, pinrl-eval."""
+
+from __future__ import annotations
+
+import json
+import math
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+
+from framework.config import EvalConfig
+from framework.control.evaluation import evaluate
+from framework.control.rollout import closed_loop
+from framework.learner import Learner
+from framework.trainer import build
+from tests.conftest import train_config
+from tests.framework.test_cli import run
+
+PINRL_EVAL = str(Path(sys.executable).with_name("pinrl-eval"))
+G = 9.81
+
+
+class HoldWithin(Learner):
+    """Member b holds exactly the pendulum starts at rest with |x| < c_b: inside, gravity is
+    cancelled and a critically damped PD pulls x monotonically to 0; outside, full torque
+    pushes the pendulum over."""
+
+    def __init__(self, info, limits: list[float]):
+        super().__init__(None, info)
+        self.c = torch.tensor(limits, dtype=torch.float64)
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        x, v = obs[..., 0], obs[..., 1]
+        c = self.c.view(-1, *([1] * (x.dim() - 1)))
+        hold = -G * torch.sin(x) - 16.0 * x - 8.0 * v  # ẍ = −16x − 8ẋ: a double pole at −4
+        return torch.where(x.abs() < c, hold, 5.0 * torch.sign(x)).unsqueeze(-1)
+
+
+def pendulum_env(num_seeds: int):
+    env, learner = build(train_config(f"num_seeds={num_seeds}"))
+    return env, learner.env_info
+
+
+def test_basin_counts_exactly_the_starts_a_controller_holds():
+    env, info = pendulum_env(2)
+    learner = HoldWithin(info, [0.12, 0.07])
+    # 11 starts at rest, x = −0.25, −0.2, …, 0.25: member 0 holds |x| ≤ 0.1 (5), member 1
+    # |x| ≤ 0.05 (3); the LQR (u_max = 5 > g sin 0.25 = 2.43) holds all 11
+    cfg = EvalConfig(low=[-0.25, 0.0], high=[0.25, 0.0], starts="grid")
+    b = evaluate(env, learner, cfg)
+    assert b.held.shape == (2, 11)
+    assert b.basin.tolist() == pytest.approx([5 / 11, 3 / 11])
+    assert b.basin_lqr == 1.0 and b.basin_vs_lqr.tolist() == pytest.approx([5 / 11, 3 / 11])
+    x = b.starts.q[:, 0]
+    assert torch.equal(b.held[0], x.abs() < 0.12) and torch.equal(b.held[1], x.abs() < 0.07)
+    s = b.summary()
+    assert s["basin"] == b.basin.tolist() and s["eval_starts"] == 11
+    assert s["basin_median"] == pytest.approx(4 / 11)  # the median of two members: their mean
+
+
+def test_lqr_recovers_from_kicks_up_to_the_energy_bound():
+    # ½k² ≤ ∫₀^0.3 (u_max − g sin x) dx bounds the kick any controller with |u| ≤ 5 survives
+    bound = math.sqrt(2 * (5 * 0.3 - G * (1 - math.cos(0.3))))  # 1.46 rad/s
+    env, info = pendulum_env(1)
+    cfg = EvalConfig(low=[0.0, 0.0], high=[0.0, 0.0], kicks=[1.0, 1.4, bound + 0.02])
+    b = evaluate(env, HoldWithin(info, [0.0]), cfg)
+    assert b.summary()["kick_recovered_lqr"] == [True, True, False]
+    assert b.summary()["kick_recovered"] == [[False, False, False]]  # pushes over at once
+
+
+def test_unrecorded_rollout_finds_the_same_first_failures_as_the_recorded_one():
+    env, info = pendulum_env(1)
+    learner = HoldWithin(info, [0.12])
+    ctrl = lambda obs: learner.policy(obs[None])[0]  # noqa: E731
+    q0 = torch.linspace(-0.25, 0.25, 11, dtype=torch.float64)[:, None]
+    v0 = torch.linspace(-1, 1, 11, dtype=torch.float64)[:, None]
+    from framework.control.evaluation import evaluation_env
+
+    big = evaluation_env(env, 11)
+    a = closed_loop(big, ctrl, q0, v0, 300, record=True)
+    b = closed_loop(big, ctrl, q0, v0, 300, record=False)
+    assert torch.equal(a.first_failure, b.first_failure) and (b.first_failure >= 0).any()
+    for n in range(11):
+        t = a.trajectory(n)
+        if n in (b.first_failure < 0).nonzero().flatten().tolist():
+            assert t.failure_steps == []
+        else:  # a failed robot is held where it was
+            k = t.failure_steps[0]
+            assert torch.equal(t.q[k + 1], t.q[-1])
+
+
+def test_a_learner_without_a_policy_is_trained_but_not_evaluated():
+    from framework.control.evaluation import evaluate_run
+    from framework.trainer import train
+
+    r = train(train_config("sim_time=0.1"))
+    r.learner.policy = Learner.policy.__get__(r.learner)  # as a learner without one
+    assert "no deterministic policy" in evaluate_run(r)["eval_skipped"]
+
+
+def test_every_run_has_its_basin_in_summary_and_figure(tmp_path):
+    proc = run(tmp_path, "sim_time=2", "log.progress=false", "eval.kicks=[1.0]")
+    assert proc.returncode == 0, proc.stderr
+    (run_dir,) = (tmp_path / "outputs" / "paper_pendulum").iterdir()
+    s = json.loads((run_dir / "summary.json").read_text())
+    assert s["eval_starts"] == 121 and s["eval_box_high"] == [0.25, 1.0]
+    assert 0 <= s["basin"][0] <= 1 and s["basin_lqr"] == pytest.approx(109 / 121)
+    assert s["basin_vs_lqr"][0] <= 1 and s["kick_recovered_lqr"] == [True]
+    assert (run_dir / "figures" / "basin.png").read_bytes()[:4] == b"\x89PNG"
+
+    ev = subprocess.run([PINRL_EVAL, str(run_dir), "--grid-points", "5", "--kicks", "0.5"],
+                        capture_output=True, text=True, timeout=120)  # fmt: skip
+    assert ev.returncode == 0, ev.stderr
+    e = json.loads((run_dir / "eval" / "eval.json").read_text())
+    assert e["eval_starts"] == 25 and e["eval_kicks"] == [0.5] and e["seeds"] == [0]
+    assert (run_dir / "eval" / "basin.png").is_file()
+
+
+@pytest.mark.parametrize(
+    "make,args,expected",
+    [
+        ("none", [], "is not a finished run (no summary.json)"),
+        ("unfinished", [], "is not a finished run (no summary.json)"),
+        ("run", ["--seconds", "0"], "--seconds=0.0 is invalid; allowed: a finite number"),
+        ("run", ["--low", "0.1"], "--low=[0.1] is invalid; allowed: 2 finite numbers"),
+        ("run", ["--starts", "box"], "--starts='box' is invalid; allowed: auto, grid, sample"),
+    ],
+)
+def test_pinrl_eval_bad_input_is_one_line_and_writes_nothing(
+    tmp_path, make, args, expected, reliability
+):
+    run_dir = tmp_path / "run"
+    if make == "unfinished":
+        run_dir.mkdir()
+        (run_dir / "checkpoint.pt").write_bytes(b"")
+    if make == "run":
+        proc = run(tmp_path, "sim_time=0.5", "log.progress=false", f"hydra.run.dir={run_dir}",
+                   "log.figures=false")  # fmt: skip
+        assert proc.returncode == 0, proc.stderr
+    before = sorted(p.name for p in tmp_path.rglob("*"))
+    proc = subprocess.run([PINRL_EVAL, str(run_dir), *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and expected in lines[0], proc.stderr
+    assert lines[0].startswith("pinrl-eval: error: ") and "Traceback" not in proc.stderr
+    assert sorted(p.name for p in tmp_path.rglob("*")) == before
+    reliability(f"`pinrl-eval` on {make} {' '.join(args)}".strip(), "exit 2, one line, nothing "
+                "written", f"exit 2: {lines[0]}")  # fmt: skip

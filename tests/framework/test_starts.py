@@ -1,0 +1,143 @@
+"""Training distribution: start modes and pushes, their statistics, seeds and independence of B."""
+
+from __future__ import annotations
+
+import hashlib
+import math
+
+import pytest
+import torch
+
+from framework.config import StartConfig
+from framework.errors import ConfigError
+from framework.robot import make_robot
+from framework.starts import PushConfig, Pushes, StartDistribution
+from framework.trainer import build, log_columns, train
+from tests.conftest import train_config
+from tests.framework.test_cli import run
+
+
+def pendulum():
+    return make_robot(train_config().robot)
+
+
+def test_paper_pendulum_is_bit_for_bit_what_it_was():
+    # measured with the code before the start distribution and pushes existed (fixed starts,
+    # no pushes): the defaults must not change a single number of the paper's run
+    r = train(train_config("sim_time=10", "seed=3", "num_seeds=3", "log.members=3"))
+    assert r.failures.tolist() == [17, 8, 4]
+    assert hashlib.sha256(r.log.numpy().tobytes()).hexdigest()[:16] == "ad11696d1cae020c"
+
+
+def test_uniform_starts_cover_the_box_and_never_start_failed():
+    robot = pendulum()
+    box = ([-0.25, -1.0], [0.25, 1.0])
+    d = StartDistribution(StartConfig("uniform", *box), robot, list(range(4000)))
+    q, v = d.initial()
+    x = torch.cat((q, v), 1)
+    lo, hi = torch.tensor(box[0]).double(), torch.tensor(box[1]).double()
+    assert ((x >= lo) & (x <= hi)).all()
+    # U(a, b): mean (a + b)/2 = 0, std (b − a)/√12; 4000 draws: standard error ≈ std/63
+    assert x.mean(0).abs().max() < 0.05 * (hi - lo).max()
+    assert torch.allclose(x.std(0), (hi - lo) / math.sqrt(12), rtol=0.05)
+
+
+def test_gaussian_starts_have_the_configured_spread_and_are_redrawn_when_failed():
+    robot = pendulum()
+    d = StartDistribution(StartConfig("gaussian", std=[0.05, 0.4]), robot, list(range(4000)))
+    q, v = d.initial()
+    assert torch.allclose(torch.stack((q[:, 0].std(), v[:, 0].std())),
+                          torch.tensor([0.05, 0.4], dtype=torch.float64), rtol=0.06)  # fmt: skip
+    wide = StartDistribution(StartConfig("gaussian", std=[0.3, 0.1]), robot, list(range(2000)))
+    q, _ = wide.initial()
+    assert (q.abs() < 0.3).all()  # |x| ≥ 0.3 fails: such draws are drawn again
+
+
+def test_starts_repeat_by_seed_and_do_not_depend_on_the_batch():
+    robot = pendulum()
+    cfg = StartConfig("uniform")
+    batch = StartDistribution(cfg, robot, [5, 6, 7])
+    alone = StartDistribution(cfg, robot, [6])
+    qb, vb = batch.initial()
+    qa, va = alone.initial()
+    assert torch.equal(qb[1], qa[0]) and torch.equal(vb[1], va[0])
+    mask = torch.tensor([True, True, False])
+    qb2, _ = batch.reinit(qb, vb, mask)
+    qa2, _ = alone.reinit(qa, va, torch.tensor([True]))
+    assert torch.equal(qb2[1], qa2[0]) and torch.equal(qb2[2], qb[2])  # member 2 kept its state
+    again = StartDistribution(cfg, robot, [5, 6, 7])
+    assert torch.equal(again.initial()[0], qb)
+
+
+def test_a_trained_member_with_random_starts_and_pushes_equals_its_seed_run_alone():
+    opts = ("sim_time=3", "starts.mode=uniform", "pushes.rate=2", "pushes.size=[0.5]")
+    batch = train(train_config(*opts, "seed=3", "num_seeds=3", "log.members=3"))
+    alone = train(train_config(*opts, "seed=4"))
+    assert torch.equal(batch.log[:, 1], alone.log[:, 0])
+    assert batch.failure_steps[1] == alone.failure_steps[0]
+
+
+def test_pushes_arrive_at_the_configured_rate_and_change_the_velocity_by_minv_p():
+    robot = pendulum()
+    rate, dt, steps = 2.0, 0.01, 5000
+    pushes = Pushes(PushConfig(rate, [0.5]), robot.model, list(range(40)), dt)
+    p = torch.stack([pushes.next() for _ in range(steps)])  # [steps, B, 1]
+    count = (p != 0).sum().item()
+    expected = 40 * steps * (1 - math.exp(-rate * dt))  # ≈ 4,000
+    assert abs(count - expected) < 4 * math.sqrt(expected)
+    assert p.abs().max() <= 0.5 and p[p != 0].abs().mean() == pytest.approx(0.25, rel=0.05)
+    q = torch.tensor([[0.1], [0.2]], dtype=torch.float64)
+    v = torch.tensor([[0.3], [-0.1]], dtype=torch.float64)
+    kick = torch.tensor([[0.4], [0.0]], dtype=torch.float64)
+    # the pendulum's M = m l² = 1 kg·m²: Δv = p
+    assert torch.allclose(pushes.apply(q, v, kick), torch.tensor([[0.7], [-0.1]]).double())
+
+
+def test_pushes_are_logged_in_metrics():
+    r = train(train_config("sim_time=5", "pushes.rate=4", "pushes.size=[0.3]", "log.members=1"))
+    cols = log_columns(r.env)
+    assert cols[-3:] == ["push_u", "failure", "diverged"] or "push_" in cols[-3]
+    push = r.log[:, 0, cols.index(cols[-3])]
+    assert 0 < (push != 0).sum() < 100 and push.abs().max() <= 0.3
+    plain = train(train_config("sim_time=1"))
+    assert not any(c.startswith("push") for c in log_columns(plain.env))
+
+
+def test_bad_start_and_push_fields_are_refused():
+    for overrides, field in [
+        (["starts.mode=box"], "starts.mode"),
+        (["starts.mode=uniform", "starts.low=[0.1]"], "starts.low"),
+        (["pushes.rate=-1"], "pushes.rate"),
+        (["pushes.size=[-0.5]"], "pushes.size"),
+    ]:
+        with pytest.raises(ConfigError) as exc:
+            build(train_config(*overrides))
+        assert exc.value.field == field
+
+
+@pytest.mark.parametrize(
+    "args,expected",
+    [
+        (["starts.mode=box"], "starts.mode='box' is invalid; allowed: fixed, uniform, gaussian"),
+        (["starts.mode=uniform", "starts.low=[0.1,0.2,0.3]"],
+         "starts.low=[0.1, 0.2, 0.3] is invalid; allowed: 2 finite numbers (δq then δv of "
+         "pendulum), or null"),
+        (["pushes.rate=-2"], "pushes.rate=-2.0 is invalid; allowed: a finite number of pushes"),
+        (["pushes.size=[-1]"], "pushes.size=[-1.0] is invalid; allowed: finite numbers ≥ 0"),
+        (["eval.seconds=0"], "eval.seconds=0.0 is invalid; allowed: a finite number of seconds"),
+        (["eval.low=[0.1]"], "eval.low=[0.1] is invalid; allowed: 2 finite numbers"),
+        (["eval.low=[0.4,0]", "eval.high=[0.5,0]"],
+         "allowed: a start set with at least one start that does not already fail"),
+        (["eval.samples=0", "eval.starts=sample"], "eval.samples=0 is invalid"),
+    ],
+)  # fmt: skip
+def test_bad_training_distribution_and_eval_exit_2_with_one_line(
+    tmp_path, args, expected, reliability
+):
+    proc = run(tmp_path, "sim_time=1", *args)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0], lines[0]
+    assert not (tmp_path / "outputs").exists()
+    reliability(f"`pinrl-train {' '.join(args)}`", "exit 2, one line naming the field and the "
+                "allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
