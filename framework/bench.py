@@ -1,6 +1,7 @@
 """``pinrl-bench``: one table of speeds from one run, each against a baseline timed in that run.
 
-Rows: the paper run and the LQR reference (B = 1 and a large batch) as loop wall time; env
+Rows: the paper run and the LQR reference (B = 1 and a large batch) as loop wall time, with the
+evaluation every run adds after its loop (basin from 121 starts, and the LQR's) as a ratio; env
 stepping alone at several batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA
 calls of the same physics (RK4: four ABA evaluations per step), and against gymnasium's Pendulum-v1.
 Machines are shared and noisy: every timing is the best of ``--repeat`` runs.
@@ -19,6 +20,7 @@ import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
+from framework.control.evaluation import evaluate_run
 from framework.trainer import build, train
 
 
@@ -40,9 +42,14 @@ def paper_run(batch: int, sim_time: float, robot_overrides: list[str]) -> dict:
          *robot_overrides]
     )  # fmt: skip
     result = train(cfg)
+    t0 = time.perf_counter()
+    evaluate_run(result)  # what every pinrl-train run adds after its loop (figures aside)
+    eval_s = time.perf_counter() - t0
     steps = cfg.steps * batch
     return {
         "wall_s": result.wall_time,
+        "eval_s": eval_s,
+        "eval_ratio": eval_s / result.wall_time,
         "env_steps_per_s": steps / result.wall_time,
         "success_rate": sum(result.success()) / batch,
         "failures_median": result.failures.double().median().item(),
@@ -154,8 +161,9 @@ def main(argv: list[str] | None = None) -> None:
         "env": {},
     }
     lines = [
-        "| what | batch | wall (s) | env-steps/s | success rate | median failures |",
-        "| --- | ---: | ---: | ---: | ---: | ---: |",
+        "| what | batch | wall (s) | env-steps/s | success rate | median failures "
+        "| evaluation (s) | evaluation / wall |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     runs = [("paper run", "paper", []), ("LQR reference", "lqr", ["experiment=lqr_pendulum"])]
     if args.no_runs:
@@ -168,7 +176,7 @@ def main(argv: list[str] | None = None) -> None:
             lines.append(
                 f"| {label}, {args.sim_time:g} s | {b} | {r['wall_s']:.2f} | "
                 f"{r['env_steps_per_s']:,.0f} | {r['success_rate']:.2f} | "
-                f"{r['failures_median']:g} |"
+                f"{r['failures_median']:g} | {r['eval_s']:.2f} | {r['eval_ratio']:.1%} |"
             )
     lines += [
         "",

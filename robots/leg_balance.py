@@ -289,6 +289,13 @@ class LegBalance(Robot):
         tau = pin.rnea(self.model, self._data, self.q_up, v, v).copy()
         return self.q_up.copy(), v, tau
 
+    def start_box(self) -> tuple[list[float], list[float]]:
+        """±0.03 rad and ±0.2 rad/s on every joint around upright: the ZMP bound makes the
+        balanced region narrow (the LQR holds 80 % of these starts, 39 % of ±0.1, ±0.5)."""
+        nv = self.model.nv
+        high = [0.03] * nv + [0.2] * nv
+        return [-h for h in high], high
+
     def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Upright plus ``reinit_offset`` (the paper starts where it re-initialises)."""
         x = torch.tensor(self._reinit, dtype=torch.float64)

@@ -110,6 +110,12 @@ class LegSwing(Robot):
         tau = pin.rnea(self.model, self.model.createData(), self.target, v, v)
         return self.target.copy(), v, tau.copy()
 
+    def start_box(self) -> tuple[list[float], list[float]]:
+        """±0.2 rad and ±1 rad/s on every joint around the target q*."""
+        nv = self.model.nv
+        high = [0.2] * nv + [1.0] * nv
+        return [-h for h in high], high
+
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = exp(−‖q − q*‖²/(2 s_q²) − ‖v‖²/(2 s_v²)) (no v term if s_v is null)."""
         cfg = self.cfg

@@ -155,9 +155,10 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, expected, run_dir
 
 
 def test_learner_without_a_deterministic_policy_is_refused(run_dir, tmp_path, capsys, monkeypatch):
+    from framework.learner import Learner
     from learners.rbf_actor_critic import RBFActorCritic
 
-    monkeypatch.setattr(RBFActorCritic, "policy", None)
+    monkeypatch.setattr(RBFActorCritic, "policy", Learner.policy)  # the base class's: none
     assert animate.main([str(run_dir), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err
     assert "learner 'rbf_actor_critic' has no deterministic policy(obs)" in err

@@ -1,0 +1,147 @@
+"""``pinrl-presets``: every pendulum preset trained over the same seeds, its basin beside the LQR.
+
+For each preset: ``num_seeds`` seeds as one batch, the paper's success (no failure in the
+last half of the run, from the preset's own starts), then the evaluation of every run
+(:mod:`framework.control.evaluation`: each seed's deterministic policy from the 121 starts of
+the pendulum's box, and ±k kicks from upright). ``--at`` evaluates the same runs at earlier
+simulated times too, from their checkpoints. Writes ``presets.md`` (dated, with the command),
+``presets.json`` and ``presets.png`` (the spread of basin_vs_lqr per preset) into ``--out``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from framework.config import compose_train_config
+from framework.control.evaluation import evaluate
+from framework.outputs import atomic_write
+from framework.trainer import build, train
+
+PRESETS = ("paper_pendulum", "pendulum_robust", "pendulum_balance", "pendulum_mlp", "lqr_pendulum")
+TARGET = 0.8
+"""The basin bar: a seed holds at least this fraction of the LQR-held starts."""
+
+
+def row(preset: str, seeds: int, seed: int, kick: float, at: list[float],
+        sim_time: float | None) -> dict:  # fmt: skip
+    """Train ``preset`` over ``seeds`` seeds; its success, basin and kicks at each time in ``at``
+    and at the end."""
+    overrides = [f"experiment={preset}", f"num_seeds={seeds}", f"seed={seed}",
+                 "log.progress=false", "log.members=0", "log.figures=false",
+                 f"eval.kicks=[{kick}]"]  # fmt: skip
+    if sim_time is not None:
+        overrides.append(f"sim_time={sim_time}")
+    cfg = compose_train_config(overrides)
+    times = sorted(t for t in at if t < cfg.sim_time)
+    steps = [round(t / cfg.env.dt) for t in times]
+    earlier = {}
+    if steps:
+        cfg.checkpoint_every = int(np.gcd.reduce(steps))
+    probe_env, probe = build(cfg)
+
+    def on_checkpoint(ckpt: dict) -> None:
+        if ckpt["step"] in steps:
+            probe.load_state_dict(ckpt["learner"])
+            earlier[ckpt["step"] * cfg.env.dt] = evaluate(probe_env, probe, cfg.eval).summary()
+
+    result = train(cfg, on_checkpoint=on_checkpoint if steps else None)
+    final = evaluate(result.env, result.learner, cfg.eval).summary()
+    learned = torch.tensor(result.success())
+    out = {"preset": preset, "sim_time": cfg.sim_time, "seeds": seeds, "seed": seed,
+           "success_rate": float(learned.double().mean()), "wall_s": result.wall_time,
+           "at": {}}  # fmt: skip
+    for t, s in [*sorted(earlier.items()), (cfg.sim_time, final)]:
+        vs = np.array(s["basin_vs_lqr"], dtype=float)
+        kick = np.array([k[0] for k in s["kick_recovered"]], dtype=bool)
+        kick_learned = float(kick[learned.numpy()].mean()) if learned.any() else None
+        out["at"][f"{t:g}"] = {
+            "basin_median": s["basin_median"],
+            "basin_vs_lqr": vs.tolist(),
+            "basin_vs_lqr_median": float(np.median(vs)),
+            "basin_vs_lqr_q10": float(np.quantile(vs, 0.1)),
+            "reach_target": float((vs >= TARGET).mean()),
+            "kick_recovered_learned": kick_learned,
+            "basin_lqr": s["basin_lqr"],
+        }
+    return out
+
+
+def table(rows: list[dict], kick: float) -> list[str]:
+    """The markdown table of ``rows``."""
+    lines = [
+        f"| preset | simulated s | success (paper's rule) | median basin | median basin_vs_lqr "
+        f"(q10) | seeds with basin_vs_lqr ≥ {TARGET} | learned seeds recovering from ±{kick:g} "
+        "rad/s | loop wall (s) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in rows:
+        for t, a in r["at"].items():
+            kick_cell = "–" if a["kick_recovered_learned"] is None else (
+                f"{a['kick_recovered_learned']:.2f}")  # fmt: skip
+            final = float(t) == r["sim_time"]
+            lines.append(
+                f"| {r['preset']} | {t} | {r['success_rate']:.2f}{'' if final else ' (at end)'} | "
+                f"{a['basin_median']:.2f} | {a['basin_vs_lqr_median']:.2f} "
+                f"({a['basin_vs_lqr_q10']:.2f}) | {a['reach_target']:.2f} | {kick_cell} | "
+                f"{r['wall_s']:.0f} |"
+            )
+    return lines
+
+
+def figure(rows: list[dict], path: Path) -> None:
+    """Box plots of each preset's basin_vs_lqr over its seeds, at the end of its run."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 3.6))
+    data = [r["at"][f"{r['sim_time']:g}"]["basin_vs_lqr"] for r in rows]
+    ax.boxplot(data, whis=(10, 90))
+    ax.set_xticks(range(1, len(rows) + 1), [r["preset"] for r in rows], fontsize=8)
+    ax.axhline(TARGET, color="grey", ls=":", label=f"target {TARGET}")
+    ax.set_ylabel("basin_vs_lqr per seed")
+    ax.set_ylim(-0.02, 1.02)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    ax.set_title("fraction of the LQR-held starts each seed's learned policy holds (5 s)",
+                 fontsize=9)  # fmt: skip
+    fig.tight_layout()
+    atomic_write(path, lambda t: fig.savefig(t, dpi=110, format="png"))
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Console entry point of ``pinrl-presets``."""
+    p = argparse.ArgumentParser(prog="pinrl-presets", description=__doc__.splitlines()[0])
+    p.add_argument("--presets", default=",".join(PRESETS))
+    p.add_argument("--seeds", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0, help="first seed")
+    p.add_argument("--kick", type=float, default=1.0, help="kick from upright, rad/s")
+    p.add_argument("--at", default="", help="also evaluate at these simulated times, s (a,b,…)")
+    p.add_argument("--sim-time", type=float, help="override every preset's sim_time")
+    p.add_argument("--out", type=Path, help="folder for presets.md, .json, .png")
+    a = p.parse_args(argv)
+    at = [float(t) for t in a.at.split(",") if t]
+    rows = [row(pr, a.seeds, a.seed, a.kick, at, a.sim_time) for pr in a.presets.split(",")]
+    cmd = "pinrl-presets " + " ".join(argv if argv is not None else sys.argv[1:])
+    seeds = f"seeds {a.seed}–{a.seed + a.seeds - 1}"
+    lines = [f"Measured {datetime.date.today()} with `{cmd}`, {seeds}.", "", *table(rows, a.kick)]
+    print("\n".join(lines))
+    if a.out:
+        a.out.mkdir(parents=True, exist_ok=True)
+        figure(rows, a.out / "presets.png")
+        atomic_write(a.out / "presets.json", lambda t: t.write_text(json.dumps(rows, indent=1)))
+        atomic_write(a.out / "presets.md", lambda t: t.write_text("\n".join(lines) + "\n"))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
