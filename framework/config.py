@@ -111,7 +111,10 @@ class TrainConfig:
     seed: int = 0
     """Seed of batch member 0; member i uses seed + i."""
     num_seeds: int = 1
-    """B: independent robot + learner pairs run as one batch."""
+    """B: independent members (a learner's weights and its robots) run as one batch."""
+    num_envs: int = 1
+    """K: robots per member; a member's learner acts for its K robots and averages its update
+    over their K transitions. The env steps B·K robots (row b·K + j: member b's robot j)."""
     sim_time: float = 120.0
     """Simulated seconds of online learning (the paper's 120 s)."""
     checkpoint_every: int = 1000
@@ -140,6 +143,8 @@ class TrainConfig:
             raise ConfigError("checkpoint_every", self.checkpoint_every, "an integer ≥ 0")
         if self.num_seeds < 1:
             raise ConfigError("num_seeds", self.num_seeds, "an integer ≥ 1")
+        if self.num_envs < 1:
+            raise ConfigError("num_envs", self.num_envs, "an integer ≥ 1")
         if self.log.members < 0:
             raise ConfigError("log.members", self.log.members, "an integer ≥ 0")
         if self.log.td_gram_every < 0:

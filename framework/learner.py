@@ -21,6 +21,7 @@ import torch
 from tensordict import TensorDictBase
 from torch import nn
 
+from framework.errors import ConfigError
 from framework.registry import Registry
 
 LEARNERS: Registry[type[Learner]] = Registry("learner", "pinrl.learners", "learners")
@@ -44,20 +45,28 @@ class EnvInfo:
     action_max: torch.Tensor
     """Torque bound [action_dim] of the robot's actuators."""
     reinit_observation: torch.Tensor
-    """x [B, obs_dim] a member is put back to after a failure."""
+    """x [B·K, obs_dim] each robot is put back to after a failure (the fixed re-initial state)."""
     dt: float
     seeds: list[int]
     """Seed of each member: member i uses ``seed + i``."""
+    num_envs: int = 1
+    """K robots per member: act/update see B·K rows, row b·K + j is member b's robot j."""
 
 
 class Learner(nn.Module):
     """Base class of learner plugins."""
 
     config_class: type[LearnerConfig] = LearnerConfig
+    pools_envs: bool = False
+    """True if act/update handle K > 1 robots per member (``num_envs``); others refuse it."""
 
     def __init__(self, cfg: LearnerConfig, env: EnvInfo):
         super().__init__()
         self.cfg, self.env_info = cfg, env
+        if env.num_envs > 1 and not self.pools_envs:
+            name = getattr(cfg, "name", type(self).__name__)
+            raise ConfigError("num_envs", env.num_envs, f"1 for learner={name} (it learns from "
+                              "one robot per member; K > 1: rbf_actor_critic, lqr)")  # fmt: skip
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Write ``action`` (and the learner's signals) for ``observation``."""

@@ -69,6 +69,7 @@ def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
         **meta,
         "seed": cfg.seed,
         "num_seeds": cfg.num_seeds,
+        "num_envs": cfg.num_envs,
         "seeds": [cfg.seed + i for i in range(cfg.num_seeds)],
         "sim_time": cfg.sim_time,
         "dt": dt,

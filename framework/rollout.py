@@ -157,7 +157,7 @@ def member_policy(run: LoadedRun, member: int) -> Controller:
     check_member(run, member)
     b = run.cfg.num_seeds
     try:
-        learner.policy(env.robot.observation(env.q_reinit, env.v_reinit))
+        learner.policy(env.robot.observation(env.q_reinit[:b], env.v_reinit[:b]))
     except NotImplementedError as exc:
         raise RunError(f"{exc}; allowed: a learner with one, e.g. rbf_actor_critic") from exc
     limit = torque_limit(run)

@@ -32,6 +32,12 @@ MAX_REDRAWS = 100
 """A drawn start that already fails is drawn again, at most this many times."""
 
 
+def row_generators(seeds: list[int], num_envs: int, stream: int) -> list[torch.Generator]:
+    """One generator per env row b·K + j: member b's robot j draws from its own stream, and
+    robot 0's is the member's (so K = 1 is the one-robot run)."""
+    return [member_generator(s, stream + 1000 * j) for s in seeds for j in range(num_envs)]
+
+
 @dataclass
 class StartConfig:
     """Where each member starts and is re-initialised after a failure."""
@@ -101,10 +107,10 @@ def equilibrium_state(robot) -> tuple[torch.Tensor, torch.Tensor]:
 class StartDistribution:
     """Initial and re-initial states of B members: fixed, or drawn per member (see module doc)."""
 
-    def __init__(self, cfg: StartConfig, robot, seeds: list[int]):
+    def __init__(self, cfg: StartConfig, robot, seeds: list[int], num_envs: int = 1):
         cfg.validate()
         self.cfg, self.robot, self.seeds = cfg, robot, list(seeds)
-        self.nq, b = robot.model.nq, len(self.seeds)
+        self.nq, b = robot.model.nq, len(self.seeds) * num_envs
         q0, v0 = robot.initial_state()
         self.q_init, self.v_init = q0.expand(b, -1), v0.expand(b, -1)
         qr, vr = robot.reinit_state()
@@ -120,7 +126,7 @@ class StartDistribution:
             raise ConfigError("starts.std", self.std.tolist(), f"{n} finite numbers ≥ 0, or null")
         q_eq, v_eq = equilibrium_state(robot)
         self.centre = torch.cat((q_eq, v_eq))
-        self.generators = [member_generator(s, START_STREAM) for s in self.seeds]
+        self.generators = row_generators(self.seeds, num_envs, START_STREAM)
         state = self.generators[0].get_state()
         self.draw(0)  # a box whose every start already fails is refused before the run
         self.generators[0].set_state(state)
@@ -146,7 +152,7 @@ class StartDistribution:
         """(q, v) [B, nq], [B, nv] at step 0."""
         if not self.generators:
             return self.q_init.clone(), self.v_init.clone()
-        x = torch.stack([self.draw(i) for i in range(len(self.seeds))])
+        x = torch.stack([self.draw(i) for i in range(len(self.generators))])
         return x[:, : self.nq].contiguous(), x[:, self.nq :].contiguous()
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
@@ -174,7 +180,7 @@ class Pushes:
     """Per member and control step, the impulse p [nv] it gets (mostly 0), drawn in chunks."""
 
     def __init__(self, cfg: PushConfig, model: pin.Model, seeds: list[int], dt: float,
-                 chunk: int = 1024):  # fmt: skip
+                 num_envs: int = 1, chunk: int = 1024):  # fmt: skip
         cfg.validate()
         self.cfg, self.model, self.chunk = cfg, model, chunk
         nv = model.nv
@@ -184,8 +190,9 @@ class Pushes:
         self.size = torch.tensor(sizes, dtype=torch.float64).expand(nv).clone()
         self.probability = 1.0 - math.exp(-cfg.rate * dt)  # P(≥ 1 event of the process in dt)
         self.active = cfg.rate > 0 and bool((self.size > 0).any())
-        self.generators = [member_generator(s, PUSH_STREAM) for s in seeds] if self.active else []
-        self._table = torch.zeros(len(seeds), chunk, nv, dtype=torch.float64)
+        rows = row_generators(seeds, num_envs, PUSH_STREAM)
+        self.generators = rows if self.active else []
+        self._table = torch.zeros(len(rows), chunk, nv, dtype=torch.float64)
         self._pos = chunk
         self._data = model.createData()
 

@@ -35,11 +35,11 @@ class RunResult:
     log: torch.Tensor
     """[steps, M, columns] per-step record of members 0…M−1 (columns: :func:`log_columns`)."""
     failures: torch.Tensor
-    """[B] number of failures per member."""
+    """[B] number of failures per member (of any of its K robots)."""
     failure_steps: list[list[int]]
     """Per member, the control steps k whose next state x_{k+1} failed."""
     final_value: torch.Tensor
-    """[B] mean V̂ over the last 5 s."""
+    """[B] mean V̂ over the last 5 s (and over the member's K robots)."""
     final_task_error: torch.Tensor | None
     """[B] mean robot task error over the last 5 s; None if the task has no such measure."""
     stats: torch.Tensor | None
@@ -48,6 +48,7 @@ class RunResult:
     wall_time: float
     """Seconds spent in the loop (imports and set-up excluded)."""
     q: torch.Tensor
+    """[B·K, nq] the robots' final states."""
     v: torch.Tensor
     diverged: torch.Tensor
     """[B] number of diverged transitions per member."""
@@ -61,7 +62,7 @@ class RunResult:
         return [round((s[-1] + 1) * self.env.dt, 9) if s else None for s in self.failure_steps]
 
     def success(self) -> list[bool]:
-        """Per member: no failure in the last half of sim_time."""
+        """Per member: no failure of any of its K robots in the last half of sim_time."""
         half = self.cfg.sim_time / 2
         return [t is None or t < half for t in self.last_failure_time()]
 
@@ -107,16 +108,16 @@ def log_columns(env: PinocchioEnv) -> list[str]:
 
 def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     """The env and learner a config describes."""
-    b = cfg.num_seeds
+    b, k = cfg.num_seeds, cfg.num_envs
     robot = make_robot(cfg.robot)
     e = cfg.env
     seeds = [cfg.seed + i for i in range(b)]
-    starts = StartDistribution(cfg.starts, robot, seeds)
-    pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt)
+    starts = StartDistribution(cfg.starts, robot, seeds, k)
+    pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt, k)
     if cfg.eval.enabled:
         test_starts(cfg.eval, robot)  # a box that does not fit the robot stops here
     env = PinocchioEnv(
-        robot, b, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,
+        robot, b * k, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,
         starts, pushes,
     )  # fmt: skip
     info = EnvInfo(
@@ -127,6 +128,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
         dt=env.dt,
         seeds=seeds,
+        num_envs=k,
     )
     learner = make_learner(cfg.learner, info)
     if hasattr(learner, "bind"):  # model-based learners (lqr) linearise env.robot at env.dt
@@ -158,7 +160,7 @@ class LoopState:
     def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
         """The state before step 0."""
         b, steps = cfg.num_seeds, cfg.steps
-        m = min(b, cfg.log.members)
+        m = min(b, cfg.log.members)  # the log holds robot 0 of members 0 … m − 1
         every = cfg.log.stats_every
         q, v = env.starts.initial()
         return cls(
@@ -249,10 +251,20 @@ def checkpoint(cfg: TrainConfig, env: PinocchioEnv, learner: Learner, state: Loo
     }
 
 
+def per_member(x: torch.Tensor, k: int, reduce: str = "sum") -> torch.Tensor:
+    """[B·K] → [B]: the sum (or mean) over each member's K robots; K = 1: x itself."""
+    if k == 1:
+        return x
+    x = x.view(-1, k)
+    return x.sum(1) if reduce == "sum" else x.mean(1)
+
+
 def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
+    k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
     m = state.log.shape[1]
+    logged = None if k_envs == 1 else torch.arange(m) * k_envs  # robot 0 of members 0 … m − 1
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
@@ -261,7 +273,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
     nan = torch.tensor(float("nan"), dtype=torch.float64)
     q, v = state.q, state.v
     obs = robot.observation(q, v)
-    td = TensorDict({}, batch_size=[b])
+    td = TensorDict({}, batch_size=[n])
     bar = tqdm(
         total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5, unit="step"
     )
@@ -279,7 +291,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 v_next = pushes.apply(q_next, v_next, push)
             diverged = env.diverged(v, action, q_next, v_next)
             if diverged.any():  # end the member's episode; its transition is not learnt from
-                state.diverged += diverged
+                state.diverged += per_member(diverged.long(), k_envs)
                 failed = failed | diverged
                 reward = torch.where(diverged, nan, reward)
                 q_next, v_next = env.reinit(q_next, v_next, diverged)
@@ -298,21 +310,25 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                        td["noise_std"][:, None], env.last_sensors,
                        *((push,) if pushes.active else ()), failed[:, None],
                        diverged[:, None])  # fmt: skip
-                torch.cat(row if m == b else [x[:m] for x in row], dim=1, out=state.log[k])
+                if logged is not None:
+                    row = [x[logged] for x in row]
+                elif m < b:
+                    row = [x[:m] for x in row]
+                torch.cat(row, dim=1, out=state.log[k])
             if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
-                phi = td["features"]
+                phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
                 state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])
-                state.moments.add(phi, (phi - td["td_direction"]) / gamma)  # φ' from ψ = φ − γφ'
+                state.moments.add(phi, (phi - psi) / gamma)  # φ' from ψ = φ − γφ'
             if k >= window_start:
-                state.value_sum += value
+                state.value_sum += per_member(value, k_envs, "mean")
                 if state.task_error_sum is not None:  # the state reached, before any re-init
-                    state.task_error_sum += robot.task_error(q, v)
+                    state.task_error_sum += per_member(robot.task_error(q, v), k_envs, "mean")
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if failed.any():
-                state.failures += failed
+                state.failures += per_member(failed.long(), k_envs)
                 for i in failed.nonzero().flatten().tolist():
-                    state.failure_steps[i].append(k)
+                    state.failure_steps[i // k_envs].append(k)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
             bar.update()

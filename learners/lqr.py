@@ -64,6 +64,7 @@ class LQR(Learner):
     """
 
     config_class = LQRConfig
+    pools_envs = True  # one gain for every robot
 
     def __init__(self, cfg: LQRConfig, env: EnvInfo):
         super().__init__(cfg, env)

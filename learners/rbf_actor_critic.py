@@ -111,22 +111,26 @@ class RBFActorCritic(Learner):
     """
 
     config_class = RBFActorCriticConfig
+    pools_envs = True
 
     def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim)
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
+        self.num_envs = n_env = env.num_envs
         self.register_buffer("weight", torch.zeros(b, k, 1 + nu, dtype=torch.float64))
+        # member b's generator draws the noise of its K robots: [B, K·nu] per step
         if cfg.noise_time_constant:
             decay = math.exp(-env.dt / cfg.noise_time_constant)
-            self.noise = OUNoise(env.seeds, nu, decay)
+            self.noise = OUNoise(env.seeds, nu * n_env, decay)
         else:
-            self.noise = NoiseTable(env.seeds, nu, cfg.noise_hold_steps)
+            self.noise = NoiseTable(env.seeds, nu * n_env, cfg.noise_hold_steps)
+        rows = b * n_env  # traces are per robot: each belongs to one robot's trajectory
         if cfg.actor_trace:
-            self.register_buffer("actor_trace", torch.zeros(b, k, nu, dtype=torch.float64))
+            self.register_buffer("actor_trace", torch.zeros(rows, k, nu, dtype=torch.float64))
         if cfg.critic_trace:
-            self.register_buffer("critic_trace", torch.zeros(b, k, dtype=torch.float64))
+            self.register_buffer("critic_trace", torch.zeros(rows, k, dtype=torch.float64))
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
         self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
@@ -176,10 +180,11 @@ class RBFActorCritic(Learner):
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
         cfg = self.cfg
         phi = self._features(td["observation"])
-        out = torch.bmm(phi.unsqueeze(-2), self.weight).squeeze(-2)  # [V̂(x), A(x)] (eq. 2)
+        b, k = self.weight.shape[0], self.num_envs  # phi [B·K, F]: member b's K robots
+        out = torch.bmm(phi.view(b, k, -1), self.weight).view(b * k, -1)  # [V̂, A] (eq. 2)
         value = out[:, 0]
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)
-        n = self.noise.next()
+        n = self.noise.next().reshape(b * k, -1)
         u = perturbed_action(out[:, 1:], cfg.u_max, sigma, n)
         if cfg.clip_action:
             u = u.clamp(-cfg.u_max, cfg.u_max)
@@ -208,9 +213,13 @@ class RBFActorCritic(Learner):
         elif cfg.failure_value == "reinit":
             next_phi = torch.where(failed[:, None], self.reinit_features, next_phi)
         direction = residual_direction(phi, next_phi, cfg.gamma, terminal)
-        delta = reward - linear_value(direction, self.critic_weight)  # eq. 6
+        w = self.critic_weight
+        if self.num_envs > 1:  # member b's w for each of its K robots
+            w = w.repeat_interleave(self.num_envs, 0)
+        delta = reward - linear_value(direction, w)  # eq. 6
         if (
-            cfg.critic_trace
+            self.num_envs > 1
+            or cfg.critic_trace
             or cfg.critic_lr_normalized
             or cfg.actor_trace
             or cfg.actor_tanh_gradient
@@ -224,7 +233,11 @@ class RBFActorCritic(Learner):
         return td
 
     def _robust_steps(self, phi, direction, delta, noise, failed) -> None:
-        """Eq. 9 and 10 with the optional switches: traces, normalized η, tanh gradient."""
+        """Eq. 9 and 10 with the optional switches: traces, normalized η, tanh gradient.
+
+        With K robots per member, each robot's step is formed as for one robot and the
+        member's weights move by the mean of its K steps.
+        """
         cfg = self.cfg
         lr = cfg.critic_lr
         if cfg.critic_lr_normalized:  # η/‖φ − γφ'‖²: the step removes the fraction η of δ
@@ -232,20 +245,37 @@ class RBFActorCritic(Learner):
         critic_dir = direction
         if cfg.critic_trace:
             critic_dir = self.critic_trace.mul_(cfg.gamma * cfg.critic_trace).add_(direction)
-        residual_gradient_step(self.critic_weight, delta * lr, critic_dir, 1.0)  # eq. 9
+        if self.num_envs == 1:
+            residual_gradient_step(self.critic_weight, delta * lr, critic_dir, 1.0)  # eq. 9
+        else:
+            step = torch.nan_to_num(delta * lr, nan=0.0, posinf=0.0, neginf=0.0)
+            self.critic_weight.add_(self._mean(step[:, None] * critic_dir))  # eq. 9, pooled
         n = noise
         if cfg.actor_tanh_gradient:  # ∂u/∂w_a = u_max(1 − tanh²A)φ, folded into n per joint
-            pre = actor_preactivation(phi, self.actor_weight)
+            w_a = self.actor_weight
+            if self.num_envs > 1:
+                w_a = w_a.repeat_interleave(self.num_envs, 0)
+            pre = actor_preactivation(phi, w_a)
             n = n * (cfg.u_max * (1.0 - torch.tanh(pre).square()))
+        step = torch.nan_to_num(delta, nan=0.0, posinf=0.0, neginf=0.0).mul_(cfg.actor_lr)
         if cfg.actor_trace:
             z = self.actor_trace.mul_(cfg.gamma * cfg.actor_trace)
             z.addcmul_(phi.unsqueeze(-1), n.unsqueeze(-2))
-            step = torch.nan_to_num(delta, nan=0.0, posinf=0.0, neginf=0.0).mul_(cfg.actor_lr)
-            self.actor_weight.add_(z * step[:, None, None])  # eq. 10 along the trace
-        else:
+            if self.num_envs == 1:
+                self.actor_weight.add_(z * step[:, None, None])  # eq. 10 along the trace
+            else:
+                self.actor_weight.add_(self._mean(z * step[:, None, None]))
+        elif self.num_envs == 1:
             actor_step(self.actor_weight, delta, n, phi, cfg.actor_lr)  # eq. 10
+        else:
+            dw = phi.unsqueeze(-1) * (step.unsqueeze(-1) * n).unsqueeze(-2)
+            self.actor_weight.add_(self._mean(dw))  # eq. 10, pooled
         if failed.any():  # a failure ends the trajectory the traces belong to
             for name in ("actor_trace", "critic_trace"):
                 trace = getattr(self, name, None)
                 if isinstance(trace, torch.Tensor):
                     trace[failed] = 0.0
+
+    def _mean(self, per_robot: torch.Tensor) -> torch.Tensor:
+        """[B·K, …] → [B, …]: the mean over each member's K robots."""
+        return per_robot.view(-1, self.num_envs, *per_robot.shape[1:]).mean(1)

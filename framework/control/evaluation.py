@@ -137,9 +137,10 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
 
     Raises NotImplementedError if the learner has no deterministic policy.
     """
-    learner.policy(env.robot.observation(env.q_init, env.v_init))  # has one? (raises if not)
+    b = learner.env_info.batch_size
+    learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
     starts = test_starts(cfg, env.robot)
-    b, s = learner.env_info.batch_size, len(starts.q)
+    s = len(starts.q)
     controllers = [(member_controller(learner, s), b)]
     reference = lqr_controller(env.robot, env.dt) if lqr else None
     if reference is not None:

@@ -1,0 +1,71 @@
+"""K robots per member (num_envs): the averaged update, K = 1 unchanged, members independent."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from framework.errors import ConfigError
+from framework.trainer import build, train
+from tests.conftest import train_config
+
+ROBUST = ("learner.gamma=0.98", "learner.critic_lr=0.5", "learner.critic_lr_normalized=true",
+          "learner.actor_trace=0.9", "learner.actor_lr=0.1", "learner.sigma0=2.5")  # fmt: skip
+
+
+def transition(learner, obs, next_obs, reward):
+    td = TensorDict({"observation": obs}, batch_size=[len(obs)])
+    learner.act(td)
+    td.set(("next", "observation"), next_obs)
+    td.set(("next", "reward"), reward)
+    td.set(("next", "terminated"), torch.zeros(len(obs), dtype=torch.bool))
+    learner.update(td)
+    return td
+
+
+@pytest.mark.parametrize("switches", [(), ROBUST], ids=["paper", "robust"])
+def test_a_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps(switches):
+    g = torch.Generator().manual_seed(1)
+    obs = (torch.rand(2, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([0.4, 1.5])
+    nxt = obs + 0.01
+    reward = torch.tensor([0.7, 0.2], dtype=torch.float64)
+    _, pooled = build(train_config("num_envs=2", *switches))
+    pooled.weight.normal_(generator=g)
+    w0 = pooled.weight.clone()
+    td = transition(pooled, obs, nxt, reward)
+    n = td["noise"]
+    steps = []
+    for j in range(2):  # robot j alone, with the noise it drew and the member's weights
+        _, one = build(train_config(*switches))
+        one.weight.copy_(w0)
+        one.noise.next = lambda j=j: n[j : j + 1]
+        transition(one, obs[j : j + 1], nxt[j : j + 1], reward[j : j + 1])
+        steps.append(one.weight - w0)
+    expected = w0 + 0.5 * (steps[0] + steps[1])  # hand rule: the mean of the two steps
+    assert torch.allclose(pooled.weight, expected, rtol=0, atol=1e-15)
+    assert not torch.allclose(steps[0], steps[1])
+
+
+def test_members_of_k_robots_do_not_depend_on_the_batch():
+    opts = ("sim_time=2", "num_envs=3", "starts.mode=uniform", *ROBUST)
+    batch = train(train_config(*opts, "seed=5", "num_seeds=2", "log.members=2"))
+    alone = train(train_config(*opts, "seed=6"))
+    assert torch.equal(batch.learner.weight[1], alone.learner.weight[0])
+    assert torch.equal(batch.log[:, 1], alone.log[:, 0])
+    assert batch.failures[1] == alone.failures[0] == len(alone.failure_steps[0])
+
+
+def test_failures_and_success_count_over_a_members_k_robots():
+    r = train(train_config("sim_time=3", "num_envs=4", "num_seeds=2", "starts.mode=uniform"))
+    assert r.env.batch_size[0] == 8 and r.failures.shape == (2,)
+    assert all(r.failures[i] == len(r.failure_steps[i]) for i in range(2))
+    assert r.failures.sum() > 0
+
+
+def test_learners_that_do_not_pool_robots_refuse_num_envs():
+    with pytest.raises(ConfigError) as exc:
+        build(train_config("experiment=pendulum_mlp", "num_envs=2"))
+    assert exc.value.field == "num_envs" and "1 for learner=mlp_actor_critic" in str(exc.value)
+    with pytest.raises(ConfigError):
+        build(train_config("num_envs=0"))
