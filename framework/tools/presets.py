@@ -68,6 +68,7 @@ def row(preset: str, seeds: int, seed: int, kick: float, at: list[float],
             "basin_vs_lqr_q10": float(np.quantile(vs, 0.1)),
             "reach_target": float((vs >= TARGET).mean()),
             "kick_recovered_learned": kick_learned,
+            "kick_recovered_all": float(kick.mean()),
             "basin_lqr": s["basin_lqr"],
         }
     return out
@@ -77,14 +78,16 @@ def table(rows: list[dict], kick: float) -> list[str]:
     """The markdown table of ``rows``."""
     lines = [
         f"| preset | simulated s | success (paper's rule) | median basin | median basin_vs_lqr "
-        f"(q10) | seeds with basin_vs_lqr ≥ {TARGET} | learned seeds recovering from ±{kick:g} "
-        "rad/s | loop wall (s) |",
+        f"(q10) | seeds with basin_vs_lqr ≥ {TARGET} | recovering from ±{kick:g} rad/s: all "
+        "seeds (learned seeds) | loop wall (s) |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
         for t, a in r["at"].items():
-            kick_cell = "–" if a["kick_recovered_learned"] is None else (
-                f"{a['kick_recovered_learned']:.2f}")  # fmt: skip
+            learned = a["kick_recovered_learned"]
+            kick_cell = (
+                f"{a['kick_recovered_all']:.2f} ({'–' if learned is None else f'{learned:.2f}'})"
+            )
             final = float(t) == r["sim_time"]
             lines.append(
                 f"| {r['preset']} | {t} | {r['success_rate']:.2f}{'' if final else ' (at end)'} | "

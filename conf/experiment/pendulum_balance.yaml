@@ -1,0 +1,33 @@
+# @package _global_
+# The paper's pendulum, reward, failure |x| >= 0.3, u_max = 5, dt and 10 x 10 RBF grid, trained to
+# balance from the whole evaluation box rather than to survive one state: members start and are
+# re-initialised uniformly over the pendulum's start box (|x| <= 0.25 rad, |x_dot| <= 1 rad/s) and
+# are pushed at random while they learn. Learner switches as pendulum_robust, with a grid that
+# spans x_dot in [-2, 2] (pushes reach it), larger actor steps and much more exploration noise.
+# Results: docs/results/presets.md (pinrl-presets).
+defaults:
+  - override /robot: pendulum
+  - override /learner: rbf_actor_critic
+
+sim_time: 300.0
+env:
+  dt: 0.01
+starts:
+  mode: uniform               # over robot.start_box(): |x| <= 0.25, |x_dot| <= 1
+pushes:
+  rate: 1.0                   # one push per second on average (Poisson)
+  size: [2.5]                 # impulse ~ U(-2.5, 2.5) N*m*s: x_dot jumps by up to 2.5 rad/s
+eval:
+  kicks: [1.0]
+learner:
+  u_max: 5.0
+  rbf:
+    num_centres: [10, 10]
+    low: [-0.3, -2.0]
+    high: [0.3, 2.0]
+  gamma: 0.98                 # horizon 0.5 s (V_max = 50)
+  critic_lr: 0.5              # normalized: each step removes half of delta
+  critic_lr_normalized: true
+  actor_lr: 0.3
+  actor_trace: 0.9
+  sigma0: 12.0                # sigma = 12 * clip((V_max - V)/V_max, 0.08, 1) N*m; u is clipped to +-5
