@@ -23,7 +23,7 @@ from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
 from framework.trainer import train
 
-PRESETS = ("paper_pendulum", "pendulum_robust", "lqr_pendulum")
+PRESETS = ("paper_pendulum", "pendulum_robust", "pendulum_balance", "lqr_pendulum")
 
 
 def recovers(env: PinocchioEnv, policy, kick: float, steps: int) -> torch.Tensor:
@@ -42,20 +42,30 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
     r = train(cfg)
     learned = torch.tensor(r.success())
     env, steps = r.env, round(horizon / r.env.dt)
-    fractions = []
+    fractions, all_seeds = [], []
     for k in kicks:
         ok = recovers(env, r.learner.policy, k, steps) & recovers(env, r.learner.policy, -k, steps)
         fractions.append(float(ok[learned].double().mean()) if learned.any() else float("nan"))
-    fr = np.array(fractions)
-    # the largest k such that every k' ≤ k also passes (a contiguous range from 0)
-    first_fail = np.argmax(fr < 0.95) if (fr < 0.95).any() else len(kicks)
+        all_seeds.append(float(ok.double().mean()))
+    fr, fr_all = np.array(fractions), np.array(all_seeds)
     return {
         "preset": preset,
         "learned": int(learned.sum()),
         "seeds": seeds,
         "fractions": fr,
-        "largest_kick": float(kicks[first_fail - 1]) if first_fail > 0 else 0.0,
+        "fractions_all": fr_all,
+        "largest_kick": largest(kicks, fr),
+        "largest_kick_all": largest(kicks, fr_all),
     }
+
+
+def largest(kicks: np.ndarray, fractions: np.ndarray) -> float | None:
+    """The largest k such that ≥ 95 % recover from every k' ≤ k (None: no seed to count)."""
+    if np.isnan(fractions).all():
+        return None
+    bad = ~(fractions >= 0.95)
+    first_fail = np.argmax(bad) if bad.any() else len(kicks)
+    return float(kicks[first_fail - 1]) if first_fail > 0 else 0.0
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -75,11 +85,14 @@ def main(argv: list[str] | None = None) -> None:
         f"`pinrl-disturbance --seeds {a.seeds} --seed {a.seed} --max-kick {a.max_kick:g} "
         f"--step {a.step:g} --horizon {a.horizon:g}`",
         "",
-        "| preset | learned seeds | largest kick ẋ₀ that ≥ 95 % recover from (rad/s) |",
-        "| --- | ---: | ---: |",
+        "| preset | learned seeds | largest kick ẋ₀ that ≥ 95 % of learned seeds recover from "
+        "(rad/s) | … of all seeds |",
+        "| --- | ---: | ---: | ---: |",
     ]
     for r in rows:
-        lines.append(f"| {r['preset']} | {r['learned']}/{r['seeds']} | {r['largest_kick']:g} |")
+        learned = "–" if r["largest_kick"] is None else f"{r['largest_kick']:g}"
+        lines.append(f"| {r['preset']} | {r['learned']}/{r['seeds']} | {learned} | "
+                     f"{r['largest_kick_all']:g} |")  # fmt: skip
     print("\n".join(lines))
     if not a.out:
         return
@@ -91,17 +104,22 @@ def main(argv: list[str] | None = None) -> None:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     atomic_write(out / "disturbance.md", lambda t: t.write_text("\n".join(lines) + "\n"))
-    csv = ["kick," + ",".join(r["preset"] for r in rows)]
+    csv = ["kick," + ",".join(f"{r['preset']},{r['preset']}_all" for r in rows)]
     csv += [
-        f"{k:g}," + ",".join(f"{r['fractions'][i]:.4g}" for r in rows) for i, k in enumerate(kicks)
+        f"{k:g}," + ",".join(f"{r['fractions'][i]:.4g},{r['fractions_all'][i]:.4g}" for r in rows)
+        for i, k in enumerate(kicks)
     ]
     atomic_write(out / "disturbance.csv", lambda t: t.write_text("\n".join(csv) + "\n"))
     fig, ax = plt.subplots(figsize=(7, 3.5))
     for r in rows:
-        ax.plot(kicks, r["fractions"], "o-", ms=3, label=f"{r['preset']} ({r['learned']} learned)")
+        if r["learned"]:
+            ax.plot(kicks, r["fractions"], "o-", ms=3,
+                    label=f"{r['preset']} ({r['learned']} learned)")  # fmt: skip
+        else:
+            ax.plot(kicks, r["fractions_all"], "s--", ms=3, label=f"{r['preset']} (all seeds)")
     ax.axhline(0.95, color="grey", ls=":", label="95 %")
     ax.set_xlabel("initial-state kick |ẋ₀| from upright (rad/s), both signs")
-    ax.set_ylabel("fraction of learned seeds recovering")
+    ax.set_ylabel("fraction of seeds recovering")
     ax.set_title(f"deterministic learned policies, {a.horizon:g} s after the kick", fontsize=9)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)

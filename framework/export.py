@@ -440,6 +440,11 @@ def main(argv: list[str] | None = None) -> int:
         name = run.cfg.learner.name
         if name not in EXPORTERS:
             raise RunError(f"learner {name!r} has no exporter; allowed: {', '.join(EXPORTERS)}")
+        if getattr(run.cfg.learner, "action_offset", "none") == "lqr":
+            raise RunError(
+                "learner.action_offset='lqr' (a residual on the LQR) is not exported yet; "
+                "allowed: a run whose learner has action_offset none or equilibrium"
+            )
         member = check_member(run, args.member)
         out = args.out or default_out(run.run_dir, member)
         if out.exists() and not out.is_dir():

@@ -195,7 +195,7 @@ def parser(prog: str, description: str) -> argparse.ArgumentParser:
 def load(prog: str, overrides: list[str]):
     """(cfg, robot, learner) of ``overrides``; config mistakes exit via :func:`fail`.
 
-    ``learner`` is a bound learner (one member) if the configured one has ``bind`` (LQR), else
+    ``learner`` is a bound learner (one member) if the configured one has a gain (LQR), else
     None: only the robot and ``env.dt`` are needed to linearise, so the RBF learner's grid
     need not fit the robot.
     """
@@ -212,11 +212,10 @@ def load(prog: str, overrides: list[str]):
     try:
         cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
         robot, learner = make_robot(cfg.robot), None
-        if hasattr(LEARNERS.get(cfg.learner.name), "bind"):
+        if callable(getattr(LEARNERS.get(cfg.learner.name), "closed_loop_eigenvalues", None)):
             from framework.trainer import build
 
-            env, learner = build(cfg)
-            learner.bind(env)
+            env, learner = build(cfg)  # build binds the learner to the env
     except (HydraException, OmegaConfBaseException, ConfigError, RegistryError, ValueError) as exc:
         message = _explain(exc)
         if "experiment/paper_pendulum" in str(exc) and any(

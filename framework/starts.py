@@ -6,8 +6,9 @@ learner only ever sees the states that one start leads to. Two config fields wid
 - ``starts``: ``fixed`` (the robot's initial / re-initial state, the paper's), ``uniform``
   over a box of offsets (δq, δv) around the robot's equilibrium, or ``gaussian`` around it;
 - ``pushes``: a generalized impulse p at random times (a Poisson process of ``rate`` per s),
-  each entry uniform in [−size, size]; it changes the velocity by Δv = M(q)⁻¹p at the end of
-  the control period it falls in.
+  each entry uniform in [−size, size]; it changes the velocity by Δv = M(q)⁻¹p between two
+  control steps, after the learner's update: the learner learns from the transition its action
+  caused, and the next step starts from the pushed state.
 
 Every draw of member i comes from its own generators, seeded from ``seed + i``, so a member
 does not depend on the batch it runs in (as its exploration noise does not).

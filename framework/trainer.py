@@ -285,10 +285,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 td.set("q", q)
             learner.act(td)
             action = td["action"]
+            if pushes.active:
+                push = pushes.next()  # applied after this step's update (logged in its row)
             q_next, v_next, reward, failed = env.transition(q, v, action)
-            if pushes.active:  # an impulse at the end of the period: Δv = M(q')⁻¹p
-                push = pushes.next()
-                v_next = pushes.apply(q_next, v_next, push)
             diverged = env.diverged(v, action, q_next, v_next)
             if diverged.any():  # end the member's episode; its transition is not learnt from
                 state.diverged += per_member(diverged.long(), k_envs)
@@ -330,6 +329,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 for i in failed.nonzero().flatten().tolist():
                     state.failure_steps[i // k_envs].append(k)
                 q, v = env.reinit(q, v, failed)
+                obs = robot.observation(q, v)
+            if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p
+                v = pushes.apply(q, v, push)
                 obs = robot.observation(q, v)
             bar.update()
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:

@@ -26,8 +26,10 @@ from learners.losses import ResidualGradientLoss
 from learners.mlp import ACTIVATIONS, BatchedMLP
 from learners.noise import NoiseTable, OUNoise
 from learners.rbf_actor_critic import FAILURE_VALUES
+from learners.residual import LQROffset
 
 REFERENCES = ("none", "equilibrium")
+ACTION_OFFSETS = (*REFERENCES, "lqr")
 """Where the nets' input is centred and what the actor's torque is added to."""
 OPTIMIZERS = ("sgd", "adam")
 CRITIC_STREAM, ACTOR_STREAM = 1, 2
@@ -58,8 +60,9 @@ class MLPActorCriticConfig(LearnerConfig):
     """none, or equilibrium: the nets see (x − x_eq)/obs_scale, x_eq the robot's equilibrium
     (``robot.equilibrium()``, as pinrl-linearize uses)."""
     action_offset: str = "none"
-    """none, or equilibrium: u = τ_eq + u_max tanh(A(x)) + σn, clipped to τ_eq ± u_max; τ_eq
-    holds the equilibrium (gravity compensation there; 0 for the paper's pendulum)."""
+    """none, equilibrium: u = τ_eq + u_max tanh(A(x)) + σn, clipped to τ_eq ± u_max; τ_eq
+    holds the equilibrium (gravity compensation there; 0 for the paper's pendulum); or lqr:
+    u = u_LQR(x) + …, residual learning on the robot's LQR (learners/residual.py)."""
     u_max: Any = None
     """Torque scale u_max per joint (eq. 11): null = the robot's effort limits, a number for
     every joint, or a list [nu]."""
@@ -109,9 +112,10 @@ class MLPActorCriticConfig(LearnerConfig):
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if self.failure_value not in FAILURE_VALUES:
             raise ConfigError(f"{p}.failure_value", self.failure_value, ", ".join(FAILURE_VALUES))
-        for name in ("obs_center", "action_offset"):
-            if getattr(self, name) not in REFERENCES:
-                raise ConfigError(f"{p}.{name}", getattr(self, name), ", ".join(REFERENCES))
+        if self.obs_center not in REFERENCES:
+            raise ConfigError(f"{p}.obs_center", self.obs_center, ", ".join(REFERENCES))
+        if self.action_offset not in ACTION_OFFSETS:
+            raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(ACTION_OFFSETS))
         if self.critic_optimizer not in OPTIMIZERS:
             raise ConfigError(f"{p}.critic_optimizer", self.critic_optimizer, ", ".join(OPTIMIZERS))
         if not (0.0 <= self.actor_trace <= 1.0):
@@ -183,6 +187,7 @@ class MLPActorCritic(Learner):
         self.obs_scale = scale.to(f64)
         self.obs_center = torch.zeros(env.obs_dim, dtype=f64)  # x_c; set by bind()
         self.action_offset = torch.zeros(nu, dtype=f64)  # τ_eq; set by bind()
+        self.prior: LQROffset | None = None  # u_LQR(x) with action_offset: lqr; set by bind()
         if cfg.u_max is None:
             u_max = torch.as_tensor(env.action_max, dtype=f64).reshape(nu)
         else:
@@ -212,8 +217,11 @@ class MLPActorCritic(Learner):
         self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
 
     def bind(self, env) -> MLPActorCritic:
-        """Read the robot's equilibrium if ``obs_center`` or ``action_offset`` asks for it."""
+        """Read the robot's equilibrium if ``obs_center`` or ``action_offset`` asks for it, or
+        its LQR law (``action_offset: lqr``)."""
         cfg = self.cfg
+        if cfg.action_offset == "lqr":
+            self.prior = LQROffset(env.robot, env.dt)
         if "equilibrium" not in (cfg.obs_center, cfg.action_offset):
             return self
         from framework.linearize import equilibrium
@@ -248,7 +256,11 @@ class MLPActorCritic(Learner):
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
         """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, (S,) nu] (no noise)."""
-        return self.action_offset + self.u_max * torch.tanh(self.preactivation(obs))
+        return self.offset(obs) + self.u_max * torch.tanh(self.preactivation(obs))
+
+    def offset(self, obs: torch.Tensor) -> torch.Tensor:
+        """τ_eq (or 0), or u_LQR(x) with ``action_offset: lqr``: what the learned part adds to."""
+        return self.action_offset if self.prior is None else self.prior(obs)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max ⊙ tanh(A(x)) + σ ⊙ n (eq. 11), σ = u_max·σ0·clip((V_max − V̂)/V_max).
@@ -263,7 +275,7 @@ class MLPActorCritic(Learner):
         u = self.u_max * torch.addcmul(torch.tanh(self.preactivation(obs)), sigma[:, None], n)
         if cfg.clip_action:
             u = torch.minimum(torch.maximum(u, -self.u_max), self.u_max)
-        u = u + self.action_offset
+        u = u + self.offset(obs)
         td.update({"state_value": value, "noise_std": sigma, "noise": n, "action": u})
         return td
 

@@ -20,8 +20,10 @@ from learners.critics import (
 )
 from learners.features import RBFConfig, RBFFeatures
 from learners.noise import NoiseTable, OUNoise
+from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
+ACTION_OFFSETS = ("none", "lqr")
 
 
 @dataclass
@@ -62,6 +64,9 @@ class RBFActorCriticConfig(LearnerConfig):
     """Critic step η/‖φ − γφ'‖² (NLMS; stable for 0 < η < 2) instead of η (false = eq. 9)."""
     noise_time_constant: float = 0.0
     """τ (s) of Ornstein–Uhlenbeck noise n_k = a n_{k−1} + √(1−a²) ε_k, a = e^{−dt/τ}; 0 = white."""
+    action_offset: str = "none"
+    """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
+    robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -88,6 +93,8 @@ class RBFActorCriticConfig(LearnerConfig):
                 f"{p}.noise_hold_steps", self.noise_hold_steps, "1 when noise_time_constant > 0"
             )
         self.rbf.validate(f"{p}.rbf", obs_dim)
+        if self.action_offset not in ACTION_OFFSETS:
+            raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(ACTION_OFFSETS))
         if self.critic_lr_normalized:
             if self.critic_lr >= 2.0:
                 raise ConfigError(f"{p}.critic_lr", self.critic_lr, "< 2 when critic_lr_normalized")
@@ -136,6 +143,13 @@ class RBFActorCritic(Learner):
         self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
             None  # (x', φ(x')) of the last update
         )
+        self.prior: LQROffset | None = None  # u_LQR(x) with action_offset: lqr; set by bind()
+
+    def bind(self, env) -> RBFActorCritic:
+        """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""
+        if self.cfg.action_offset == "lqr":
+            self.prior = LQROffset(env.robot, env.dt)
+        return self
 
     def _features(self, obs: torch.Tensor) -> torch.Tensor:
         """φ(obs), reusing φ(x') of the last update for the rows of obs that equal x'.
@@ -174,7 +188,8 @@ class RBFActorCritic(Learner):
             pre = actor_preactivation(phi, self.actor_weight)
         else:  # [B, S, K] @ [B, K, nu]: member b's weights at its S states
             pre = torch.matmul(phi.flatten(1, -2), self.actor_weight).reshape(*phi.shape[:-1], -1)
-        return self.cfg.u_max * torch.tanh(pre)
+        u = self.cfg.u_max * torch.tanh(pre)
+        return u if self.prior is None else self.prior(obs) + u
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
@@ -188,6 +203,8 @@ class RBFActorCritic(Learner):
         u = perturbed_action(out[:, 1:], cfg.u_max, sigma, n)
         if cfg.clip_action:
             u = u.clamp(-cfg.u_max, cfg.u_max)
+        if self.prior is not None:  # the learned part is added to the LQR's torque
+            u = u + self.prior(td["observation"])
         td.update(
             {"features": phi, "state_value": value, "noise_std": sigma, "noise": n, "action": u}
         )

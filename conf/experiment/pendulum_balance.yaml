@@ -28,6 +28,6 @@ learner:
   gamma: 0.98                 # horizon 0.5 s (V_max = 50)
   critic_lr: 0.5              # normalized: each step removes half of delta
   critic_lr_normalized: true
-  actor_lr: 0.3
+  actor_lr: 0.5
   actor_trace: 0.9
-  sigma0: 12.0                # sigma = 12 * clip((V_max - V)/V_max, 0.08, 1) N*m; u is clipped to +-5
+  sigma0: 16.0                # sigma = 16 * clip((V_max - V)/V_max, 0.08, 1) N*m; u is clipped to +-5

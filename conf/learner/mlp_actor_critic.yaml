@@ -13,7 +13,7 @@ activation: tanh          # tanh | relu | elu | silu | softplus
 zero_output: true         # last layers start at 0: V = A = 0 at start, like the paper's zero weights
 obs_scale: null           # observation divided by this per dimension before the nets (null = 1)
 obs_center: none          # none | equilibrium: the nets see (x - x_eq) / obs_scale
-action_offset: none       # none | equilibrium: u = tau_eq + u_max tanh(A(x)) + sigma n (tau_eq holds x_eq)
+action_offset: none       # none | equilibrium: u = tau_eq + u_max tanh(A) + sigma n | lqr: u = u_LQR(x) + ...
 u_max: null               # null: the robot's effort limit per joint; or a number, or a list [nu]
 sigma0: 0.106             # a fraction of u_max per joint (0.106 * 5 = the paper's 0.53 N*m)
 sigma_floor: 0.08

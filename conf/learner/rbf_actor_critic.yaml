@@ -24,3 +24,4 @@ actor_trace: 0.0            # lambda_A of the actor eligibility trace (0 = eq. 1
 critic_trace: 0.0           # lambda of the critic trace along phi - gamma phi' (0 = eq. 9)
 critic_lr_normalized: false # true: critic step critic_lr / ||phi - gamma phi'||^2 (needs critic_lr < 2)
 noise_time_constant: 0.0    # tau in s of Ornstein-Uhlenbeck noise (0 = white, the paper's table)
+action_offset: none         # none (eq. 11) | lqr: u = u_LQR(x) + the learned part (residual on the LQR; uses the model)

@@ -103,22 +103,35 @@ def lqr_gain(
     return k, p
 
 
-def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:
-    """The reference controller u = u_eq − K(x − x_eq) of ``robot`` (discrete LQR, Q = I, R = I,
-    at the control period ``dt``), clipped to the effort limit; None if the robot cannot be
-    linearised or has no stabilising gain. obs [..., nq + nv] → torque [..., nv]."""
+def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(K, x_eq, u_eq) of the discrete LQR (Q = I, R = I) of ``robot`` at the control period
+    ``dt``, for u = u_eq − K(x − x_eq); raises ValueError saying why there is none (the robot
+    cannot be linearised, observes something other than x = (q, v), or has no stabilising gain).
+    """
     try:
         lin = linearize(robot, dt=dt)
-        q = torch.as_tensor(lin.q_eq)[None] + 0.1
-        v = torch.as_tensor(lin.v_eq)[None] - 0.2
-        if not torch.equal(robot.observation(q, v), torch.cat((q, v), dim=-1)):
-            return None  # the gain acts on x = (q, v); this robot observes something else
-        nx, nu = lin.B.shape
+    except (ValueError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"it cannot be linearised ({exc})") from None
+    q = torch.as_tensor(lin.q_eq)[None] + 0.1
+    v = torch.as_tensor(lin.v_eq)[None] - 0.2
+    if not torch.equal(robot.observation(q, v), torch.cat((q, v), dim=-1)):
+        raise ValueError("its observation is not x = (q, v), on which the gain acts")
+    nx, nu = lin.B.shape
+    try:
         k, _ = lqr_gain(lin, np.eye(nx), np.eye(nu), discrete=True)
-    except (RiccatiError, ValueError, np.linalg.LinAlgError):
+    except (RiccatiError, np.linalg.LinAlgError) as exc:
+        raise ValueError(f"it has no stabilising LQR gain ({exc})") from None
+    return k, lin.x_eq, lin.tau_eq.copy()
+
+
+def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:
+    """The reference controller u = u_eq − K(x − x_eq) of :func:`lqr_law`, clipped to the
+    effort limit; None if the robot has none. obs [..., nq + nv] → torque [..., nv]."""
+    try:
+        k, x_eq, u_eq = lqr_law(robot, dt)
+    except ValueError:
         return None
-    gain, x_eq = torch.from_numpy(k), torch.from_numpy(lin.x_eq)
-    u_eq = torch.from_numpy(lin.tau_eq.copy())
+    gain, x_eq, u_eq = torch.from_numpy(k), torch.from_numpy(x_eq), torch.from_numpy(u_eq)
     limit = torch.as_tensor(np.asarray(robot.model.effortLimit, dtype=np.float64))
 
     def controller(obs: torch.Tensor) -> torch.Tensor:

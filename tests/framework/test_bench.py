@@ -47,13 +47,15 @@ def test_disturbance_recovery_is_measured_for_each_preset(tmp_path, capsys):
     from framework import disturbance
 
     disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.5",
+                      "--presets", "paper_pendulum,pendulum_robust,lqr_pendulum",
                       "--out", str(tmp_path)])  # fmt: skip
     table = (tmp_path / "disturbance.md").read_text()
     assert "| paper_pendulum |" in table and "| pendulum_robust |" in table
-    assert "| lqr_pendulum | 2/2 | 0.2 |" in table  # the LQR reference catches the whole grid
+    assert "| lqr_pendulum | 2/2 | 0.2 | 0.2 |" in table  # the LQR catches the whole grid
     assert (tmp_path / "disturbance.png").read_bytes()[:4] == b"\x89PNG"
     rows = (tmp_path / "disturbance.csv").read_text().splitlines()
-    assert rows[0] == "kick,paper_pendulum,pendulum_robust,lqr_pendulum" and len(rows) == 4
+    assert rows[0] == ("kick,paper_pendulum,paper_pendulum_all,pendulum_robust,pendulum_robust_all,"
+                       "lqr_pendulum,lqr_pendulum_all") and len(rows) == 4  # fmt: skip
 
 
 def test_a_zero_torque_policy_recovers_only_from_no_kick():

@@ -247,3 +247,50 @@ def test_failed_export_leaves_no_partial_file(run_dir, tmp_path, monkeypatch):
     with pytest.raises(RuntimeError, match="disk full"):
         export.main([str(run_dir), "--format", "torchscript", "--out", str(tmp_path / "out")])
     assert not (tmp_path / "out").exists()
+
+
+@pytest.fixture(scope="module")
+def balance_run_dir(tmp_path_factory) -> Path:
+    """A finished experiment=pendulum_balance run of seed 4242 (300 s), a seed never tuned on."""
+    from framework.control.evaluation import evaluate_run
+
+    result = train(train_config("experiment=pendulum_balance", "seed=4242", "log.figures=false",
+                                "log.members=1", "checkpoint_every=0"))  # fmt: skip
+    path = tmp_path_factory.mktemp("balance")
+    meta = {"robot": "pendulum", "learner": "rbf_actor_critic", "experiment": "pendulum_balance"}
+    write_run(result, path, meta, evaluate_run(result))
+    return path
+
+
+def test_exported_c_controller_alone_balances_from_starts_spread_over_the_grid(
+    balance_run_dir, tmp_path
+):
+    import json
+
+    from framework.config import EvalConfig
+    from framework.control.evaluation import held_from
+    from framework.starts import test_starts
+
+    if CC is None:
+        pytest.skip("no C compiler (cc) on PATH")
+    out = tmp_path / "export"
+    assert export.main([str(balance_run_dir), "--format", "c", "--out", str(out)]) == 0
+    compile_c(out, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
+    lib = ctypes.CDLL(str(out / "libpolicy.so"))
+    lib.pinrl_policy.restype = ctypes.c_double
+    lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)]
+
+    def c_controller(obs: torch.Tensor) -> torch.Tensor:
+        rows = obs.reshape(-1, 2).tolist()
+        return torch.tensor([[lib.pinrl_policy((ctypes.c_double * 2)(*r))] for r in rows],
+                            dtype=torch.float64)  # fmt: skip
+
+    run = load_run(balance_run_dir)
+    starts = test_starts(EvalConfig(), run.robot)  # the 11 × 11 grid, |x| ≤ 0.25, |ẋ| ≤ 1
+    held_c, held_torch = held_from(
+        run.env, [(c_controller, 1), (member_policy(run, 0), 1)], starts, 5.0
+    )  # fmt: skip
+    assert torch.equal(held_c, held_torch)  # the C controller holds exactly the same starts
+    summary = json.loads((balance_run_dir / "summary.json").read_text())
+    assert held_c.double().mean().item() == pytest.approx(summary["basin"][0])
+    assert summary["basin_vs_lqr"][0] >= 0.8  # and that is ≥ 80 % of the LQR's

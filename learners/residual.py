@@ -1,0 +1,35 @@
+"""Residual learning on a model-based prior (Johannink et al. 2019): u = u_LQR(x) + learned.
+
+With ``action_offset: lqr`` a learner adds its torque to the robot's LQR law
+u_LQR(x) = u_eq − K(x − x_eq) (discrete LQR, Q = I, R = I, at the control period:
+:func:`framework.control.lqr.lqr_law`). The learned part starts at 0, so at the start the
+learner *is* the LQR, and it only ever learns a correction. A result that uses it uses the
+robot's model.
+"""
+
+from __future__ import annotations
+
+import torch
+from torch import nn
+
+from framework.control.lqr import lqr_law
+from framework.errors import ConfigError
+
+
+class LQROffset(nn.Module):
+    """u_LQR(x) [..., nu] for obs [..., nq + nv]; derived from the model, so not checkpointed."""
+
+    def __init__(self, robot, dt: float, field: str = "learner.action_offset"):
+        super().__init__()
+        try:
+            k, x_eq, u_eq = lqr_law(robot, dt)
+        except ValueError as exc:
+            raise ConfigError(field, "lqr", f"none or equilibrium: robot {robot.cfg.name!r} has "
+                              f"no LQR prior: {exc}") from exc  # fmt: skip
+        self.register_buffer("gain", torch.from_numpy(k), persistent=False)
+        self.register_buffer("x_eq", torch.from_numpy(x_eq), persistent=False)
+        self.register_buffer("u_eq", torch.from_numpy(u_eq), persistent=False)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        """u_eq − K (x − x_eq)."""
+        return self.u_eq - (obs - self.x_eq) @ self.gain.T
