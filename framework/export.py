@@ -116,9 +116,16 @@ def _mlp_policy(run: LoadedRun, member: int) -> nn.Module:
     return mlp_actor_critic_policy(run, member)
 
 
+def _ppo_policy(run: LoadedRun, member: int) -> nn.Module:
+    from framework.export_mlp import ppo_policy
+
+    return ppo_policy(run, member)
+
+
 EXPORTERS: dict[str, Callable[[LoadedRun, int], nn.Module]] = {
     "rbf_actor_critic": rbf_actor_critic_policy,
     "mlp_actor_critic": _mlp_policy,
+    "ppo": _ppo_policy,
 }
 """Learner name → the policy module of one member: an ``nn.Module`` (obs [N, d] → torque
 [N, nu]) with ``example_obs()`` and ``c_sources(info)``."""

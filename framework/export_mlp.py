@@ -167,3 +167,24 @@ def mlp_actor_critic_policy(run: LoadedRun, member: int) -> MLPPolicy:
         learner.u_max,
         torque_limit(run),
     )
+
+
+def ppo_policy(run: LoadedRun, member: int) -> MLPPolicy:
+    """Member ``member``'s mean action u_max·tanh(loc(x)) of a ``ppo`` learner: the actor net's
+    first nu outputs (loc) behind its ObservationNorm."""
+    learner = run.learner
+    net, nu = learner.actor_net, learner.nu
+    weights = [w[member].detach() for w in net.weights]
+    biases = [b[member, 0].detach() for b in net.biases]
+    weights[-1], biases[-1] = weights[-1][:, :nu], biases[-1][:nu]  # loc, not the scale
+    norm, zero = learner.norm, torch.zeros(nu, dtype=torch.float64)
+    return MLPPolicy(
+        weights,
+        biases,
+        net.activation,
+        norm.loc,
+        norm.scale,
+        zero,
+        learner.u_max,
+        torque_limit(run),
+    )

@@ -67,11 +67,11 @@ class BatchedMLP(nn.Module):
         return self.weights[0].shape[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """[B, in] → [B, out] (or [B, S, in] → [B, S, out]); member b's rows through its net."""
-        h = x.unsqueeze(-2) if x.dim() == 2 else x  # [B, 1 or S, in]
+        """[B, in] → [B, out] (or [B, …, in] → [B, …, out]); member b's rows through its net."""
+        h = x.unsqueeze(-2) if x.dim() == 2 else x.reshape(x.shape[0], -1, x.shape[-1])
         last = len(self.weights) - 1
         for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
             h = torch.baddbmm(c, h, w)
             if layer < last:
                 h = self._act(h)
-        return h.squeeze(-2) if x.dim() == 2 else h
+        return h.squeeze(-2) if x.dim() == 2 else h.reshape(*x.shape[:-1], h.shape[-1])

@@ -1,0 +1,303 @@
+"""PPO (Schulman et al. 2017) from TorchRL's parts: the baseline every robot is compared against.
+
+``torchrl.objectives.ClipPPOLoss`` and ``torchrl.objectives.value.GAE`` on a
+``ProbabilisticActor`` (TanhNormal over ±u_max) and a ``ValueOperator``, both behind TorchRL's
+``ObservationNorm`` (x − x_eq scaled by the robot's start box). Every member has its own nets
+(:class:`~learners.mlp.BatchedMLP`: one set of weights per seed, evaluated as one batched product)
+and learns from its own K robots (``num_envs``): the online loop hands it one transition per
+robot per step; every ``rollout_steps`` steps it computes GAE over its K × T rollout and runs
+``epochs`` passes of Adam over minibatches drawn per member without replacement.
+
+Member b's exploration noise and minibatch order come from its own generators, and its loss
+terms are its own (the loss is the sum over members of each member's mean), so a member does not
+learn from another. ``action_offset: lqr`` makes it a residual on the robot's LQR.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.envs.transforms import ObservationNorm
+from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
+from torchrl.objectives import ClipPPOLoss
+from torchrl.objectives.value import GAE
+
+from framework.errors import ConfigError
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from framework.seeding import member_generator
+from learners.mlp import ACTIVATIONS, BatchedMLP
+from learners.mlp_actor_critic import member_norm
+from learners.noise import NoiseTable
+from learners.residual import LQROffset
+
+ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
+OFFSETS = ("none", "lqr")
+
+
+@dataclass
+class PPOConfig(LearnerConfig):
+    """Clipped PPO with GAE; one policy per seed, K robots each."""
+
+    name: str = "ppo"
+    gamma: float = 0.99
+    """Discount factor γ, in (0, 1]."""
+    lmbda: float = 0.95
+    """GAE's λ, in (0, 1]."""
+    clip_epsilon: float = 0.2
+    """ε of the clipped ratio, > 0."""
+    rollout_steps: int = 64
+    """T: control steps per rollout; each member learns from its K × T transitions."""
+    epochs: int = 4
+    """Passes over each rollout."""
+    minibatch_size: int = 256
+    """Transitions of one member per Adam step (≤ K × T)."""
+    lr: float = 3e-4
+    """Adam's learning rate (actor and critic)."""
+    entropy_coef: float = 0.0
+    """Weight of the entropy bonus (0: none)."""
+    critic_coef: float = 0.5
+    """Weight of the value loss (½(V − V_target)²)."""
+    max_grad_norm: float = 1.0
+    """Bound on each member's gradient norm per step (0: no clip)."""
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Hidden layer widths of both nets."""
+    activation: str = "tanh"
+    """Hidden activation: tanh, relu, elu, silu or softplus."""
+    u_max: list[float] | None = None
+    """Action bound per joint (the TanhNormal's ±u_max); null: the robot's effort limit."""
+    init_std: float = 0.5
+    """The policy's initial standard deviation before the tanh, as a fraction of 1 (tanh units)."""
+    action_offset: str = "none"
+    """none, or lqr: u = u_LQR(x) + the sampled action (residual on the robot's LQR)."""
+
+    def validate(self, obs_dim: int | None = None, batch: int | None = None) -> None:
+        """Refuse values outside PPO's domain (``batch``: the K × T transitions of a member)."""
+        p = "learner"
+        for name in ("gamma", "lmbda"):
+            v = getattr(self, name)
+            if not (0.0 < v <= 1.0):
+                raise ConfigError(f"{p}.{name}", v, "0 < value ≤ 1")
+        for name in ("clip_epsilon", "lr", "init_std"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{p}.{name}", v, "a finite number > 0")
+        for name in ("entropy_coef", "critic_coef", "max_grad_norm"):
+            if not getattr(self, name) >= 0:
+                raise ConfigError(f"{p}.{name}", getattr(self, name), "a number ≥ 0")
+        if self.epochs < 1:
+            raise ConfigError(f"{p}.epochs", self.epochs, "an integer ≥ 1")
+        if self.rollout_steps < 1:
+            raise ConfigError(f"{p}.rollout_steps", self.rollout_steps, "an integer ≥ 1")
+        if self.minibatch_size < 1 or (batch is not None and self.minibatch_size > batch):
+            raise ConfigError(f"{p}.minibatch_size", self.minibatch_size,
+                              f"1 … {batch} (num_envs × rollout_steps)")  # fmt: skip
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
+        if self.action_offset not in OFFSETS:
+            raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
+
+
+@LEARNERS.register("ppo")
+class PPO(Learner):
+    """B independent PPO agents (TorchRL's ClipPPOLoss and GAE), each acting for K robots."""
+
+    config_class = PPOConfig
+    pools_envs = True
+
+    def __init__(self, cfg: PPOConfig, env: EnvInfo):
+        super().__init__(cfg, env)
+        b, k, d, nu = env.batch_size, env.num_envs, env.obs_dim, env.action_dim
+        cfg.validate(d, k * cfg.rollout_steps)
+        self.b, self.k, self.nu = b, k, nu
+        f64 = torch.float64
+        u_max = env.action_max if cfg.u_max is None else torch.tensor(cfg.u_max, dtype=f64)
+        self.register_buffer("u_max", torch.as_tensor(u_max, dtype=f64).reshape(-1).expand(nu))
+        # TorchRL's ObservationNorm: (x − loc)/scale; loc, scale set by bind() from the robot
+        self.norm = ObservationNorm(loc=torch.zeros(d, dtype=f64), scale=torch.ones(d, dtype=f64),
+                                    in_keys=["observation"], out_keys=["observation_norm"],
+                                    standard_normal=True)  # fmt: skip
+        sizes = [d, *cfg.hidden]
+        actor_net = BatchedMLP(env.seeds, [*sizes, 2 * nu], cfg.activation, ACTOR_STREAM, True)
+        critic_net = BatchedMLP(env.seeds, [*sizes, 1], cfg.activation, CRITIC_STREAM, False)
+        # zero last layer: loc = 0 and scale = init_std at the start (biased softplus)
+        extractor = NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.init_std}")
+        params = TensorDictModule(
+            nn.Sequential(actor_net, extractor),
+            in_keys=["observation_norm"],
+            out_keys=["loc", "scale"],
+        )
+        self.actor = ProbabilisticActor(
+            TensorDictSequential(self.norm, params), in_keys=["loc", "scale"],
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -self.u_max, "high": self.u_max},
+            return_log_prob=True,
+        )  # fmt: skip
+        self.critic = TensorDictSequential(
+            self.norm, ValueOperator(critic_net, in_keys=["observation_norm"])
+        )
+        self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon,
+                                entropy_bonus=cfg.entropy_coef > 0,
+                                entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
+                                loss_critic_type="l2", normalize_advantage=False)  # fmt: skip
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic,
+                       average_gae=False, time_dim=2)  # fmt: skip
+        self.actor_net = actor_net  # the export reads its loc outputs
+        self.params = list(actor_net.parameters()) + list(critic_net.parameters())
+        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
+        self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
+        self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
+        self.buffer = self._empty_buffer(d)
+        self.t = 0  # steps stored in the current rollout
+        self.prior: LQROffset | None = None
+        self.last_losses: dict[str, float] = {}
+
+    def _empty_buffer(self, d: int) -> TensorDict:
+        b, k, t, nu, f64 = self.b, self.k, self.cfg.rollout_steps, self.nu, torch.float64
+        z = lambda *s, dtype=f64: torch.zeros(b, k, t, *s, dtype=dtype)  # noqa: E731
+        return TensorDict({
+            "observation": z(d), "action": z(nu), "action_log_prob": z(),
+            ("next", "observation"): z(d), ("next", "reward"): z(1),
+            ("next", "terminated"): z(1, dtype=torch.bool),
+            ("next", "done"): z(1, dtype=torch.bool),
+        }, batch_size=[b, k, t])  # fmt: skip
+
+    def bind(self, env) -> PPO:
+        """Normalise by the robot's start box around its equilibrium; read the LQR if asked."""
+        from framework.starts import box, equilibrium_state
+
+        q, v = equilibrium_state(env.robot)
+        centre = env.robot.observation(q[None], v[None])[0]
+        lo, hi = box(env.robot, None, None, "robot.start_box")
+        half = ((hi - lo) / 2).clamp_min(1e-3)
+        if half.shape == centre.shape:  # observation = (q, v): scale by the box
+            self.norm.scale.copy_(half)
+        self.norm.loc.copy_(centre)
+        if self.cfg.action_offset == "lqr":
+            self.prior = LQROffset(env.robot, env.dt)
+        return self
+
+    def _offset(self, obs: torch.Tensor) -> torch.Tensor:
+        return 0.0 if self.prior is None else self.prior(obs)
+
+    def _dist(self, obs: torch.Tensor):
+        td = TensorDict({"observation": obs}, batch_size=obs.shape[:-1])
+        return self.actor.get_dist(td), td
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The mean action u_max·tanh(loc(x)) (+ u_LQR(x)) [B, …, nu]: no sampling."""
+        dist, _ = self._dist(obs)
+        return dist.deterministic_sample + self._offset(obs)
+
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise."""
+        obs = td["observation"]
+        x = obs.view(self.b, self.k, -1)
+        dist, tdx = self._dist(x)
+        n = self.noise.next().view(self.b, self.k, self.nu)
+        loc, scale = tdx["loc"], tdx["scale"]
+        a = self.u_max * torch.tanh(loc + scale * n)
+        a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
+        value = self.critic(TensorDict({"observation": x}, batch_size=x.shape[:-1]))
+        td.update({
+            "action": (a.reshape(-1, self.nu) + self._offset(obs)),
+            "ppo_action": a.reshape(-1, self.nu),
+            "action_log_prob": dist.log_prob(a).reshape(-1),
+            "state_value": value["state_value"].reshape(-1),
+            "noise": n.reshape(-1, self.nu), "noise_std": scale.mean(-1).reshape(-1),
+        })  # fmt: skip
+        return td
+
+    def update(self, td: TensorDictBase) -> TensorDictBase:
+        """Store the transition; after ``rollout_steps`` steps, learn from the rollout."""
+        b, k, t = self.b, self.k, self.t
+        reward = td["next", "reward"].reshape(-1)
+        finite = torch.isfinite(reward)
+        failed = td["next", "terminated"].reshape(-1)
+        nxt = td["next", "observation"]
+        x_next = nxt.view(b, k, -1)
+        with torch.no_grad():
+            v_next = self.critic(TensorDict({"observation": x_next}, batch_size=[b, k]))
+        v_next = v_next["state_value"].reshape(-1)
+        delta = reward + self.cfg.gamma * v_next * (~failed) - td["state_value"]
+        td.set("td_error", torch.where(finite, delta, torch.nan))
+        row = self.buffer[:, :, t]
+        shape = (b, k)
+        row["observation"] = td["observation"].view(*shape, -1)
+        row["action"] = td["ppo_action"].view(*shape, -1)
+        row["action_log_prob"] = td["action_log_prob"].view(shape)
+        row["next", "observation"] = nxt.view(*shape, -1)
+        row["next", "reward"] = torch.where(finite, reward, 0.0).view(*shape, 1)
+        row["next", "terminated"] = failed.view(*shape, 1)
+        row["next", "done"] = failed.view(*shape, 1)
+        self.buffer[:, :, t] = row
+        self.t += 1
+        if self.t == self.cfg.rollout_steps:
+            self._learn()
+            self.t = 0
+        return td
+
+    def _learn(self) -> None:
+        """GAE over the rollout, advantages standardised per member, then the PPO epochs."""
+        cfg, b = self.cfg, self.b
+        data = self.buffer.clone()
+        with torch.no_grad():
+            self.gae(data)
+        adv = data["advantage"].view(b, -1)
+        adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+        data["advantage"] = adv.view(data["advantage"].shape)
+        flat = data.view(b, -1)  # [B, K·T]
+        n, mb = flat.shape[1], cfg.minibatch_size
+        sums: dict[str, float] = {}
+        for _ in range(cfg.epochs):
+            order = torch.stack([torch.randperm(n, generator=g) for g in self.samplers])
+            for start in range(0, n - mb + 1, mb):
+                idx = order[:, start : start + mb]
+                rows = torch.arange(b)[:, None]
+                batch = TensorDict(
+                    {key: flat.get(key)[rows, idx] for key in flat.keys(True, True)},
+                    batch_size=[b, mb],
+                )
+                with torch.enable_grad():  # the online loop runs under no_grad
+                    losses = self.loss(batch)
+                    total = sum(v for key, v in losses.items() if key.startswith("loss_"))
+                    self.optimizer.zero_grad(set_to_none=True)
+                    (total * b).backward()  # the mean over B members: each member's own mean
+                self._clip_per_member()
+                self.optimizer.step()
+                for key, v in losses.items():
+                    if key.startswith("loss_"):
+                        sums[key] = float(v)
+        self.last_losses = sums
+
+    def _clip_per_member(self) -> None:
+        """Scale each member's gradient to norm ≤ max_grad_norm (members do not share a bound)."""
+        clip = self.cfg.max_grad_norm
+        if not clip:
+            return
+        grads = [p.grad for p in self.params if p.grad is not None]
+        norm = member_norm(grads)
+        scale = (clip / norm.clamp_min(1e-12)).clamp(max=1.0)
+        for g in grads:
+            g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
+
+    def get_extra_state(self) -> dict:
+        """Adam's state, the rollout so far and the samplers: a resumed run repeats exactly."""
+        return {
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "buffer": self.buffer.to_dict(), "t": self.t,
+            "samplers": [g.get_state() for g in self.samplers],
+        }  # fmt: skip
+
+    def set_extra_state(self, state: dict) -> None:
+        """Inverse of :meth:`get_extra_state`."""
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.update(TensorDict(state["buffer"], batch_size=self.buffer.batch_size))
+        self.t = state["t"]
+        for g, s in zip(self.samplers, state["samplers"]):
+            g.set_state(s)

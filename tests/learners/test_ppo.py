@@ -1,0 +1,103 @@
+"""PPO from TorchRL's parts: the clipped objective by hand, member independence, exact resume."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from framework.errors import ConfigError
+from framework.trainer import build, train
+from tests.conftest import train_config
+
+PPO = ("experiment=pendulum_ppo", "num_envs=4", "learner.rollout_steps=16",
+       "learner.minibatch_size=32", "learner.epochs=2")  # fmt: skip
+
+
+def test_the_loss_is_the_clipped_surrogate_and_the_value_error_computed_by_hand():
+    _, ppo = build(train_config(*PPO, "num_seeds=2"))
+    g = torch.Generator().manual_seed(0)
+    b, m = 2, 32
+    obs = (torch.rand(b, m, 2, generator=g, dtype=torch.float64) - 0.5) * 0.4
+    action = (torch.rand(b, m, 1, generator=g, dtype=torch.float64) - 0.5) * 8
+    old_logp = -torch.rand(b, m, generator=g, dtype=torch.float64)
+    adv = torch.randn(b, m, 1, generator=g, dtype=torch.float64)
+    target = torch.randn(b, m, 1, generator=g, dtype=torch.float64)
+    batch = TensorDict({"observation": obs, "action": action, "action_log_prob": old_logp,
+                        "advantage": adv, "value_target": target}, batch_size=[b, m])  # fmt: skip
+    losses = ppo.loss(batch.clone())
+    dist, _ = ppo._dist(obs)
+    ratio = (dist.log_prob(action) - old_logp).exp().unsqueeze(-1)
+    eps = 0.2
+    surrogate = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
+    assert torch.allclose(losses["loss_objective"], -surrogate.mean(), rtol=1e-12)
+    value = ppo.critic(TensorDict({"observation": obs}, batch_size=[b, m]))["state_value"]
+    critic = 0.5 * ((value - target) ** 2).mean()  # l2 loss × critic_coef 0.5
+    assert torch.allclose(losses["loss_critic"], critic, rtol=1e-12)
+
+
+def test_a_member_learns_the_same_in_a_batch_as_alone():
+    opts = (*PPO, "sim_time=0.7", "log.members=2")
+    batch = train(train_config(*opts, "seed=3", "num_seeds=2"))
+    alone = train(train_config(*opts, "seed=4"))
+    for p_b, p_a in zip(batch.learner.params, alone.learner.params):
+        assert torch.allclose(p_b[1], p_a[0], rtol=0, atol=1e-12)
+    assert batch.learner.last_losses  # it did learn (≥ 4 rollouts of 16 steps)
+    assert torch.allclose(batch.log[:, 1], alone.log[:, 0], rtol=0, atol=1e-9)
+
+
+def test_a_resumed_run_equals_the_uninterrupted_one():
+    cfg = train_config(*PPO, "sim_time=0.6", "checkpoint_every=25")  # mid-rollout
+    saved = []  # a checkpoint holds live tensors (pinrl-train writes it to disk at once): copy
+    full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
+    resumed = train(cfg, resume=saved[0])
+    assert saved[0]["step"] == 25
+    assert torch.equal(full.log, resumed.log)
+    for a, b in zip(full.learner.params, resumed.learner.params):
+        assert torch.equal(a, b)
+
+
+@pytest.mark.parametrize(
+    "override,field",
+    [
+        ("learner.clip_epsilon=0", "learner.clip_epsilon"),
+        ("learner.lmbda=1.5", "learner.lmbda"),
+        ("learner.gamma=0", "learner.gamma"),
+        ("learner.minibatch_size=100", "learner.minibatch_size"),
+        ("learner.epochs=0", "learner.epochs"),
+    ],
+)
+def test_bad_ppo_fields_are_refused_naming_the_field(override, field):
+    with pytest.raises(ConfigError) as exc:
+        build(train_config(*PPO, override))
+    assert exc.value.field == field
+
+
+def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path):
+    from framework import export
+    from framework.outputs import write_run
+    from framework.rollout import load_run, member_policy
+    from tests.framework.test_export import CC, compile_c
+
+    if CC is None:
+        pytest.skip("no C compiler (cc) on PATH")
+    result = train(train_config(*PPO, "sim_time=0.5", "log.figures=false"))
+    write_run(result, tmp_path / "run", {"robot": "pendulum", "learner": "ppo"})
+    out = tmp_path / "export"
+    assert export.main([str(tmp_path / "run"), "--format", "c", "--out", str(out)]) == 0
+    compile_c(out, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
+    import ctypes
+
+    lib = ctypes.CDLL(str(out / "libpolicy.so"))
+    lib.pinrl_policy.restype = ctypes.c_double
+    lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)]
+    g = torch.Generator().manual_seed(1)
+    states = (torch.rand(200, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([0.6, 3])
+    c = torch.tensor(
+        [[lib.pinrl_policy((ctypes.c_double * 2)(*s))] for s in states.tolist()],
+        dtype=torch.float64,
+    )
+    ref = member_policy(load_run(tmp_path / "run"), 0)(states)
+    assert (c.double() - ref).abs().max() <= 1e-9 and ref.abs().max() > 0
