@@ -177,14 +177,14 @@ def ppo_policy(run: LoadedRun, member: int) -> MLPPolicy:
     weights = [w[member].detach() for w in net.weights]
     biases = [b[member, 0].detach() for b in net.biases]
     weights[-1], biases[-1] = weights[-1][:, :nu], biases[-1][:nu]  # loc, not the scale
-    norm, zero = learner.norm, torch.zeros(nu, dtype=torch.float64)
+    norm, offset = learner.norm, learner.tau_eq  # the constant offset (0 unless equilibrium)
     return MLPPolicy(
         weights,
         biases,
         net.activation,
         norm.loc,
         norm.scale,
-        zero,
+        offset,
         learner.u_max,
         torque_limit(run),
     )

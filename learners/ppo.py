@@ -37,7 +37,7 @@ from learners.noise import NoiseTable
 from learners.residual import LQROffset
 
 ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
-OFFSETS = ("none", "lqr")
+OFFSETS = ("none", "equilibrium", "lqr")
 
 
 @dataclass
@@ -74,7 +74,8 @@ class PPOConfig(LearnerConfig):
     init_std: float = 0.5
     """The policy's initial standard deviation before the tanh, as a fraction of 1 (tanh units)."""
     action_offset: str = "none"
-    """none, or lqr: u = u_LQR(x) + the sampled action (residual on the robot's LQR)."""
+    """none; equilibrium: u = τ_eq + the sampled action (τ_eq holds the robot's equilibrium);
+    or lqr: u = u_LQR(x) + the sampled action (residual on the robot's LQR)."""
 
     def validate(self, obs_dim: int | None = None, batch: int | None = None) -> None:
         """Refuse values outside PPO's domain (``batch``: the K × T transitions of a member)."""
@@ -155,6 +156,7 @@ class PPO(Learner):
         self.buffer = self._empty_buffer(d)
         self.t = 0  # steps stored in the current rollout
         self.prior: LQROffset | None = None
+        self.register_buffer("tau_eq", torch.zeros(nu, dtype=f64), persistent=False)
         self.last_losses: dict[str, float] = {}
 
     def _empty_buffer(self, d: int) -> TensorDict:
@@ -180,10 +182,15 @@ class PPO(Learner):
         self.norm.loc.copy_(centre)
         if self.cfg.action_offset == "lqr":
             self.prior = LQROffset(env.robot, env.dt)
+        if self.cfg.action_offset == "equilibrium":
+            from framework.linearize import equilibrium
+
+            self.tau_eq.copy_(torch.as_tensor(equilibrium(env.robot).tau, dtype=torch.float64))
         return self
 
     def _offset(self, obs: torch.Tensor) -> torch.Tensor:
-        return 0.0 if self.prior is None else self.prior(obs)
+        """τ_eq (0 unless action_offset is equilibrium), or u_LQR(x) with action_offset: lqr."""
+        return self.tau_eq if self.prior is None else self.prior(obs)
 
     def _dist(self, obs: torch.Tensor):
         td = TensorDict({"observation": obs}, batch_size=obs.shape[:-1])

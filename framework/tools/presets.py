@@ -24,7 +24,14 @@ from framework.control.evaluation import evaluate
 from framework.outputs import atomic_write
 from framework.trainer import build, train
 
-PRESETS = ("paper_pendulum", "pendulum_robust", "pendulum_balance", "pendulum_mlp", "lqr_pendulum")
+PRESETS = (
+    "paper_pendulum",
+    "pendulum_robust",
+    "pendulum_balance",
+    "pendulum_mlp",
+    "pendulum_ppo",
+    "lqr_pendulum",
+)
 TARGET = 0.8
 """The basin bar: a seed holds at least this fraction of the LQR-held starts."""
 
