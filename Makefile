@@ -29,7 +29,8 @@ test: lint
 # docs/reliability.md: every bad-input and fault case, expected and observed, from the tests
 reliability-table: $(STAMP)
 	$(BIN)/pytest -q tests/framework/test_reliability.py tests/framework/test_cli.py \
-		tests/framework/test_sweep.py \
+		tests/framework/test_sweep.py tests/framework/test_starts.py \
+		tests/framework/test_evaluation.py \
 		--reliability-table docs/reliability.md
 
 bench: $(STAMP)
