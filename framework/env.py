@@ -99,8 +99,11 @@ class PinocchioEnv(EnvBase):
         )
 
     # --- the fast path, shared by _step and the trainer ------------------------------------
-    def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor):
+    def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
+                   reward: bool = True):  # fmt: skip
         """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits.
+
+        ``reward=False`` (a closed loop that learns nothing) returns None for the reward.
 
         The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
         fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
@@ -113,15 +116,15 @@ class PinocchioEnv(EnvBase):
         failed = robot.failure(q, v)
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
-        return q, v, robot.reward(q, v), failed
+        return q, v, robot.reward(q, v) if reward else None, failed
 
     def diverged(
         self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
     ) -> torch.Tensor:
         """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound."""
-        bad = ~(torch.isfinite(tau).all(-1) & torch.isfinite(q_next).all(-1))
-        accel = (v_next - v).abs().amax(-1) / self.dt  # NaN compares False: caught by isfinite
-        return bad | ~torch.isfinite(v_next).all(-1) | (accel > self.max_acceleration)
+        finite = torch.isfinite(torch.cat((tau, q_next, v_next), -1)).all(-1)
+        jump = (v_next - v).abs().amax(-1)  # NaN compares False: caught by isfinite
+        return ~finite | (jump > self.max_acceleration * self.dt)
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""

@@ -22,6 +22,7 @@ import torch
 
 from framework.control.lqr import lqr_controller
 from framework.control.rollout import Controller, closed_loop
+from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
 from framework.learner import Learner
 from framework.outputs import quantiles
@@ -145,7 +146,13 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
     reference = lqr_controller(env.robot, env.dt) if lqr else None
     if reference is not None:
         controllers.append((reference, 1))
-    held = held_from(env, controllers, starts, cfg.seconds)
+    threads = torch.get_num_threads()
+    if b * s < MANY_THREADS_FROM:  # small ops: waking a passive OpenMP team costs more
+        torch.set_num_threads(1)
+    try:
+        held = held_from(env, controllers, starts, cfg.seconds)
+    finally:
+        torch.set_num_threads(threads)
     held_lqr = held[1][0] if reference is not None else None
     return Basin(starts, held[0], held_lqr, list(cfg.kicks), float(cfg.seconds))
 

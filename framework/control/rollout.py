@@ -123,7 +123,7 @@ def _until_failure(env: PinocchioEnv, controller: Controller, q0, v0, steps: int
             u = u.reshape(n, env.nv)[live]
             u = torch.maximum(torch.minimum(u, env.tau_max), -env.tau_max)
             ql, vl = q[live], v[live]
-            q_next, v_next, _, failed = env.transition(ql, vl, u)
+            q_next, v_next, _, failed = env.transition(ql, vl, u, reward=False)
             failed = failed | env.diverged(vl, u, q_next, v_next)
             first[live[failed]] = k
             ok = ~failed
