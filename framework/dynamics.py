@@ -12,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
-MANY_THREADS_FROM = 2048
+MANY_THREADS_FROM = 1024
 """From this batch size on, pin.abaInParallel runs on torch's thread count, below on one thread."""
 Integrator = Literal["euler", "rk4"]
 INTEGRATORS = ("euler", "rk4")
@@ -38,8 +38,8 @@ class Dynamics:
         self.parallel = batch_size >= parallel_threshold
         if self.parallel:
             # with the passive OpenMP wait policy (framework/__init__.py) waking a thread team
-            # costs ~80 µs per call: one thread is faster below ~2,000 robots (measured here for
-            # the pendulum: 50 vs 130 µs at 242, 213 vs 230 at 1,024, 864 vs 571 at 4,096)
+            # costs ~80 µs per call: one thread is as fast or faster below ~1,000 robots (here,
+            # pendulum: 50 vs 130 µs at 242, 213 vs 230 at 1,024, 864 vs 571 at 4,096 robots)
             many = batch_size >= MANY_THREADS_FROM
             self.num_threads = max(1, torch.get_num_threads()) if many else 1
             self.pool = pin.ModelPool(model, self.num_threads)
