@@ -55,7 +55,7 @@ class PPOConfig(LearnerConfig):
     """T: control steps per rollout; each member learns from its K × T transitions."""
     epochs: int = 4
     """Passes over each rollout."""
-    minibatch_size: int = 256
+    minibatch_size: int = 64
     """Transitions of one member per Adam step (≤ K × T)."""
     lr: float = 3e-4
     """Adam's learning rate (actor and critic)."""

@@ -9,7 +9,7 @@ lmbda: 0.95
 clip_epsilon: 0.2
 rollout_steps: 64
 epochs: 4
-minibatch_size: 256
+minibatch_size: 64        # transitions of one member per Adam step (<= num_envs x rollout_steps)
 lr: 0.0003
 entropy_coef: 0.0
 critic_coef: 0.5
