@@ -67,23 +67,30 @@ def c_export(run_dir, tmp_path_factory) -> Path:
     return out
 
 
-@pytest.fixture(scope="module")
-def c_policy(c_export):
-    """The exported C controller as a shared library, called through ctypes."""
+def load_c_policy(src_dir: Path, obs_dim: int = 2):
+    """Compile the exported C controller in ``src_dir`` as a shared library; obs [N, d] → u [N, 1]
+    through ctypes (skips the test without a C compiler)."""
     if CC is None:
         pytest.skip("no C compiler (cc) on PATH")
-    compile_c(c_export, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
-    lib = ctypes.CDLL(str(c_export / "libpolicy.so"))
+    compile_c(src_dir, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
+    lib = ctypes.CDLL(str(src_dir / "libpolicy.so"))
     lib.pinrl_policy.restype = ctypes.c_double
     lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)]
 
     def policy(obs: torch.Tensor) -> torch.Tensor:
-        rows = obs.reshape(-1, 2).tolist()
+        rows = torch.as_tensor(obs).reshape(-1, obs_dim).tolist()
         return torch.tensor(
-            [[lib.pinrl_policy((ctypes.c_double * 2)(*row))] for row in rows], dtype=torch.float64
+            [[lib.pinrl_policy((ctypes.c_double * obs_dim)(*row))] for row in rows],
+            dtype=torch.float64,
         )
 
     return policy
+
+
+@pytest.fixture(scope="module")
+def c_policy(c_export):
+    """The exported C controller as a shared library, called through ctypes."""
+    return load_c_policy(c_export)
 
 
 def test_torch_policy_balances_the_pendulum(run):
@@ -271,19 +278,9 @@ def test_exported_c_controller_alone_balances_from_starts_spread_over_the_grid(
     from framework.control.evaluation import held_from
     from framework.starts import test_starts
 
-    if CC is None:
-        pytest.skip("no C compiler (cc) on PATH")
     out = tmp_path / "export"
     assert export.main([str(balance_run_dir), "--format", "c", "--out", str(out)]) == 0
-    compile_c(out, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
-    lib = ctypes.CDLL(str(out / "libpolicy.so"))
-    lib.pinrl_policy.restype = ctypes.c_double
-    lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)]
-
-    def c_controller(obs: torch.Tensor) -> torch.Tensor:
-        rows = obs.reshape(-1, 2).tolist()
-        return torch.tensor([[lib.pinrl_policy((ctypes.c_double * 2)(*r))] for r in rows],
-                            dtype=torch.float64)  # fmt: skip
+    c_controller = load_c_policy(out)
 
     run = load_run(balance_run_dir)
     starts = test_starts(EvalConfig(), run.robot)  # the 11 × 11 grid, |x| ≤ 0.25, |ẋ| ≤ 1

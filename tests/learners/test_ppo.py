@@ -79,25 +79,14 @@ def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path):
     from framework import export
     from framework.outputs import write_run
     from framework.rollout import load_run, member_policy
-    from tests.framework.test_export import CC, compile_c
+    from tests.framework.test_export import load_c_policy
 
-    if CC is None:
-        pytest.skip("no C compiler (cc) on PATH")
     result = train(train_config(*PPO, "sim_time=0.5", "log.figures=false"))
     write_run(result, tmp_path / "run", {"robot": "pendulum", "learner": "ppo"})
     out = tmp_path / "export"
     assert export.main([str(tmp_path / "run"), "--format", "c", "--out", str(out)]) == 0
-    compile_c(out, "-shared", "-fPIC", "-o", "libpolicy.so", "pinrl_policy.c", "-lm")
-    import ctypes
-
-    lib = ctypes.CDLL(str(out / "libpolicy.so"))
-    lib.pinrl_policy.restype = ctypes.c_double
-    lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)]
     g = torch.Generator().manual_seed(1)
     states = (torch.rand(200, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([0.6, 3])
-    c = torch.tensor(
-        [[lib.pinrl_policy((ctypes.c_double * 2)(*s))] for s in states.tolist()],
-        dtype=torch.float64,
-    )
+    c = load_c_policy(out)(states)
     ref = member_policy(load_run(tmp_path / "run"), 0)(states)
     assert (c.double() - ref).abs().max() <= 1e-9 and ref.abs().max() > 0
