@@ -2,11 +2,14 @@
 
 Each preset is trained over ``--seeds`` seeds; the *learned* seeds are those with no failure
 in the last half of the run. Their deterministic policies (no noise, no learning) are then
-started upright, x = 0, with an initial-state kick ẋ₀ = ±k rad/s (an impulse of k·m l² N·m·s)
-and run for ``--horizon`` s on the Pinocchio dynamics; a seed recovers from k if it does not
-fail for either sign. Reported: the largest k that ≥ 95 % of the learned seeds recover from.
-``lqr_pendulum`` (the model-based LQR, saturated at u_max) is the reference row: what the
-torque bound allows a good linear controller.
+started at the robot's equilibrium (upright) with a push on one joint at a time, both signs,
+and run for ``--horizon`` s on the Pinocchio dynamics; a seed recovers from size k if it fails
+after none of them. ``--unit velocity``: the push is a kick Δv = ±k rad/s (for the pendulum,
+an impulse of k·m l² N·m·s); ``--unit impulse``: a generalized impulse p = ±k N·m·s on the
+joint, Δv = M(q_eq)⁻¹p (the pushes of training, ``pushes.size``). Reported: the largest k that
+≥ 95 % of the learned seeds recover from. ``lqr_pendulum``, or ``--reference`` for any robot
+(its model-based LQR, saturated at the torque bound), is the reference row: what the torque
+bound allows a good linear controller.
 """
 
 from __future__ import annotations
@@ -15,48 +18,95 @@ import argparse
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
-from framework.control.rollout import closed_loop
+from framework.control.evaluation import evaluation_env, member_controller
+from framework.control.lqr import lqr_controller
+from framework.control.rollout import Controller, closed_loop
 from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
-from framework.trainer import train
+from framework.starts import equilibrium_state
+from framework.trainer import build, train
 
 PRESETS = ("paper_pendulum", "pendulum_robust", "pendulum_balance", "lqr_pendulum")
+UNITS = {"velocity": "rad/s", "impulse": "N·m·s"}
 
 
-def recovers(env: PinocchioEnv, policy, kick: float, steps: int) -> torch.Tensor:
-    """Bool [B]: member b, started at x = 0, ẋ = kick, does not fail within ``steps``."""
-    q = torch.zeros_like(env.q_init)
-    v = torch.full_like(env.v_init, kick)
-    return closed_loop(env, policy, q, v, steps, reinit=False, record=False).held
+def push_velocities(robot, size: float, unit: str) -> torch.Tensor:
+    """Δv [2·nv, nv] of a push of ``size`` on each joint, + then −: ±k e_j, or M⁻¹(±k e_j)."""
+    nv = robot.model.nv
+    dv = torch.cat([torch.eye(nv, dtype=torch.float64), -torch.eye(nv, dtype=torch.float64)])
+    if unit == "impulse":
+        q, _ = equilibrium_state(robot)
+        m_inv = pin.computeMinverse(robot.model, robot.model.createData(), q.numpy())
+        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T  # Pinocchio fills the upper triangle
+        dv = dv @ torch.from_numpy(m_inv)  # M⁻¹ is symmetric
+    return size * dv
 
 
-def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: float) -> dict:
+def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int) -> torch.Tensor:
+    """Bool [B]: member b, started at the equilibrium with each velocity change ``dv`` [D, nv]
+    (a number: that kick on every joint), fails after none of them within ``steps``.
+
+    The B·D robots run as one batch, member-major (row b·D + i: member b, push i);
+    ``controller`` maps their observations [B·D, d] to torques.
+    """
+    b = env.batch_size[0]
+    dv = torch.as_tensor(dv, dtype=torch.float64)
+    dv = dv.expand(1, env.nv) if dv.dim() == 0 else dv
+    q, v = equilibrium_state(env.robot)
+    e = evaluation_env(env, b * len(dv))
+    q0, v0 = q.expand(len(e.q_init), -1), (v + dv).repeat(b, 1)
+    held = closed_loop(e, controller, q0, v0, steps, reinit=False, record=False).held
+    return held.view(b, len(dv)).all(1)
+
+
+def fractions(env, controller_for, sizes: np.ndarray, unit: str, steps: int) -> torch.Tensor:
+    """[sizes, B]: which members recover from every push of each size."""
+    rows = []
+    for k in sizes:
+        dv = push_velocities(env.robot, float(k), unit)
+        rows.append(recovers(env, controller_for(len(dv)), dv, steps))
+    return torch.stack(rows)
+
+
+def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: float,
+            unit: str = "velocity") -> dict:  # fmt: skip
     """Train ``preset`` over ``seeds`` seeds, then the recovery fraction of its learned seeds."""
     cfg = compose_train_config(
         [f"experiment={preset}", f"num_seeds={seeds}", f"seed={seed}", "log.progress=false",
-         "log.members=0", "log.figures=false", "checkpoint_every=0"]
+         "log.members=0", "log.figures=false", "checkpoint_every=0", "eval.enabled=false"]
     )  # fmt: skip
     r = train(cfg)
     learned = torch.tensor(r.success())
-    env, steps = r.env, round(horizon / r.env.dt)
-    fractions, all_seeds = [], []
-    for k in kicks:
-        ok = recovers(env, r.learner.policy, k, steps) & recovers(env, r.learner.policy, -k, steps)
-        fractions.append(float(ok[learned].double().mean()) if learned.any() else float("nan"))
-        all_seeds.append(float(ok.double().mean()))
-    fr, fr_all = np.array(fractions), np.array(all_seeds)
+    steps = round(horizon / r.env.dt)
+    ok = fractions(r.env, lambda d: member_controller(r.learner, d), kicks, unit, steps)
+    fr = np.array([float(o[learned].double().mean()) if learned.any() else np.nan for o in ok])
+    fr_all = ok.double().mean(1).numpy()
+    return row(preset, int(learned.sum()), seeds, kicks, fr, fr_all)
+
+
+def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str) -> dict:
+    """The row of ``preset``'s robot's LQR (model-based), saturated at the torque bound."""
+    env, _ = build(compose_train_config([f"experiment={preset}", "log.progress=false"]))
+    law = lqr_controller(env.robot, env.dt)
+    if law is None:
+        raise SystemExit(f"pinrl-disturbance: --reference: {env.robot.cfg.name} has no "
+                         "stabilising LQR")  # fmt: skip
+    ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt))[:, :1]
+    fr = ok.double().mean(1).numpy()
+    return row(f"LQR of {env.robot.cfg.name} (model)", 1, 1, kicks, fr, fr)
+
+
+def row(name: str, learned: int, seeds: int, kicks, fr, fr_all) -> dict:
+    """One table row: the fractions and the largest push ≥ 95 % recover from."""
     return {
-        "preset": preset,
-        "learned": int(learned.sum()),
-        "seeds": seeds,
-        "fractions": fr,
-        "fractions_all": fr_all,
-        "largest_kick": largest(kicks, fr),
+        "preset": name, "learned": learned, "seeds": seeds, "fractions": fr,
+        "fractions_all": fr_all, "largest_kick": largest(kicks, fr),
         "largest_kick_all": largest(kicks, fr_all),
-    }
+    }  # fmt: skip
 
 
 def largest(kicks: np.ndarray, fractions: np.ndarray) -> float | None:
@@ -73,20 +123,36 @@ def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(prog="pinrl-disturbance", description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=100)
     p.add_argument("--seed", type=int, default=0, help="first seed")
-    p.add_argument("--max-kick", type=float, default=3.0, help="largest kick tried, rad/s")
-    p.add_argument("--step", type=float, default=0.05, help="kick grid step, rad/s")
+    p.add_argument("--max-kick", type=float, default=3.0, help="largest push tried (--unit)")
+    p.add_argument("--step", type=float, default=0.05, help="push grid step (--unit)")
+    p.add_argument(
+        "--unit",
+        choices=tuple(UNITS),
+        default="velocity",
+        help="velocity: kicks Δv in rad/s; impulse: p in N·m·s, Δv = M⁻¹p",
+    )
+    p.add_argument(
+        "--reference",
+        action="store_true",
+        help="add the row of the first preset's robot's LQR (model-based)",
+    )
     p.add_argument("--horizon", type=float, default=5.0, help="s to survive after the kick")
     p.add_argument("--presets", default=",".join(PRESETS))
     p.add_argument("--out", help="folder for disturbance.md and disturbance.png")
     a = p.parse_args(argv)
     kicks = np.round(np.arange(0.0, a.max_kick + 1e-9, a.step), 6)
-    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon) for pr in a.presets.split(",")]
+    presets = a.presets.split(",")
+    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit) for pr in presets]
+    if a.reference:
+        rows.append(reference(presets[0], kicks, a.horizon, a.unit))
+    what = "kick Δv" if a.unit == "velocity" else "push p on one joint"
+    flags = f" --unit {a.unit}" * (a.unit != "velocity") + " --reference" * a.reference
     lines = [
         f"`pinrl-disturbance --seeds {a.seeds} --seed {a.seed} --max-kick {a.max_kick:g} "
-        f"--step {a.step:g} --horizon {a.horizon:g}`",
+        f"--step {a.step:g} --horizon {a.horizon:g} --presets {a.presets}{flags}`",
         "",
-        "| preset | learned seeds | largest kick ẋ₀ that ≥ 95 % of learned seeds recover from "
-        "(rad/s) | … of all seeds |",
+        f"| preset | learned seeds | largest {what} that ≥ 95 % of learned seeds recover from "
+        f"({UNITS[a.unit]}) | … of all seeds |",
         "| --- | ---: | ---: | ---: |",
     ]
     for r in rows:
@@ -118,7 +184,7 @@ def main(argv: list[str] | None = None) -> None:
         else:
             ax.plot(kicks, r["fractions_all"], "s--", ms=3, label=f"{r['preset']} (all seeds)")
     ax.axhline(0.95, color="grey", ls=":", label="95 %")
-    ax.set_xlabel("initial-state kick |ẋ₀| from upright (rad/s), both signs")
+    ax.set_xlabel(f"{what} from upright ({UNITS[a.unit]}), each joint, both signs")
     ax.set_ylabel("fraction of seeds recovering")
     ax.set_title(f"deterministic learned policies, {a.horizon:g} s after the kick", fontsize=9)
     ax.grid(alpha=0.3)

@@ -51,6 +51,8 @@ class EnvInfo:
     """Seed of each member: member i uses ``seed + i``."""
     num_envs: int = 1
     """K robots per member: act/update see B·K rows, row b·K + j is member b's robot j."""
+    steps: int = 0
+    """Control steps the run takes (sim_time / dt); 0 if not known."""
 
 
 class Learner(nn.Module):
@@ -66,7 +68,7 @@ class Learner(nn.Module):
         if env.num_envs > 1 and not self.pools_envs:
             name = getattr(cfg, "name", type(self).__name__)
             raise ConfigError("num_envs", env.num_envs, f"1 for learner={name} (it learns from "
-                              "one robot per member; K > 1: rbf_actor_critic, lqr)")  # fmt: skip
+                              "one robot per member; K > 1: rbf_actor_critic, mlp_actor_critic, ppo, lqr)")  # fmt: skip
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Write ``action`` (and the learner's signals) for ``observation``."""
@@ -85,6 +87,11 @@ class Learner(nn.Module):
         without one raises NotImplementedError and is trained but not evaluated.
         """
         raise NotImplementedError(f"learner {self.cfg.name!r} has no deterministic policy(obs)")
+
+    def learning_curves(self) -> dict[str, torch.Tensor]:
+        """Signals recorded once per learning update, name → [U, B] (``step``: the control
+        step of each update); {} if the learner records none. Drawn as ``fig10_learning.png``."""
+        return {}
 
 
 def make_learner(cfg: LearnerConfig, env: EnvInfo) -> Learner:

@@ -93,7 +93,8 @@ def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
     _save(fig, paths[-1])
     if result.env.sensor_names:
         paths.append(sensor_figure(result, out_dir / "fig9_sensors.png", caption))
-    return paths
+    learning = learning_figure(result, out_dir / "fig10_learning.png")
+    return paths + ([learning] if learning else [])
 
 
 def sensor_figure(result: RunResult, path: Path, caption: str = "") -> Path:
@@ -106,6 +107,30 @@ def sensor_figure(result: RunResult, path: Path, caption: str = "") -> Path:
         if ax is not np.atleast_1d(axes)[-1]:
             ax.set_xlabel("")
     fig.suptitle(f"sensors — {caption}", fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    return path
+
+
+def learning_figure(result: RunResult, path: Path) -> Path | None:
+    """``fig10_learning.png``: the learner's per-update signals (``Learner.learning_curves``:
+    PPO's reward, return and losses) of member 0, and the median over members; None if none."""
+    curves = result.learner.learning_curves()
+    names = [n for n in curves if n != "step"]
+    if not names:
+        return None
+    t = curves["step"][:, 0].numpy() * result.env.dt
+    fig, axes = plt.subplots(len(names), 1, figsize=(7, 1.7 * len(names) + 0.6), sharex=True)
+    for ax, name in zip(np.atleast_1d(axes), names):
+        y = curves[name].numpy()
+        ax.plot(t, y[:, 0], lw=0.8, label=f"seed {result.cfg.seed}")
+        if y.shape[1] > 1:
+            ax.plot(t, np.median(y, axis=1), lw=0.8, ls="--", label=f"median of {y.shape[1]}")
+        ax.set_ylabel(name.replace("_", " "), fontsize=8)
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=7)
+    np.atleast_1d(axes)[-1].set_xlabel("time (s)")
+    fig.suptitle(f"{result.cfg.learner.name}: one point per learning update", fontsize=9)
     fig.tight_layout()
     _save(fig, path)
     return path

@@ -129,6 +129,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         dt=env.dt,
         seeds=seeds,
         num_envs=k,
+        steps=round(cfg.sim_time / e.dt),
     )
     learner = make_learner(cfg.learner, info)
     if hasattr(learner, "bind"):  # model-based learners (lqr) linearise env.robot at env.dt

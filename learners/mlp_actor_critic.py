@@ -5,6 +5,10 @@ Same algorithm as :mod:`learners.rbf_actor_critic`, with V̂(x) and A(x) each a
 to several joints (state 2·nv, torque nv, a torque scale per joint). The critic minimises
 ½δ² through both V̂(x) and V̂(x') by autograd (:class:`learners.losses.ResidualGradientLoss`);
 the actor takes the perturbation step of eq. 10 along ∂A/∂w_a, also by autograd.
+
+With ``num_envs`` = K robots per member, each robot's step is computed as if it were alone
+(per-robot gradients through a copy of the member's weights for each of its K robots, per-robot
+normalisation, clip and actor trace), and the member moves by the mean of its K steps.
 """
 
 from __future__ import annotations
@@ -18,6 +22,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
 from torch import nn
+from torch.func import functional_call
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
@@ -178,11 +183,13 @@ class MLPActorCritic(Learner):
     """
 
     config_class = MLPActorCriticConfig
+    pools_envs = True
 
     def __init__(self, cfg: MLPActorCriticConfig, env: EnvInfo):
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim, env.action_dim)
         f64, nu = torch.float64, env.action_dim
+        self.k = env.num_envs
         scale = torch.ones(env.obs_dim) if cfg.obs_scale is None else torch.tensor(cfg.obs_scale)
         self.obs_scale = scale.to(f64)
         self.obs_center = torch.zeros(env.obs_dim, dtype=f64)  # x_c; set by bind()
@@ -206,13 +213,15 @@ class MLPActorCritic(Learner):
         self.critic_loss = ResidualGradientLoss(value_net, cfg.gamma)
         optim = torch.optim.Adam if cfg.critic_optimizer == "adam" else torch.optim.SGD
         self.critic_optimizer = optim(self.critic.parameters(), lr=cfg.critic_lr)
-        if cfg.noise_time_constant:
-            self.noise = OUNoise(env.seeds, nu, math.exp(-env.dt / cfg.noise_time_constant))
+        if cfg.noise_time_constant:  # member b's draws for its K robots
+            decay = math.exp(-env.dt / cfg.noise_time_constant)
+            self.noise = OUNoise(env.seeds, nu * self.k, decay)
         else:
-            self.noise = NoiseTable(env.seeds, nu)
-        if cfg.actor_trace:
+            self.noise = NoiseTable(env.seeds, nu * self.k)
+        if cfg.actor_trace:  # one trace per robot: [B·K, …]
             for i, p in enumerate(self.actor.parameters()):
-                self.register_buffer(f"actor_trace_{i}", torch.zeros_like(p))
+                z = torch.zeros_like(p).repeat_interleave(self.k, 0)
+                self.register_buffer(f"actor_trace_{i}", z)
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
 
@@ -246,17 +255,25 @@ class MLPActorCritic(Learner):
         """The critic's nets (held by ``critic_loss``): scaled x [B, obs_dim] → V̂ [B, 1]."""
         return self.critic_loss.value_network.module.mlp
 
+    def _members(self, net: BatchedMLP, obs: torch.Tensor) -> torch.Tensor:
+        """net((x − x_c)/obs_scale) on the env's rows [B·K, d]: member b's net on its K robots."""
+        x = (obs - self.obs_center) / self.obs_scale
+        if self.k == 1:
+            return net(x)
+        return net(x.view(-1, self.k, x.shape[-1])).reshape(x.shape[0], -1)
+
     def value(self, obs: torch.Tensor) -> torch.Tensor:
-        """V̂(x) [B] with the current weights."""
-        return self.critic((obs - self.obs_center) / self.obs_scale).squeeze(-1)
+        """V̂(x) [B·K] at the env's rows, with the current weights."""
+        return self._members(self.critic, obs).squeeze(-1)
 
     def preactivation(self, obs: torch.Tensor) -> torch.Tensor:
-        """A(x) [B, nu]."""
-        return self.actor((obs - self.obs_center) / self.obs_scale)
+        """A(x) [B·K, nu] at the env's rows."""
+        return self._members(self.actor, obs)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, (S,) nu] (no noise)."""
-        return self.offset(obs) + self.u_max * torch.tanh(self.preactivation(obs))
+        """The deterministic torque τ_eq + u_max·tanh(A(x)) [B, …, nu] (no noise)."""
+        a = self.actor((obs - self.obs_center) / self.obs_scale)
+        return self.offset(obs) + self.u_max * torch.tanh(a)
 
     def offset(self, obs: torch.Tensor) -> torch.Tensor:
         """τ_eq (or 0), or u_LQR(x) with ``action_offset: lqr``: what the learned part adds to."""
@@ -271,7 +288,7 @@ class MLPActorCritic(Learner):
         obs = td["observation"]
         value = self.value(obs)
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)  # fraction of u_max
-        n = self.noise.next()
+        n = self.noise.next().reshape(-1, self.u_max.shape[0])
         u = self.u_max * torch.addcmul(torch.tanh(self.preactivation(obs)), sigma[:, None], n)
         if cfg.clip_action:
             u = torch.minimum(torch.maximum(u, -self.u_max), self.u_max)
@@ -306,13 +323,9 @@ class MLPActorCritic(Learner):
         )
         critic_params, actor_params = list(self.critic.parameters()), list(self.actor.parameters())
         with torch.enable_grad():
-            loss = self.critic_loss(transition)  # ½δ² through V̂(x) and V̂(x') (eq. 7)
-            # Σ_j n_j A_j(x): its gradient is Σ_j n_j ∂A_j/∂w_a (eq. 10)
-            perturbation = (td["noise"] * self.preactivation(td["observation"])).sum()
+            loss, perturbation, rows = self._robot_losses(transition, td)
             # one backward pass for both: the two nets share no weights
-            grads = torch.autograd.grad(
-                loss["loss_critic"] + perturbation, critic_params + actor_params
-            )
+            grads = torch.autograd.grad(loss["loss_critic"] + perturbation, rows)
         critic_grads, actor_grads = grads[: len(critic_params)], grads[len(critic_params) :]
         delta = loss["td_error"]
         if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
@@ -331,14 +344,44 @@ class MLPActorCritic(Learner):
         actor_scale = self._clip_scale(actor_dirs, finite, step.abs())
         if actor_scale is not None:
             step = step * actor_scale
-        self._critic_step(critic_params, critic_grads)
+        self._critic_step(critic_params, [self._mean_over_robots(g) for g in critic_grads])
         for p, z in zip(actor_params, actor_dirs):  # w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10)
-            p.data.addcmul_(z, _rows(step, z), value=cfg.actor_lr)
+            if self.k == 1:
+                p.data.addcmul_(z, _rows(step, z), value=cfg.actor_lr)
+            else:  # the mean of the member's K robot steps
+                p.data.add_(self._mean_over_robots(z * _rows(step, z)), alpha=cfg.actor_lr)
         if cfg.actor_trace and failed.any():  # a failure ends the trajectory z belongs to
             for z in actor_dirs:
                 z[failed] = 0.0
         td.set("td_error", torch.where(finite, delta, torch.nan))
         return td
+
+    def _robot_losses(self, transition: TensorDict, td: TensorDictBase):
+        """(critic loss, Σ n·A, the leaves to differentiate): each robot through its own copy.
+
+        With K = 1 the leaves are the nets' weights. With K > 1 they are each weight repeated
+        for the member's K robots [B·K, …], so the gradient with respect to them is every
+        robot's own gradient, as if it were a member alone.
+        """
+        nets = {"critic": self.critic, "actor": self.actor}
+        leaves = {n: dict(net.named_parameters()) for n, net in nets.items()}
+        if self.k > 1:
+            leaves = {n: {k: p.detach().repeat_interleave(self.k, 0).requires_grad_()
+                          for k, p in ps.items()} for n, ps in leaves.items()}  # fmt: skip
+        prefix = "value_network.module.mlp."
+        critic = {prefix + k: p for k, p in leaves["critic"].items()}
+        # ½δ² through V̂(x) and V̂(x') (eq. 7)
+        loss = functional_call(self.critic_loss, critic, (transition,), tie_weights=False)
+        x = (td["observation"] - self.obs_center) / self.obs_scale
+        a = functional_call(self.actor, leaves["actor"], (x,))
+        perturbation = (td["noise"] * a).sum()  # its gradient: Σ_j n_j ∂A_j/∂w_a (eq. 10)
+        return loss, perturbation, [*leaves["critic"].values(), *leaves["actor"].values()]
+
+    def _mean_over_robots(self, per_robot: torch.Tensor) -> torch.Tensor:
+        """[B·K, …] → [B, …]: the mean over each member's K robots (K = 1: unchanged)."""
+        if self.k == 1:
+            return per_robot
+        return per_robot.view(-1, self.k, *per_robot.shape[1:]).mean(1)
 
     def _clip_scale(self, grads, keep: torch.Tensor, factor: torch.Tensor | None = None):
         """[B] scale that bounds each member's ‖factor_b · grads[b]‖ by grad_clip and zeroes the

@@ -22,6 +22,7 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from tensordict.nn.utils import mappings
 from torch import nn
 from torchrl.envs.transforms import ObservationNorm
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
@@ -37,6 +38,9 @@ from learners.noise import NoiseTable
 from learners.residual import LQROffset
 
 ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
+CURVES = ("step", "reward", "return", "scale", "loss_objective", "loss_critic")
+"""Recorded per rollout: its last control step; per member its mean reward and mean GAE return
+(value target), σ, and its clipped objective and value losses on the rollout after the epochs."""
 OFFSETS = ("none", "equilibrium", "lqr")
 
 
@@ -73,6 +77,12 @@ class PPOConfig(LearnerConfig):
     """Action bound per joint (the TanhNormal's ±u_max); null: the robot's effort limit."""
     init_std: float = 0.5
     """The policy's initial standard deviation before the tanh, as a fraction of 1 (tanh units)."""
+    state_dependent_scale: bool = True
+    """true: the actor net outputs the scale with the loc; false: one learned scale per member
+    and joint, whatever the state (as TorchRL's AddStateIndependentNormalScale in its PPO
+    examples)."""
+    anneal_lr: bool = False
+    """Decay the learning rate linearly to 0 over the run (TorchRL's PPO examples' anneal_lr)."""
     action_offset: str = "none"
     """none; equilibrium: u = τ_eq + the sampled action (τ_eq holds the robot's equilibrium);
     or lqr: u = u_LQR(x) + the sampled action (residual on the robot's LQR)."""
@@ -104,6 +114,24 @@ class PPOConfig(LearnerConfig):
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
 
 
+class MemberScale(nn.Module):
+    """loc → (loc, σ): one learned σ per member and joint, whatever the state.
+
+    TorchRL's ``AddStateIndependentNormalScale`` with a scale per member: its scale shape must
+    be loc's trailing dims, which would share one σ among the members.
+    """
+
+    def __init__(self, members: int, nu: int, mapping: str):
+        super().__init__()
+        self.scale = nn.Parameter(torch.zeros(members, nu, dtype=torch.float64))
+        self.mapping = mappings(mapping)
+
+    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """loc [B, …, nu] → (loc, σ_b broadcast to loc's shape)."""
+        scale = self.mapping(self.scale).view(loc.shape[0], *[1] * (loc.dim() - 2), -1)
+        return loc, scale.expand_as(loc)
+
+
 @LEARNERS.register("ppo")
 class PPO(Learner):
     """B independent PPO agents (TorchRL's ClipPPOLoss and GAE), each acting for K robots."""
@@ -124,10 +152,15 @@ class PPO(Learner):
                                     in_keys=["observation"], out_keys=["observation_norm"],
                                     standard_normal=True)  # fmt: skip
         sizes = [d, *cfg.hidden]
-        actor_net = BatchedMLP(env.seeds, [*sizes, 2 * nu], cfg.activation, ACTOR_STREAM, True)
+        outputs = 2 * nu if cfg.state_dependent_scale else nu
+        actor_net = BatchedMLP(env.seeds, [*sizes, outputs], cfg.activation, ACTOR_STREAM, True)
         critic_net = BatchedMLP(env.seeds, [*sizes, 1], cfg.activation, CRITIC_STREAM, False)
         # zero last layer: loc = 0 and scale = init_std at the start (biased softplus)
-        extractor = NormalParamExtractor(scale_mapping=f"biased_softplus_{cfg.init_std}")
+        mapping = f"biased_softplus_{cfg.init_std}"
+        if cfg.state_dependent_scale:
+            extractor = NormalParamExtractor(scale_mapping=mapping)
+        else:
+            extractor = MemberScale(b, nu, mapping)
         params = TensorDictModule(
             nn.Sequential(actor_net, extractor),
             in_keys=["observation_norm"],
@@ -149,12 +182,15 @@ class PPO(Learner):
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic,
                        average_gae=False, time_dim=2)  # fmt: skip
         self.actor_net = actor_net  # the export reads its loc outputs
-        self.params = list(actor_net.parameters()) + list(critic_net.parameters())
+        self.params = [*actor_net.parameters(), *extractor.parameters(), *critic_net.parameters()]
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
         self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
         self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
         self.buffer = self._empty_buffer(d)
         self.t = 0  # steps stored in the current rollout
+        self.rollouts = 0  # rollouts learnt from so far
+        self.history: list[torch.Tensor] = []  # per rollout [len(CURVES), B]
+        self.total_rollouts = max(1, env.steps // cfg.rollout_steps)
         self.prior: LQROffset | None = None
         self.register_buffer("tau_eq", torch.zeros(nu, dtype=f64), persistent=False)
         self.last_losses: dict[str, float] = {}
@@ -252,6 +288,11 @@ class PPO(Learner):
     def _learn(self) -> None:
         """GAE over the rollout, advantages standardised per member, then the PPO epochs."""
         cfg, b = self.cfg, self.b
+        if cfg.anneal_lr:  # lr0 · (1 − i/N) for rollout i of the run's N
+            frac = max(0.0, 1.0 - self.rollouts / self.total_rollouts)
+            for group in self.optimizer.param_groups:
+                group["lr"] = cfg.lr * frac
+        self.rollouts += 1
         data = self.buffer.clone()
         with torch.no_grad():
             self.gae(data)
@@ -281,6 +322,35 @@ class PPO(Learner):
                     if key.startswith("loss_"):
                         sums[key] = float(v)
         self.last_losses = sums
+        self._record(data, self._member_losses(flat))
+
+    def _member_losses(self, batch: TensorDict) -> torch.Tensor:
+        """[2, B]: each member's clipped objective and value loss on its rollout ``batch``
+        [B, K·T], with the weights after the epochs (for the curves; no gradient)."""
+        with torch.no_grad():
+            dist = self.actor.get_dist(batch.select("observation").copy())
+            log_ratio = dist.log_prob(batch["action"]) - batch["action_log_prob"]
+            ratio, adv, eps = log_ratio.exp(), batch["advantage"].squeeze(-1), self.cfg.clip_epsilon
+            gain = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
+            value = self.critic(batch.select("observation").copy())["state_value"].squeeze(-1)
+            err = (value - batch["value_target"].squeeze(-1)).square()
+        return torch.stack((-gain.mean(1), self.cfg.critic_coef * err.mean(1)))
+
+    def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
+        """Append this rollout's row of :data:`CURVES`."""
+        b = self.b
+        step = torch.full((b,), float(self.rollouts * self.cfg.rollout_steps), dtype=torch.float64)
+        reward = data["next", "reward"].view(b, -1).mean(1)
+        ret = data["value_target"].view(b, -1).mean(1)
+        scale = self.actor.get_dist(data[:, :1, :1].select("observation").copy()).scale
+        self.history.append(torch.stack((step, reward, ret, scale.reshape(b, -1).mean(1), *losses)))
+
+    def learning_curves(self) -> dict[str, torch.Tensor]:
+        """Per rollout (:data:`CURVES`): reward, GAE return, σ and the two PPO losses."""
+        if not self.history:
+            return {}
+        rows = torch.stack(self.history)  # [U, len(CURVES), B]
+        return {name: rows[:, i] for i, name in enumerate(CURVES)}
 
     def _clip_per_member(self) -> None:
         """Scale each member's gradient to norm ≤ max_grad_norm (members do not share a bound)."""
@@ -297,7 +367,8 @@ class PPO(Learner):
         """Adam's state, the rollout so far and the samplers: a resumed run repeats exactly."""
         return {
             "optimizer": copy.deepcopy(self.optimizer.state_dict()),
-            "buffer": self.buffer.to_dict(), "t": self.t,
+            "buffer": self.buffer.to_dict(), "t": self.t, "rollouts": self.rollouts,
+            "history": torch.stack(self.history) if self.history else None,
             "samplers": [g.get_state() for g in self.samplers],
         }  # fmt: skip
 
@@ -306,5 +377,8 @@ class PPO(Learner):
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.update(TensorDict(state["buffer"], batch_size=self.buffer.batch_size))
         self.t = state["t"]
+        self.rollouts = state.get("rollouts", 0)
+        history = state.get("history")
+        self.history = [] if history is None else list(history.unbind(0))
         for g, s in zip(self.samplers, state["samplers"]):
             g.set_state(s)

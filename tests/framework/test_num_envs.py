@@ -63,9 +63,48 @@ def test_failures_and_success_count_over_a_members_k_robots():
     assert r.failures.sum() > 0
 
 
+MLP_SWITCHES = ("experiment=pendulum_mlp",)
+MLP_PLAIN = ("experiment=pendulum_mlp", "learner.critic_lr_normalized=false",
+             "learner.critic_lr=0.01", "learner.actor_trace=0.0")  # fmt: skip
+
+
+@pytest.mark.parametrize("switches", [MLP_PLAIN, MLP_SWITCHES], ids=["eq9-10", "robust"])
+def test_an_mlp_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps(switches):
+    """Each robot's step (normalised critic step, actor trace) as if alone; the member's mean."""
+    g = torch.Generator().manual_seed(2)
+    obs = (torch.rand(2, 2, generator=g, dtype=torch.float64) - 0.5) * torch.tensor([0.4, 1.5])
+    nxt, reward = obs + 0.01, torch.tensor([0.7, 0.2], dtype=torch.float64)
+    _, pooled = build(train_config("num_envs=2", *switches))
+    for p in pooled.parameters():
+        p.data.normal_(generator=g).mul_(0.3)
+    w0 = [p.detach().clone() for p in pooled.parameters()]
+    n = transition(pooled, obs, nxt, reward)["noise"]
+    steps = []
+    for j in range(2):  # robot j alone, with the noise it drew and the member's weights
+        _, one = build(train_config(*switches))
+        for p, w in zip(one.parameters(), w0):
+            p.data.copy_(w)
+        one.noise.next = lambda j=j: n[j : j + 1]
+        transition(one, obs[j : j + 1], nxt[j : j + 1], reward[j : j + 1])
+        steps.append([p.detach() - w for p, w in zip(one.parameters(), w0)])
+    for p, w, s0, s1 in zip(pooled.parameters(), w0, *steps):
+        assert torch.allclose(p, w + 0.5 * (s0 + s1), rtol=0, atol=1e-14)  # hand rule: the mean
+    assert any(not torch.allclose(a, b) for a, b in zip(*steps))
+    if pooled.cfg.actor_trace:  # each robot keeps its own trace
+        z = pooled.actor_traces[0]
+        assert z.shape[0] == 2 and not torch.allclose(z[0], z[1])
+
+
+def test_mlp_members_of_k_robots_do_not_depend_on_the_batch():
+    opts = ("experiment=pendulum_mlp", "sim_time=1", "num_envs=3", "starts.mode=uniform",
+            "eval.enabled=false")  # fmt: skip
+    batch = train(train_config(*opts, "seed=5", "num_seeds=2", "log.members=2"))
+    alone = train(train_config(*opts, "seed=6"))
+    for pb, pa in zip(batch.learner.parameters(), alone.learner.parameters()):
+        assert torch.equal(pb[1], pa[0])
+    assert torch.equal(batch.log[:, 1], alone.log[:, 0])
+
+
 def test_learners_that_do_not_pool_robots_refuse_num_envs():
-    with pytest.raises(ConfigError) as exc:
-        build(train_config("experiment=pendulum_mlp", "num_envs=2"))
-    assert exc.value.field == "num_envs" and "1 for learner=mlp_actor_critic" in str(exc.value)
     with pytest.raises(ConfigError):
         build(train_config("num_envs=0"))

@@ -10,6 +10,7 @@ from tensordict import TensorDict
 
 from framework.errors import ConfigError
 from framework.trainer import build, train
+from learners.ppo import MemberScale
 from tests.conftest import train_config
 
 PPO = ("experiment=pendulum_ppo", "num_envs=4", "learner.rollout_steps=16",
@@ -48,8 +49,12 @@ def test_a_member_learns_the_same_in_a_batch_as_alone():
     assert torch.allclose(batch.log[:, 1], alone.log[:, 0], rtol=0, atol=1e-9)
 
 
-def test_a_resumed_run_equals_the_uninterrupted_one():
-    cfg = train_config(*PPO, "sim_time=0.6", "checkpoint_every=25")  # mid-rollout
+FREE_SCALE = ("learner.state_dependent_scale=false", "learner.anneal_lr=true")
+
+
+@pytest.mark.parametrize("switches", [(), FREE_SCALE], ids=["state-scale", "free-scale-anneal"])
+def test_a_resumed_run_equals_the_uninterrupted_one(switches):
+    cfg = train_config(*PPO, *switches, "sim_time=0.6", "checkpoint_every=25")  # mid-rollout
     saved = []  # a checkpoint holds live tensors (pinrl-train writes it to disk at once): copy
     full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
     resumed = train(cfg, resume=saved[0])
@@ -57,6 +62,40 @@ def test_a_resumed_run_equals_the_uninterrupted_one():
     assert torch.equal(full.log, resumed.log)
     for a, b in zip(full.learner.params, resumed.learner.params):
         assert torch.equal(a, b)
+    curves, again = full.learner.learning_curves(), resumed.learner.learning_curves()
+    assert curves.keys() == again.keys() and all(torch.equal(curves[k], again[k]) for k in curves)
+
+
+def test_a_state_independent_scale_is_one_learned_sigma_per_member_and_joint():
+    _, ppo = build(train_config(*PPO, *FREE_SCALE, "num_seeds=2"))
+    obs = torch.tensor([[[0.1, 0.0], [0.0, 0.5]], [[0.2, -0.3], [0.0, 0.0]]], dtype=torch.float64)
+    with torch.no_grad():
+        ppo.actor_net.weights[-1].normal_()  # loc depends on x
+        scale_of = next(m for m in ppo.modules() if isinstance(m, MemberScale))
+        scale_of.scale.copy_(torch.tensor([[0.0], [1.0]]))
+    dist, td = ppo._dist(obs)
+    scale = td["scale"]
+    assert torch.allclose(scale[0], torch.full_like(scale[0], 0.5))  # init_std at 0
+    assert torch.allclose(scale[1], torch.full_like(scale[1], scale[1, 0, 0].item()))
+    assert scale[1, 0, 0] > 0.5 and not torch.allclose(td["loc"][0, 0], td["loc"][0, 1])
+
+
+def test_an_annealed_learning_rate_falls_linearly_to_zero_over_the_run():
+    r = train(train_config(*PPO, *FREE_SCALE, "sim_time=0.64", "eval.enabled=false"))
+    n = r.learner.total_rollouts  # 64 steps / 16 per rollout
+    assert n == 4 and r.learner.rollouts == 4
+    assert r.learner.optimizer.param_groups[0]["lr"] == pytest.approx(1e-3 * (1 - 3 / 4))
+    curves = r.learner.learning_curves()
+    assert curves["step"][:, 0].tolist() == [16.0, 32.0, 48.0, 64.0]
+    assert torch.isfinite(curves["loss_critic"]).all() and (curves["scale"] > 0).all()
+
+
+def test_a_run_draws_the_learning_curves(tmp_path):
+    from framework.plots import learning_figure
+
+    r = train(train_config(*PPO, "sim_time=0.64", "eval.enabled=false"))
+    path = learning_figure(r, tmp_path / "fig10_learning.png")
+    assert path.read_bytes()[:4] == b"\x89PNG"
 
 
 @pytest.mark.parametrize(
