@@ -81,6 +81,10 @@ class PPOConfig(LearnerConfig):
     """true: the actor net outputs the scale with the loc; false: one learned scale per member
     and joint, whatever the state (as TorchRL's AddStateIndependentNormalScale in its PPO
     examples)."""
+    explore_until: float = 1.0
+    """Fraction of the run during which the policy samples and learns; after it, each member
+    acts with its mean action u_max·tanh(loc(x)) and learns no more (the deployed controller,
+    on the run's own robots, starts and pushes). 1: explore and learn throughout."""
     anneal_lr: bool = False
     """Decay the learning rate linearly to 0 over the run (TorchRL's PPO examples' anneal_lr)."""
     action_offset: str = "none"
@@ -98,6 +102,8 @@ class PPOConfig(LearnerConfig):
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise ConfigError(f"{p}.{name}", v, "a finite number > 0")
+        if not (0.0 < self.explore_until <= 1.0):
+            raise ConfigError(f"{p}.explore_until", self.explore_until, "0 < value ≤ 1")
         for name in ("entropy_coef", "critic_coef", "max_grad_norm"):
             if not getattr(self, name) >= 0:
                 raise ConfigError(f"{p}.{name}", getattr(self, name), "a number ≥ 0")
@@ -190,7 +196,10 @@ class PPO(Learner):
         self.t = 0  # steps stored in the current rollout
         self.rollouts = 0  # rollouts learnt from so far
         self.history: list[torch.Tensor] = []  # per rollout [len(CURVES), B]
-        self.total_rollouts = max(1, env.steps // cfg.rollout_steps)
+        self.steps = 0  # transitions handed to update() so far (per robot)
+        explore = round(cfg.explore_until * env.steps) if env.steps else None
+        self.explore_steps = explore
+        self.total_rollouts = max(1, (explore or env.steps) // cfg.rollout_steps)
         self.prior: LQROffset | None = None
         self.register_buffer("tau_eq", torch.zeros(nu, dtype=f64), persistent=False)
         self.last_losses: dict[str, float] = {}
@@ -238,11 +247,14 @@ class PPO(Learner):
         return dist.deterministic_sample + self._offset(obs)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
-        """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise."""
+        """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise;
+        the mean action once exploration has ended (``explore_until``)."""
         obs = td["observation"]
         x = obs.view(self.b, self.k, -1)
         dist, tdx = self._dist(x)
         n = self.noise.next().view(self.b, self.k, self.nu)
+        if not self.exploring:
+            n = torch.zeros_like(n)
         loc, scale = tdx["loc"], tdx["scale"]
         a = self.u_max * torch.tanh(loc + scale * n)
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
@@ -252,9 +264,15 @@ class PPO(Learner):
             "ppo_action": a.reshape(-1, self.nu),
             "action_log_prob": dist.log_prob(a).reshape(-1),
             "state_value": value["state_value"].reshape(-1),
-            "noise": n.reshape(-1, self.nu), "noise_std": scale.mean(-1).reshape(-1),
+            "noise": n.reshape(-1, self.nu),
+            "noise_std": scale.mean(-1).reshape(-1) * self.exploring,
         })  # fmt: skip
         return td
+
+    @property
+    def exploring(self) -> bool:
+        """True while the run is within ``explore_until`` (always, if the run length is unknown)."""
+        return self.explore_steps is None or self.steps < self.explore_steps
 
     def update(self, td: TensorDictBase) -> TensorDictBase:
         """Store the transition; after ``rollout_steps`` steps, learn from the rollout."""
@@ -269,6 +287,9 @@ class PPO(Learner):
         v_next = v_next["state_value"].reshape(-1)
         delta = reward + self.cfg.gamma * v_next * (~failed) - td["state_value"]
         td.set("td_error", torch.where(finite, delta, torch.nan))
+        if not self.exploring:  # deployed: the mean action, nothing more to learn
+            return td
+        self.steps += 1
         row = self.buffer[:, :, t]
         shape = (b, k)
         row["observation"] = td["observation"].view(*shape, -1)
@@ -368,6 +389,7 @@ class PPO(Learner):
         return {
             "optimizer": copy.deepcopy(self.optimizer.state_dict()),
             "buffer": self.buffer.to_dict(), "t": self.t, "rollouts": self.rollouts,
+            "steps": self.steps,
             "history": torch.stack(self.history) if self.history else None,
             "samplers": [g.get_state() for g in self.samplers],
         }  # fmt: skip
@@ -378,6 +400,7 @@ class PPO(Learner):
         self.buffer.update(TensorDict(state["buffer"], batch_size=self.buffer.batch_size))
         self.t = state["t"]
         self.rollouts = state.get("rollouts", 0)
+        self.steps = state.get("steps", 0)
         history = state.get("history")
         self.history = [] if history is None else list(history.unbind(0))
         for g, s in zip(self.samplers, state["samplers"]):

@@ -1,7 +1,7 @@
 # @package _global_
 # Balance the re-rooted Talos leg with a residual on the robot's LQR (USES THE MODEL): the MLP
 # actor-critic's torque is added to u_LQR(x) = u_eq - K(x - x_eq) (learners/residual.py), so it
-# starts as the LQR and learns a bounded correction. Other learner fields as experiment=leg_balance,
+# starts as the LQR and learns a bounded correction. Other learner fields as experiment=leg_balance_mlp,
 # with a small residual range and little exploration noise. Results: docs/results/.
 defaults:
   - override /robot: leg_balance

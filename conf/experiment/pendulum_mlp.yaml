@@ -1,19 +1,22 @@
 # @package _global_
 # The paper's pendulum task (robot, reward, failure |x| >= 0.3, u_max = 5, 120 s, dt = 0.01 s, as
-# paper_pendulum.yaml) with the MLP actor-critic (learners/mlp_actor_critic.py) and the learner
-# switches of pendulum_robust (gamma 0.98, normalized critic step, actor trace, larger sigma).
-# Measured 2026-12-13 on this 2-core machine (two runs at once), with
-#   .venv/bin/python -c "from framework.config import compose_train_config; from framework.trainer import train;
-#   r=train(compose_train_config(['experiment=pendulum_mlp','num_seeds=20','log.progress=false','log.figures=false',
-#   'log.members=0'])); print(sum(r.success()), r.failures.median(), r.wall_time)"
-# seeds 0-19: success 6/20, median failures 69, wall 48 s; seeds 1000-1019 (seed=1000): success 10/20, median 37.
-# Bimodal: a seed either balances after 17-40 failures (final V 47-50 of V_max = 50) or its actor drifts into
-# a policy that fails every ~0.4 s (250-330 failures, final V 12-27). Tuned for ~25 min only; not robust yet.
+# paper_pendulum.yaml) with the MLP actor-critic (learners/mlp_actor_critic.py), the learner
+# switches of pendulum_robust (gamma 0.98, normalized critic step, actor trace) and, as
+# pendulum_balance, starts and re-initial states uniform over the pendulum's start box with more
+# exploration (sigma0 = 1.0: sigma = u_max = 5 N*m at V = 0).
+# Tuned on seeds 0-9 (10 seeds at once, 120 s):
+#   before (fixed starts, sigma0 0.5): success 0.3 (num_envs=4: 0.3); uniform starts: 0.4;
+#   uniform + sigma0 3.2: 0.6; uniform + sigma0 1.0: 0.7 (300 s: 0.7, actor_lr 0.003: 0.7);
+#   + pushes 1/s x 2.5 N*m*s: 0.0; grad_clip 1.0: 0.0. Still bimodal: a seed either balances
+#   (basin_vs_lqr 0.8-1.0) or keeps a weak or biased actor that fails every ~0.4 s.
+# Measured on unseen seeds in docs/results/learners/.
 defaults:
   - override /robot: pendulum
   - override /learner: mlp_actor_critic
 
 sim_time: 120.0
+starts:
+  mode: uniform               # over robot.start_box(): |x| <= 0.25, |x_dot| <= 1
 env:
   dt: 0.01
 learner:
@@ -25,5 +28,5 @@ learner:
   critic_lr_normalized: true  # eta / ||d delta/dw||^2 instead of eta
   actor_lr: 0.001
   actor_trace: 0.9            # actor eligibility trace, decay gamma*lambda_A = 0.882 per step
-  sigma0: 0.5                 # sigma = 0.5 * u_max = 2.5 N*m at V = 0 (pendulum_robust's sigma0)
+  sigma0: 1.0                 # sigma = 1.0 * u_max = 5 N*m at V = 0
   failure_value: zero         # terminal V(x') = 0: "next" (tried) loses the failure signal

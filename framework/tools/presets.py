@@ -5,7 +5,10 @@ last half of the run, from the preset's own starts), then the evaluation of ever
 (:mod:`framework.control.evaluation`: each seed's deterministic policy from the 121 starts of
 the pendulum's box, and ±k kicks from upright). ``--at`` evaluates the same runs at earlier
 simulated times too, from their checkpoints. Writes ``presets.md`` (dated, with the command),
-``presets.json`` and ``presets.png`` (the spread of basin_vs_lqr per preset) into ``--out``.
+``presets.json`` and ``presets.png`` (the spread of basin_vs_lqr per preset) into ``--out``,
+and ``learners.md``: the learner × robot table (success, median basin_vs_lqr, env-steps to
+success, wall as a ratio to the paper's learner, ``paper_pendulum``, run in the same call on the
+same seeds; it is added first if ``--presets`` lacks it).
 """
 
 from __future__ import annotations
@@ -32,6 +35,9 @@ PRESETS = (
     "pendulum_ppo",
     "lqr_pendulum",
 )
+BASELINE = "paper_pendulum"
+"""The paper's learner on the paper's task: the wall-time unit of the learner table."""
+ROBOT_ORDER = {"pendulum": 0, "leg_swing": 1, "leg_balance": 2}
 TARGET = 0.8
 """The basin bar: a seed holds at least this fraction of the LQR-held starts."""
 
@@ -62,7 +68,9 @@ def row(preset: str, seeds: int, seed: int, kick: float, at: list[float],
     final = evaluate(result.env, result.learner, cfg.eval).summary()
     learned = torch.tensor(result.success())
     out = {"preset": preset, "sim_time": cfg.sim_time, "seeds": seeds, "seed": seed,
-           "success_rate": float(learned.double().mean()), "wall_s": result.wall_time,
+           "robot": cfg.robot.name, "learner": cfg.learner.name, "num_envs": cfg.num_envs,
+           "uses_model": uses_model(cfg), "success_rate": float(learned.double().mean()),
+           "env_steps_to_success": steps_to_success(result), "wall_s": result.wall_time,
            "at": {}}  # fmt: skip
     for t, s in [*sorted(earlier.items()), (cfg.sim_time, final)]:
         vs = np.array(s["basin_vs_lqr"], dtype=float)
@@ -79,6 +87,40 @@ def row(preset: str, seeds: int, seed: int, kick: float, at: list[float],
             "basin_lqr": s["basin_lqr"],
         }
     return out
+
+
+def uses_model(cfg) -> bool:
+    """True if the learner has the robot's model inside (the LQR, or a residual on it)."""
+    return cfg.learner.name == "lqr" or getattr(cfg.learner, "action_offset", "none") == "lqr"
+
+
+def steps_to_success(result) -> float | None:
+    """Median over the successful members of the env-steps (transitions of all its K robots)
+    up to its last failure, 0 if it never failed; None if no member succeeded."""
+    k = result.cfg.num_envs
+    done = [(s[-1] + 1) * k if s else 0 for s, ok in zip(result.failure_steps, result.success())
+            if ok]  # fmt: skip
+    return float(np.median(done)) if done else None
+
+
+def learner_table(rows: list[dict]) -> list[str]:
+    """Learner × robot: success, median basin_vs_lqr, env-steps to success, wall ratio."""
+    paper = next(r for r in rows if r["preset"] == BASELINE)
+    lines = [
+        "| robot | preset | learner | K robots per seed | model inside | simulated s | success "
+        "| median basin_vs_lqr | env-steps to success (median) | wall / paper learner's |",
+        "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
+    ]
+    for r in sorted(rows, key=lambda r: ROBOT_ORDER.get(r["robot"], len(ROBOT_ORDER))):
+        final = r["at"][f"{r['sim_time']:g}"]
+        n = r["env_steps_to_success"]
+        lines.append(
+            f"| {r['robot']} | `{r['preset']}` | {r['learner']} | {r['num_envs']} | "
+            f"{'yes (LQR)' if r['uses_model'] else 'no'} | {r['sim_time']:g} | "
+            f"{r['success_rate']:.2f} | {final['basin_vs_lqr_median']:.2f} | "
+            f"{'–' if n is None else f'{n:,.0f}'} | {r['wall_s'] / paper['wall_s']:.2f} |"
+        )
+    return lines
 
 
 def table(rows: list[dict], kick: float) -> list[str]:
@@ -140,16 +182,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--out", type=Path, help="folder for presets.md, .json, .png")
     a = p.parse_args(argv)
     at = [float(t) for t in a.at.split(",") if t]
-    rows = [row(pr, a.seeds, a.seed, a.kick, at, a.sim_time) for pr in a.presets.split(",")]
+    presets = a.presets.split(",")
+    if BASELINE not in presets:
+        presets.insert(0, BASELINE)
+    rows = [row(pr, a.seeds, a.seed, a.kick, at, a.sim_time) for pr in presets]
     cmd = "pinrl-presets " + " ".join(argv if argv is not None else sys.argv[1:])
     seeds = f"seeds {a.seed}–{a.seed + a.seeds - 1}"
-    lines = [f"Measured {datetime.date.today()} with `{cmd}`, {seeds}.", "", *table(rows, a.kick)]
-    print("\n".join(lines))
+    head = f"Measured {datetime.date.today()} with `{cmd}`, {seeds}, on this machine."
+    lines = [head, "", *table(rows, a.kick)]
+    learners = [head, "", *learner_table(rows)]
+    print("\n".join(lines + [""] + learners[2:]))
     if a.out:
         a.out.mkdir(parents=True, exist_ok=True)
         figure(rows, a.out / "presets.png")
         atomic_write(a.out / "presets.json", lambda t: t.write_text(json.dumps(rows, indent=1)))
         atomic_write(a.out / "presets.md", lambda t: t.write_text("\n".join(lines) + "\n"))
+        atomic_write(a.out / "learners.md", lambda t: t.write_text("\n".join(learners) + "\n"))
     return 0
 
 
