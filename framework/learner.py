@@ -67,8 +67,8 @@ class Learner(nn.Module):
         self.cfg, self.env_info = cfg, env
         if env.num_envs > 1 and not self.pools_envs:
             name = getattr(cfg, "name", type(self).__name__)
-            raise ConfigError("num_envs", env.num_envs, f"1 for learner={name} (it learns from "
-                              "one robot per member; K > 1: rbf_actor_critic, mlp_actor_critic, ppo, lqr)")  # fmt: skip
+            allowed = f"1 for learner={name} (it learns from one robot per member)"
+            raise ConfigError("num_envs", env.num_envs, allowed)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Write ``action`` (and the learner's signals) for ``observation``."""

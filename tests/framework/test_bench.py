@@ -72,3 +72,34 @@ def test_a_zero_torque_policy_recovers_only_from_no_kick():
 
     assert recovers(env, zero, 0.0, 100).all()  # x = 0 upright is an equilibrium
     assert not recovers(env, zero, 0.5, 300).any()  # unstable: it falls
+
+
+def test_an_impulse_push_changes_the_velocity_by_the_inverse_mass_matrix():
+    import numpy as np
+    import pinocchio as pin
+
+    from framework.disturbance import push_velocities
+    from framework.robot import make_robot
+    from framework.starts import equilibrium_state
+    from tests.conftest import train_config
+
+    robot = make_robot(train_config("experiment=leg_balance").robot)
+    q, _ = equilibrium_state(robot)
+    m = pin.crba(robot.model, robot.model.createData(), q.numpy())
+    m = np.triu(m) + np.triu(m, 1).T
+    dv = push_velocities(robot, 2.0, "impulse").numpy()
+    assert dv.shape == (6, 3)
+    np.testing.assert_allclose(m @ dv[:3].T, 2.0 * np.eye(3), atol=1e-9)  # M Δv = p, each joint
+    np.testing.assert_allclose(dv[3:], -dv[:3])
+    assert np.array_equal(push_velocities(robot, 2.0, "velocity").numpy()[:3], 2.0 * np.eye(3))
+
+
+def test_the_reference_row_is_the_robots_lqr(tmp_path, capsys):
+    from framework import disturbance
+
+    disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.5",
+                      "--presets", "pendulum_robust", "--unit", "impulse", "--reference",
+                      "--out", str(tmp_path)])  # fmt: skip
+    table = (tmp_path / "disturbance.md").read_text()
+    assert "--unit impulse --reference" in table and "(N·m·s)" in table
+    assert "| LQR of pendulum (model) | 1/1 | 0.2 | 0.2 |" in table  # it catches the whole grid

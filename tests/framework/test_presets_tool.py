@@ -1,4 +1,4 @@
-"""pinrl-presets: presets on the same seeds; the learner × robot table against the paper's learner."""
+"""pinrl-presets: the learner × robot table beside the paper's learner."""
 
 from __future__ import annotations
 

@@ -90,6 +90,22 @@ def test_an_annealed_learning_rate_falls_linearly_to_zero_over_the_run():
     assert torch.isfinite(curves["loss_critic"]).all() and (curves["scale"] > 0).all()
 
 
+def test_after_explore_until_the_mean_action_acts_and_nothing_is_learnt():
+    opts = (*PPO, "sim_time=0.64", "eval.enabled=false", "log.members=1")
+    r = train(train_config(*opts, "learner.explore_until=0.5"))
+    half = train(train_config(*PPO, "sim_time=0.32", "eval.enabled=false", "log.members=1"))
+    ppo = r.learner
+    assert ppo.steps == 32 and ppo.rollouts == 2 and not ppo.exploring
+    for a, b in zip(ppo.params, half.learner.params):  # the weights learnt in the first half
+        assert torch.equal(a, b)
+    cols = r.log.shape[-1]
+    assert torch.equal(r.log[:32], half.log[:32]) and cols == half.log.shape[-1]
+    x = r.log[32:, 0, :2]  # the deployed half: u = the mean action at x, σ = 0
+    u = ppo.policy(x[None])[0]
+    assert torch.allclose(r.log[32:, 0, 2:3], u, rtol=0, atol=1e-12)
+    assert (r.log[32:, 0, 5] == 0).all()  # noise_std
+
+
 def test_a_run_draws_the_learning_curves(tmp_path):
     from framework.plots import learning_figure
 
@@ -106,6 +122,8 @@ def test_a_run_draws_the_learning_curves(tmp_path):
         ("learner.gamma=0", "learner.gamma"),
         ("learner.minibatch_size=100", "learner.minibatch_size"),
         ("learner.epochs=0", "learner.epochs"),
+        ("learner.explore_until=0", "learner.explore_until"),
+        ("learner.explore_until=1.5", "learner.explore_until"),
     ],
 )
 def test_bad_ppo_fields_are_refused_naming_the_field(override, field):
