@@ -46,14 +46,15 @@ def push_velocities(robot, size: float, unit: str) -> torch.Tensor:
     return size * dv
 
 
-def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int) -> torch.Tensor:
+def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int,
+             members: int | None = None) -> torch.Tensor:  # fmt: skip
     """Bool [B]: member b, started at the equilibrium with each velocity change ``dv`` [D, nv]
     (a number: that kick on every joint), fails after none of them within ``steps``.
 
-    The B·D robots run as one batch, member-major (row b·D + i: member b, push i);
-    ``controller`` maps their observations [B·D, d] to torques.
+    The B·D robots (B = ``members``, default one per env row) run as one batch, member-major
+    (row b·D + i: member b, push i); ``controller`` maps their observations [B·D, d] to torques.
     """
-    b = env.batch_size[0]
+    b = env.batch_size[0] if members is None else members
     dv = torch.as_tensor(dv, dtype=torch.float64)
     dv = dv.expand(1, env.nv) if dv.dim() == 0 else dv
     q, v = equilibrium_state(env.robot)
@@ -63,26 +64,29 @@ def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int) -> torch
     return held.view(b, len(dv)).all(1)
 
 
-def fractions(env, controller_for, sizes: np.ndarray, unit: str, steps: int) -> torch.Tensor:
-    """[sizes, B]: which members recover from every push of each size."""
+def fractions(env, controller_for, sizes: np.ndarray, unit: str, steps: int,
+              members: int) -> torch.Tensor:  # fmt: skip
+    """[sizes, B]: which of the B ``members`` recover from every push of each size."""
     rows = []
     for k in sizes:
         dv = push_velocities(env.robot, float(k), unit)
-        rows.append(recovers(env, controller_for(len(dv)), dv, steps))
+        rows.append(recovers(env, controller_for(len(dv)), dv, steps, members))
     return torch.stack(rows)
 
 
 def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: float,
-            unit: str = "velocity") -> dict:  # fmt: skip
+            unit: str = "velocity", sim_time: float | None = None) -> dict:  # fmt: skip
     """Train ``preset`` over ``seeds`` seeds, then the recovery fraction of its learned seeds."""
     cfg = compose_train_config(
         [f"experiment={preset}", f"num_seeds={seeds}", f"seed={seed}", "log.progress=false",
-         "log.members=0", "log.figures=false", "checkpoint_every=0", "eval.enabled=false"]
+         "log.members=0", "log.figures=false", "checkpoint_every=0", "eval.enabled=false",
+         *([f"sim_time={sim_time}"] if sim_time is not None else [])]
     )  # fmt: skip
     r = train(cfg)
     learned = torch.tensor(r.success())
     steps = round(horizon / r.env.dt)
-    ok = fractions(r.env, lambda d: member_controller(r.learner, d), kicks, unit, steps)
+    controller_for = lambda d: member_controller(r.learner, d)  # noqa: E731
+    ok = fractions(r.env, controller_for, kicks, unit, steps, cfg.num_seeds)
     fr = np.array([float(o[learned].double().mean()) if learned.any() else np.nan for o in ok])
     fr_all = ok.double().mean(1).numpy()
     return row(preset, int(learned.sum()), seeds, kicks, fr, fr_all)
@@ -95,7 +99,7 @@ def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str) -> dict
     if law is None:
         raise SystemExit(f"pinrl-disturbance: --reference: {env.robot.cfg.name} has no "
                          "stabilising LQR")  # fmt: skip
-    ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt))[:, :1]
+    ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt), 1)
     fr = ok.double().mean(1).numpy()
     return row(f"LQR of {env.robot.cfg.name} (model)", 1, 1, kicks, fr, fr)
 
@@ -137,16 +141,19 @@ def main(argv: list[str] | None = None) -> None:
         help="add the row of the first preset's robot's LQR (model-based)",
     )
     p.add_argument("--horizon", type=float, default=5.0, help="s to survive after the kick")
+    p.add_argument("--sim-time", type=float, help="override every preset's sim_time (s)")
     p.add_argument("--presets", default=",".join(PRESETS))
     p.add_argument("--out", help="folder for disturbance.md and disturbance.png")
     a = p.parse_args(argv)
     kicks = np.round(np.arange(0.0, a.max_kick + 1e-9, a.step), 6)
     presets = a.presets.split(",")
-    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit) for pr in presets]
+    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit, a.sim_time) for pr in presets]
     if a.reference:
         rows.append(reference(presets[0], kicks, a.horizon, a.unit))
     what = "kick Δv" if a.unit == "velocity" else "push p on one joint"
     flags = f" --unit {a.unit}" * (a.unit != "velocity") + " --reference" * a.reference
+    if a.sim_time is not None:
+        flags += f" --sim-time {a.sim_time:g}"
     lines = [
         f"`pinrl-disturbance --seeds {a.seeds} --seed {a.seed} --max-kick {a.max_kick:g} "
         f"--step {a.step:g} --horizon {a.horizon:g} --presets {a.presets}{flags}`",

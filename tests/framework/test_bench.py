@@ -94,6 +94,17 @@ def test_an_impulse_push_changes_the_velocity_by_the_inverse_mass_matrix():
     assert np.array_equal(push_velocities(robot, 2.0, "velocity").numpy()[:3], 2.0 * np.eye(3))
 
 
+def test_members_of_k_robots_are_pushed_as_one_controller_each(tmp_path, capsys):
+    from framework import disturbance
+
+    disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.3",
+                      "--presets", "pendulum_ppo", "--sim-time", "0.2",
+                      "--out", str(tmp_path)])  # fmt: skip
+    rows = (tmp_path / "disturbance.csv").read_text().splitlines()
+    assert rows[0] == "kick,pendulum_ppo,pendulum_ppo_all" and len(rows) == 4
+    assert all(float(r.split(",")[2]) in (0.0, 0.5, 1.0) for r in rows[1:])  # 2 members, not 32
+
+
 def test_the_reference_row_is_the_robots_lqr(tmp_path, capsys):
     from framework import disturbance
 
