@@ -447,10 +447,11 @@ def main(argv: list[str] | None = None) -> int:
         name = run.cfg.learner.name
         if name not in EXPORTERS:
             raise RunError(f"learner {name!r} has no exporter; allowed: {', '.join(EXPORTERS)}")
-        if getattr(run.cfg.learner, "action_offset", "none") == "lqr":
+        if name == "rbf_actor_critic" and run.cfg.learner.action_offset == "lqr":
             raise RunError(
-                "learner.action_offset='lqr' (a residual on the LQR) is not exported yet; "
-                "allowed: a run whose learner has action_offset none or equilibrium"
+                "learner.action_offset='lqr' of rbf_actor_critic (a residual on the LQR) is not "
+                "exported yet; allowed: its runs with action_offset none, or residual "
+                "mlp_actor_critic and ppo runs"
             )
         member = check_member(run, args.member)
         out = args.out or default_out(run.run_dir, member)

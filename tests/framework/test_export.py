@@ -245,6 +245,19 @@ def test_learner_without_exporter_is_refused(run_dir, tmp_path, capsys, monkeypa
     assert not (tmp_path / "out").exists()
 
 
+def test_a_residual_rbf_run_is_refused(tmp_path, capsys):
+    from framework.outputs import write_run
+    from framework.trainer import train
+    from tests.conftest import train_config
+
+    cfg = train_config("experiment=pendulum_robust", "learner.action_offset=lqr", "sim_time=0.1")
+    write_run(train(cfg), tmp_path / "run", {"robot": "pendulum", "learner": "rbf_actor_critic"})
+    assert export.main([str(tmp_path / "run"), "--format", "c", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "learner.action_offset='lqr'" in err
+    assert not (tmp_path / "o").exists()
+
+
 def test_failed_export_leaves_no_partial_file(run_dir, tmp_path, monkeypatch):
     def half_written(policy, path):
         path.write_bytes(b"partial")

@@ -16,17 +16,20 @@ from framework.trainer import train
 from tests.conftest import train_config
 from tests.framework.test_export import CC, compile_c
 
-ACTIVATIONS = ["tanh", "elu", "softplus"]
+ACTIVATIONS = ["tanh", "elu", "softplus", "tanh+lqr"]
+"""Hidden activations; ``+lqr``: a residual on the leg's LQR (action_offset=lqr)."""
 
 
 def leg_run(tmp_path_factory, activation: str) -> Path:
     """A short leg_swing run of the MLP learner, random last layers so A(x) is not 0."""
+    activation, _, prior = activation.partition("+")
+    offset = prior or "equilibrium"
     cfg = train_config("robot=leg_swing", "learner=mlp_actor_critic", "~experiment",
                        "sim_time=0.5", "num_seeds=2", "log.figures=false",
                        "learner.zero_output=false", f"learner.activation={activation}",
                        "learner.hidden=[8,5]", "learner.obs_center=equilibrium",
-                       "learner.action_offset=equilibrium", "learner.u_max=[40,60,20]")  # fmt: skip
-    path = tmp_path_factory.mktemp(f"leg_{activation}")
+                       f"learner.action_offset={offset}", "learner.u_max=[40,60,20]")  # fmt: skip
+    path = tmp_path_factory.mktemp(f"leg_{activation}_{offset}")
     write_run(train(cfg), path, {"robot": "leg_swing", "learner": "mlp_actor_critic"})
     return path
 

@@ -235,16 +235,18 @@ OVER += ("learner.critic_lr=0.001", "learner.noise_time_constant=0.05")
 OVER += ("learner.actor_trace=0.5", "learner.failure_value=reinit")
 
 
-def test_pendulum_run_resumes_bit_for_bit_from_a_weights_only_checkpoint():
+@pytest.mark.parametrize("k", [1, 3])
+def test_pendulum_run_resumes_bit_for_bit_from_a_weights_only_checkpoint(k):
+    over = (*OVER, f"num_envs={k}", "starts.mode=uniform")
     checkpoints = []
-    full = train(train_config(*OVER), on_checkpoint=lambda c: checkpoints.append(deepcopy(c)))
+    full = train(train_config(*over), on_checkpoint=lambda c: checkpoints.append(deepcopy(c)))
     assert full.log.shape[0] == 200 and torch.isfinite(full.log).all()
     buffer = io.BytesIO()
     torch.save(checkpoints[0], buffer)
     buffer.seek(0)
     ckpt = torch.load(buffer, weights_only=True)  # as framework.checkpoint reads it
     assert ckpt["learner"]["_extra_state"]["critic_optimizer"]["state"]  # adam's moments
-    resumed = train(train_config(*OVER), resume=ckpt)
+    resumed = train(train_config(*over), resume=ckpt)
     assert full.failure_steps == resumed.failure_steps
     assert torch.equal(full.log, resumed.log)
     for (name, p), q in zip(

@@ -132,13 +132,15 @@ def test_bad_ppo_fields_are_refused_naming_the_field(override, field):
     assert exc.value.field == field
 
 
-def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path):
+@pytest.mark.parametrize("offset", ["none", "lqr"])
+def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path, offset):
     from framework import export
     from framework.outputs import write_run
     from framework.rollout import load_run, member_policy
     from tests.framework.test_export import load_c_policy
 
-    result = train(train_config(*PPO, "sim_time=0.5", "log.figures=false"))
+    opts = (*PPO, "sim_time=0.5", "log.figures=false", f"learner.action_offset={offset}")
+    result = train(train_config(*opts))
     write_run(result, tmp_path / "run", {"robot": "pendulum", "learner": "ppo"})
     out = tmp_path / "export"
     assert export.main([str(tmp_path / "run"), "--format", "c", "--out", str(out)]) == 0
