@@ -55,6 +55,9 @@ class MLPActorCriticConfig(LearnerConfig):
     by η_A δ (‖h‖² + 1) n per step (h: last hidden layer), so keep η_A·width ≪ 1."""
     hidden: list[int] = field(default_factory=lambda: [64, 64])
     """Hidden layer widths of both nets ([] = V̂ and A linear in the scaled observation)."""
+    actor_hidden: list[int] | None = None
+    """The actor's own hidden widths ([]: A linear in the scaled observation, a saturated linear
+    feedback); null: ``hidden``."""
     activation: str = "tanh"
     """Hidden-layer activation: tanh, relu, elu, silu or softplus."""
     zero_output: bool = True
@@ -111,8 +114,10 @@ class MLPActorCriticConfig(LearnerConfig):
                 raise ConfigError(f"{p}.{name}", value, "a finite number ≥ 0")
         if not (0.0 <= self.sigma_floor <= 1.0):
             raise ConfigError(f"{p}.sigma_floor", self.sigma_floor, "0 ≤ sigma_floor ≤ 1")
-        if any(int(h) < 1 for h in self.hidden):
-            raise ConfigError(f"{p}.hidden", self.hidden, "a list of widths ≥ 1")
+        for name in ("hidden", "actor_hidden"):
+            widths = getattr(self, name)
+            if widths is not None and any(int(h) < 1 for h in widths):
+                raise ConfigError(f"{p}.{name}", widths, "a list of widths ≥ 1")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if self.failure_value not in FAILURE_VALUES:
@@ -202,8 +207,10 @@ class MLPActorCritic(Learner):
         self.u_max = u_max  # [nu]
         sizes = [env.obs_dim, *cfg.hidden]
         critic = BatchedMLP(env.seeds, [*sizes, 1], cfg.activation, CRITIC_STREAM, cfg.zero_output)
+        actor_hidden = cfg.hidden if cfg.actor_hidden is None else cfg.actor_hidden
+        actor_sizes = [env.obs_dim, *actor_hidden, nu]
         self.actor = BatchedMLP(
-            env.seeds, [*sizes, nu], cfg.activation, ACTOR_STREAM, cfg.zero_output
+            env.seeds, actor_sizes, cfg.activation, ACTOR_STREAM, cfg.zero_output
         )
         value_net = TensorDictModule(
             ValueNet(critic, self.obs_scale, self.obs_center),

@@ -9,6 +9,7 @@ critic_lr: 0.01           # eta of the residual-gradient step on 0.5 delta^2 (th
 actor_lr: 0.001           # eta_A of w_a <- w_a + eta_A delta sum_j n_j dA_j/dw_a (eq. 10); A moves
                           # by eta_A delta (|h|^2 + 1) n per step at start: keep eta_A * width << 1
 hidden: [64, 64]          # hidden layer widths of both nets ([] = linear in the scaled observation)
+actor_hidden: null        # the actor's own widths ([]: a saturated linear feedback); null: hidden
 activation: tanh          # tanh | relu | elu | silu | softplus
 zero_output: true         # last layers start at 0: V = A = 0 at start, like the paper's zero weights
 obs_scale: null           # observation divided by this per dimension before the nets (null = 1)

@@ -12,7 +12,7 @@ from tensordict import TensorDict
 
 from framework.errors import ConfigError
 from framework.learner import EnvInfo
-from framework.trainer import train
+from framework.trainer import build, train
 from learners.mlp import BatchedMLP
 from learners.mlp_actor_critic import MLPActorCritic, MLPActorCriticConfig
 from tests.conftest import train_config
@@ -336,3 +336,16 @@ def test_equilibrium_centre_and_torque_offset_come_from_the_robot():
     with pytest.raises(ConfigError, match="learner.obs_center"):
         build(train_config("robot=leg_swing", "learner=mlp_actor_critic", "~experiment",
                            "learner.obs_center=target"))  # fmt: skip
+
+
+def test_the_actor_can_have_its_own_widths_and_bad_widths_are_refused():
+    _, learner = build(train_config("experiment=pendulum_mlp", "learner.actor_hidden=[]"))
+    assert len(learner.actor.weights) == 1 and len(learner.critic.weights) == 3
+    obs = torch.tensor([[0.1, -0.2]], dtype=F64)
+    with torch.no_grad():
+        learner.actor.weights[0].fill_(1.0)
+    scaled = (obs - learner.obs_center) / learner.obs_scale
+    assert torch.allclose(learner.preactivation(obs), scaled.sum(-1, keepdim=True))  # linear in x
+    with pytest.raises(ConfigError) as exc:
+        build(train_config("experiment=pendulum_mlp", "learner.actor_hidden=[0]"))
+    assert exc.value.field == "learner.actor_hidden"
