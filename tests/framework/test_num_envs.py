@@ -81,7 +81,7 @@ def test_an_mlp_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps
     n = transition(pooled, obs, nxt, reward)["noise"]
     steps = []
     for j in range(2):  # robot j alone, with the noise it drew and the member's weights
-        _, one = build(train_config(*switches))
+        _, one = build(train_config(*switches, "num_envs=1"))
         for p, w in zip(one.parameters(), w0):
             p.data.copy_(w)
         one.noise.next = lambda j=j: n[j : j + 1]
