@@ -1,11 +1,12 @@
-# pinrl's primary config. Groups: robot=, learner=, experiment= (the experiment sets the other two).
+# pinrl's primary config. Groups: robot=, learner=, experiment= (a preset: it sets the other two).
+# With no experiment, the robot's and learner's own defaults run: the paper's pendulum and learner.
 # Schema: framework.config.TrainConfig (typos and wrong types are refused).
 defaults:
   - base_config
   - _self_
   - robot: pendulum
   - learner: rbf_actor_critic
-  - experiment: paper_pendulum
+  - experiment: null
 
 hydra:
   job:

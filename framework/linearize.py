@@ -217,13 +217,7 @@ def load(prog: str, overrides: list[str]):
 
             env, learner = build(cfg)  # build binds the learner to the env
     except (HydraException, OmegaConfBaseException, ConfigError, RegistryError, ValueError) as exc:
-        message = _explain(exc)
-        if "experiment/paper_pendulum" in str(exc) and any(
-            o.startswith("learner=") for o in overrides
-        ):
-            message += " (experiment=paper_pendulum sets the RBF learner's fields; add "
-            message += "~experiment, or use a preset such as experiment=lqr_pendulum)"
-        fail(prog, message)
+        fail(prog, _explain(exc))
     return cfg, robot, learner
 
 

@@ -16,7 +16,7 @@ from framework.robot import ROBOTS
 
 PINRL_TRAIN = str(Path(sys.executable).with_name("pinrl-train"))
 SUMMARY_FIELDS = {
-    "robot": str, "learner": str, "experiment": str, "seed": int, "num_seeds": int,
+    "robot": str, "learner": str, "experiment": (str, type(None)), "seed": int, "num_seeds": int,
     "sim_time": float, "steps": int, "failures": list, "last_failure_time": list,
     "success_rate": float, "final_value": list, "wall_time": float,
     "env_steps_per_second": float,
@@ -38,7 +38,7 @@ def smoke(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("smoke")
     proc = run(cwd, "sim_time=2", "log.progress=false")
     assert proc.returncode == 0, proc.stderr
-    (run_dir,) = (cwd / "outputs" / "paper_pendulum").iterdir()
+    (run_dir,) = (cwd / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     return run_dir
 
 
@@ -47,7 +47,7 @@ def test_smoke_run_writes_every_summary_field(smoke):
     for key, typ in SUMMARY_FIELDS.items():
         assert isinstance(s[key], typ), key
     assert (s["robot"], s["learner"], s["experiment"]) == (
-        "pendulum", "rbf_actor_critic", "paper_pendulum",
+        "pendulum", "rbf_actor_critic", None,
     )  # fmt: skip
     assert s["steps"] == 200 and s["sim_time"] == 2.0 and s["num_seeds"] == 1
     assert len(s["failures"]) == len(s["last_failure_time"]) == len(s["final_value"]) == 1
@@ -154,3 +154,14 @@ def test_stability_bound_warning_names_field_and_bound(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "learner.critic_lr=0.7 ≥ 2/(1+gamma)^2 = 0.6173" in proc.stderr
+
+
+def test_any_robot_and_learner_compose_with_no_experiment():
+    """The defaults are the robot's and learner's own: no preset has to be removed first."""
+    from framework.trainer import train
+    from tests.conftest import train_config
+
+    r = train(train_config("learner=lqr", "sim_time=5", "log.members=1"))
+    assert r.cfg.learner.name == "lqr" and r.failures.tolist() == [0]  # it balances
+    cfg = train_config("robot=leg_swing", "learner=mlp_actor_critic")
+    assert (cfg.robot.name, cfg.learner.name) == ("leg_swing", "mlp_actor_critic")

@@ -104,7 +104,7 @@ def test_a_learner_without_a_policy_is_trained_but_not_evaluated():
 def test_every_run_has_its_basin_in_summary_and_figure(tmp_path):
     proc = run(tmp_path, "sim_time=2", "log.progress=false", "eval.kicks=[1.0]")
     assert proc.returncode == 0, proc.stderr
-    (run_dir,) = (tmp_path / "outputs" / "paper_pendulum").iterdir()
+    (run_dir,) = (tmp_path / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     s = json.loads((run_dir / "summary.json").read_text())
     assert s["eval_starts"] == 121 and s["eval_box_high"] == [0.25, 1.0]
     assert 0 <= s["basin"][0] <= 1 and s["basin_lqr"] == pytest.approx(109 / 121)

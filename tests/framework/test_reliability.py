@@ -121,7 +121,7 @@ def uninterrupted(tmp_path_factory):
     cwd = tmp_path_factory.mktemp("whole")
     proc = run(cwd, "seed=5", "sim_time=60", "checkpoint_every=500", "log.figures=false")
     assert proc.returncode == 0, proc.stderr
-    (d,) = (cwd / "outputs" / "paper_pendulum").iterdir()
+    (d,) = (cwd / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     return d
 
 
@@ -132,7 +132,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_results(tmp_path, uninterru
     deadline, killed_at = time.time() + 120, None
     try:
         while time.time() < deadline and proc.poll() is None:
-            ckpts = list((tmp_path / "outputs").glob("paper_pendulum/*/checkpoint.pt"))
+            ckpts = list((tmp_path / "outputs").glob("pendulum-rbf_actor_critic/*/checkpoint.pt"))
             if ckpts:
                 step = torch.load(ckpts[0], weights_only=True)["step"]
                 if step >= 1500:
@@ -143,7 +143,7 @@ def test_sigkill_then_resume_gives_the_uninterrupted_results(tmp_path, uninterru
     finally:
         proc.wait(timeout=60)
     assert killed_at is not None, "the run ended before it could be killed"
-    (d,) = (tmp_path / "outputs" / "paper_pendulum").iterdir()
+    (d,) = (tmp_path / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     assert not (d / "summary.json").exists()
     resumed = run(tmp_path, f"resume={d}")
     assert resumed.returncode == 0, resumed.stderr
@@ -204,7 +204,7 @@ def test_malicious_pickle_in_a_checkpoint_does_not_run(tmp_path, reliability):
 
 def test_resume_with_no_usable_checkpoint_is_a_one_line_error(tmp_path, reliability):
     proc = run(tmp_path, "sim_time=0.5", "log.figures=false", "checkpoint_every=10")
-    (d,) = (tmp_path / "outputs" / "paper_pendulum").iterdir()
+    (d,) = (tmp_path / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     (d / "summary.json").unlink()
     for name in ("checkpoint.pt", "checkpoint.prev.pt"):
         (d / name).write_bytes(b"garbage")
@@ -218,7 +218,7 @@ def test_resume_with_no_usable_checkpoint_is_a_one_line_error(tmp_path, reliabil
 
 def test_a_directory_with_results_is_refused_and_left_untouched(tmp_path, reliability):
     assert run(tmp_path, "sim_time=0.2", "log.figures=false").returncode == 0
-    (d,) = (tmp_path / "outputs" / "paper_pendulum").iterdir()
+    (d,) = (tmp_path / "outputs" / "pendulum-rbf_actor_critic").iterdir()
     before = {p: p.stat().st_mtime_ns for p in d.rglob("*")}
     line = one_line_error(run(tmp_path, "sim_time=0.2", f"hydra.run.dir={d}"))
     assert "already holds results; pass resume=" in line

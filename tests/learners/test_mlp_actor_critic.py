@@ -339,7 +339,8 @@ def test_equilibrium_centre_and_torque_offset_come_from_the_robot():
 
 
 def test_the_actor_can_have_its_own_widths_and_bad_widths_are_refused():
-    _, learner = build(train_config("experiment=pendulum_mlp", "num_envs=1", "learner.actor_hidden=[]"))
+    opts = ("experiment=pendulum_mlp", "num_envs=1", "learner.actor_hidden=[]")
+    _, learner = build(train_config(*opts))
     assert len(learner.actor.weights) == 1 and len(learner.critic.weights) == 3
     obs = torch.tensor([[0.1, -0.2]], dtype=F64)
     with torch.no_grad():
