@@ -21,7 +21,6 @@ import contextlib
 import importlib.util
 import io
 import math
-import os
 import sys
 import warnings
 from dataclasses import dataclass
@@ -30,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import pinocchio as pin
 
+from framework.atomic import commit
 from framework.robot import Robot
 from framework.rollout import (
     LoadedRun,
@@ -323,10 +323,7 @@ def animate(run: LoadedRun, member: int, seconds: float, out: Path) -> tuple[Rol
         html = html_animation(geom, qs[frame_indices(rollout, HTML_FPS)], HTML_FPS)
         html_tmp.write_text(html, encoding="utf-8")
         gif_animation(geom, rollout, frame_indices(rollout, GIF_FPS), GIF_FPS, title, gif_tmp)
-        paths = [out / "animation.html", out / "animation.gif"]
-        os.replace(html_tmp, paths[0])
-        os.replace(gif_tmp, paths[1])
-        return rollout, paths
+        return rollout, commit({out / "animation.html": html_tmp, out / "animation.gif": gif_tmp})
     finally:
         html_tmp.unlink(missing_ok=True)
         gif_tmp.unlink(missing_ok=True)

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import warnings
 from collections.abc import Callable
@@ -28,6 +27,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
+from framework.atomic import commit
 from framework.robot import Robot
 from framework.rollout import (
     LoadedRun,
@@ -403,14 +403,7 @@ def export(run: LoadedRun, fmt: str, out: Path, member: int = 0) -> list[Path]:
             write_torchscript(policy, tmp["policy.pt"])
         else:
             write_onnx(policy, tmp["policy.onnx"])
-        for path in tmp.values():
-            with open(path, "rb+") as f:
-                os.fsync(f.fileno())
-        paths = []
-        for name, path in tmp.items():
-            os.replace(path, out / name)
-            paths.append(out / name)
-        return paths
+        return commit({out / name: path for name, path in tmp.items()})
     finally:
         for path in tmp.values():
             path.unlink(missing_ok=True)

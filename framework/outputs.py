@@ -7,24 +7,15 @@ written last, so a directory with a summary.json is a complete run.
 from __future__ import annotations
 
 import json
-import os
 import platform
 from pathlib import Path
 
 import numpy as np
 import torch
 
+from framework.atomic import atomic_write
 from framework.checkpoint import save_checkpoint
 from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, RunResult, log_columns
-
-
-def atomic_write(path: Path, write) -> None:
-    """Call ``write(tmp_path)``, fsync, then rename onto ``path``."""
-    tmp = path.with_name(f".{path.name}.tmp")
-    write(tmp)
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
 
 
 def quantiles(values: list[float], prefix: str) -> dict:

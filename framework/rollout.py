@@ -99,12 +99,14 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         raise RunError(
             f"{str(run_dir)!r} has no {CHECKPOINT}; allowed: a run directory written by pinrl-train"
         )
-    try:
+    from framework.checkpoint import CheckpointError, load_checkpoint
+
+    try:  # the one checkpoint reader: format check, fallback to the previous copy
+        ckpt, path = load_checkpoint(run_dir)
         data = path.read_bytes()
-        ckpt = torch.load(path, weights_only=True)
-    except Exception as exc:
-        raise RunError(f"{str(path)!r} is not a readable checkpoint: {exc}") from exc
-    if not isinstance(ckpt, dict) or not {"learner", "config"} <= set(ckpt):
+    except (CheckpointError, OSError) as exc:
+        raise RunError(f"{exc}; allowed: a run directory written by pinrl-train") from exc
+    if not {"learner", "config"} <= set(ckpt):
         raise RunError(f"{str(path)!r} lacks 'learner' or 'config'; allowed: a pinrl checkpoint")
     cfg = config_from_yaml(ckpt["config"])
     with warnings.catch_warnings():
