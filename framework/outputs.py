@@ -51,6 +51,14 @@ def task_summary(result: RunResult) -> dict:
     return out
 
 
+SUCCESS_RULE = (
+    "a member succeeds if none of its num_envs robots fails at t >= sim_time/2, acting as the "
+    "learner acted there (sampled actions while it explores; its mean action after "
+    "learner.explore_until); failures, diverged and final_value count over its num_envs robots"
+)
+"""summary.json's ``success_rule``: what ``success`` and the per-member counts mean."""
+
+
 def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
     """summary.json's content: per-member outcomes and run-level rates, then ``extra`` (e.g. the
     evaluation's fields)."""
@@ -71,6 +79,7 @@ def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
         "last_failure_time": last,
         "success": success,
         "success_rate": sum(success) / len(success),
+        "success_rule": SUCCESS_RULE,
         **quantiles(result.failures.tolist(), "failures"),
         "final_value": result.final_value.tolist(),
         **quantiles(result.final_value.tolist(), "final_value"),
@@ -79,7 +88,7 @@ def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
         **td_gram_condition(result),
         **(extra or {}),
         "wall_time": result.wall_time,
-        "env_steps_per_second": cfg.steps * cfg.num_seeds / result.wall_time,
+        "env_steps_per_second": cfg.steps * cfg.num_seeds * cfg.num_envs / result.wall_time,
         "metrics_members": result.log.shape[1],
         "host": {"machine": platform.machine(), "torch_threads": torch.get_num_threads()},
     }

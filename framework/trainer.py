@@ -275,9 +275,10 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
     q, v = state.q, state.v
     obs = robot.observation(q, v)
     td = TensorDict({}, batch_size=[n])
-    bar = tqdm(
-        total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5, unit="step"
-    )
+    bar = tqdm(  # counts env-steps: a control step of all n = B·K robots is n of them
+        total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5,
+        unit=" env-steps", unit_scale=n,
+    )  # fmt: skip
     t0 = time.perf_counter()
     with torch.no_grad():
         for k in range(state.step, steps):
