@@ -62,15 +62,14 @@ class Geometry:
 def robot_geometry(robot: Robot) -> Geometry:
     """Visual and collision models of a robot, from its own ``geometry_models()`` or its URDF.
 
-    A plugin may define ``geometry_models() -> (visual, collision)``; otherwise
+    A robot may return ``(visual, collision)`` from ``geometry_models()``; otherwise
     ``robot.cfg.urdf`` is parsed, with ``package://`` meshes searched in
     ``robot.package_dirs`` if set, else in the URDF's folder and the one above it.
     """
     model = robot.model
-    custom = getattr(robot, "geometry_models", None)
-    if callable(custom):
-        visual, collision = custom()
-        return Geometry(model, visual, collision)
+    custom = robot.geometry_models()
+    if custom is not None:
+        return Geometry(model, *custom)
     urdf = getattr(robot.cfg, "urdf", None)
     if not urdf or not Path(urdf).is_file():
         raise RunError(
@@ -78,7 +77,7 @@ def robot_geometry(robot: Robot) -> Geometry:
             "allowed: a robot with robot.urdf or a geometry_models() method"
         )
     here = Path(urdf).resolve().parent
-    dirs = [str(d) for d in getattr(robot, "package_dirs", None) or [here, here.parent]]
+    dirs = [str(d) for d in robot.package_dirs or [here, here.parent]]
     visual = pin.buildGeomFromUrdf(model, str(urdf), pin.GeometryType.VISUAL, package_dirs=dirs)
     collision = pin.buildGeomFromUrdf(
         model, str(urdf), pin.GeometryType.COLLISION, package_dirs=dirs

@@ -70,6 +70,15 @@ class Learner(nn.Module):
             allowed = f"1 for learner={name} (it learns from one robot per member)"
             raise ConfigError("num_envs", env.num_envs, allowed)
 
+    v_max: float | None = None
+    """The largest value V̂ can reach (1/(1 − γ) for rewards in [0, 1]); None if not defined.
+    Recorded in summary.json."""
+
+    def bind(self, env) -> Learner:
+        """Called once with the built env before the loop: read what the learner needs from the
+        robot (its equilibrium, its LQR law, its start box). Default: nothing."""
+        return self
+
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Write ``action`` (and the learner's signals) for ``observation``."""
         raise NotImplementedError

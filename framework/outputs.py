@@ -83,7 +83,7 @@ def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
         **quantiles(result.failures.tolist(), "failures"),
         "final_value": result.final_value.tolist(),
         **quantiles(result.final_value.tolist(), "final_value"),
-        "v_max": getattr(result.learner, "v_max", None),
+        "v_max": result.learner.v_max,
         **task_summary(result),
         **td_gram_condition(result),
         **(extra or {}),

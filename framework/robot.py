@@ -124,6 +124,15 @@ class Robot:
         the start box. Default: the neutral configuration at rest (τ: gravity compensation)."""
         return pin.neutral(self.model), np.zeros(self.model.nv)
 
+    def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel] | None:
+        """(visual, collision) geometry for ``pinrl-animate``; None (the default): parse
+        ``cfg.urdf``, its ``package://`` meshes looked up in :attr:`package_dirs`."""
+        return None
+
+    package_dirs: list[str] | None = None
+    """Folders searched for ``package://`` meshes of ``cfg.urdf``; None: the URDF's folder and
+    the one above it."""
+
     def start_box(self) -> tuple[list[float], list[float]]:
         """(low, high) offsets (δq, δv) [nq + nv] from :meth:`equilibrium` that a learned
         controller is evaluated from (and training starts may be drawn over).

@@ -132,8 +132,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         steps=round(cfg.sim_time / e.dt),
     )
     learner = make_learner(cfg.learner, info)
-    if hasattr(learner, "bind"):  # model-based learners (lqr) linearise env.robot at env.dt
-        learner.bind(env)
+    learner.bind(env)  # e.g. the LQR linearises env.robot at env.dt
     return env, learner
 
 

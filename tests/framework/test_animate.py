@@ -196,9 +196,10 @@ def test_meshes_resolve_through_the_urdf_package_dirs(tmp_path):
         'filename="package://my_robot/meshes/tet.stl"/></geometry></visual></link></robot>'
     )
 
-    robot = SimpleNamespace(
-        model=pin.buildModelFromUrdf(str(urdf)), cfg=SimpleNamespace(name="r", urdf=str(urdf))
-    )
+    robot = SimpleNamespace(  # the Robot hooks' defaults: no own geometry, no package dirs
+        model=pin.buildModelFromUrdf(str(urdf)), cfg=SimpleNamespace(name="r", urdf=str(urdf)),
+        geometry_models=lambda: None, package_dirs=None,
+    )  # fmt: skip
     geom = animate.robot_geometry(robot)  # reads robot.model and robot.cfg.urdf
     (obj,) = geom.visual.geometryObjects
     assert Path(obj.meshPath) == pkg / "tet.stl"
