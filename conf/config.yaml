@@ -19,4 +19,4 @@ hydra:
     subdir: ${hydra.job.num}
   callbacks:
     sweep_summary:  # sweep_summary.csv/png in the sweep dir at the end of a multirun
-      _target_: framework.sweep.SweepSummary
+      _target_: framework.tools.sweep.SweepSummary

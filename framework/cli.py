@@ -204,6 +204,6 @@ def main() -> None:
     try:
         hydra_app()
     finally:
-        from framework.sweep import write_pending
+        from framework.tools.sweep import write_pending
 
         write_pending()  # a multirun stopped by a failed job still gets its sweep summary

@@ -16,8 +16,8 @@ import pytest
 import umsgpack
 from PIL import Image
 
-from framework import animate
 from framework.outputs import write_run
+from framework.tools import animate
 from framework.trainer import train
 from tests.conftest import train_config
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import csv
 
-from framework import bench, gamma_study
+from framework.tools import bench, gamma_study
 
 
 def test_bench_prints_one_table_with_ratios(capsys):
@@ -35,7 +35,7 @@ def test_gamma_study_writes_table_and_figure(tmp_path):
 
 
 def test_ablation_prints_one_row_per_switch(tmp_path, capsys):
-    from framework import ablation
+    from framework.tools import ablation
 
     ablation.main(["--seeds", "2", "--sim-time", "0.3", "--out", str(tmp_path / "a.md")])
     rows = [r for r in (tmp_path / "a.md").read_text().splitlines() if r.startswith("| ")]
@@ -44,7 +44,7 @@ def test_ablation_prints_one_row_per_switch(tmp_path, capsys):
 
 
 def test_disturbance_recovery_is_measured_for_each_preset(tmp_path, capsys):
-    from framework import disturbance
+    from framework.tools import disturbance
 
     disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.5",
                       "--presets", "paper_pendulum,pendulum_robust,lqr_pendulum",
@@ -61,7 +61,7 @@ def test_disturbance_recovery_is_measured_for_each_preset(tmp_path, capsys):
 def test_a_zero_torque_policy_recovers_only_from_no_kick():
     import torch
 
-    from framework.disturbance import recovers
+    from framework.tools.disturbance import recovers
     from framework.trainer import build
     from tests.conftest import train_config
 
@@ -78,9 +78,9 @@ def test_an_impulse_push_changes_the_velocity_by_the_inverse_mass_matrix():
     import numpy as np
     import pinocchio as pin
 
-    from framework.disturbance import push_velocities
     from framework.robot import make_robot
     from framework.starts import equilibrium_state
+    from framework.tools.disturbance import push_velocities
     from tests.conftest import train_config
 
     robot = make_robot(train_config("experiment=leg_balance").robot)
@@ -95,7 +95,7 @@ def test_an_impulse_push_changes_the_velocity_by_the_inverse_mass_matrix():
 
 
 def test_members_of_k_robots_are_pushed_as_one_controller_each(tmp_path, capsys):
-    from framework import disturbance
+    from framework.tools import disturbance
 
     disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.3",
                       "--presets", "pendulum_ppo", "--sim-time", "0.2",
@@ -106,7 +106,7 @@ def test_members_of_k_robots_are_pushed_as_one_controller_each(tmp_path, capsys)
 
 
 def test_the_reference_row_is_the_robots_lqr(tmp_path, capsys):
-    from framework import disturbance
+    from framework.tools import disturbance
 
     disturbance.main(["--seeds", "2", "--max-kick", "0.2", "--step", "0.1", "--horizon", "0.5",
                       "--presets", "pendulum_robust", "--unit", "impulse", "--reference",

@@ -9,7 +9,9 @@ import pinocchio as pin
 import pytest
 import sympy as sp
 
-from framework.equations import (
+from framework.linearize import equilibrium, linearize
+from framework.robot import ROBOTS, make_robot
+from framework.tools.equations import (
     dynamics_terms,
     evaluate_pendulum,
     main,
@@ -17,8 +19,6 @@ from framework.equations import (
     pendulum_symbolic,
     second_posture,
 )
-from framework.linearize import equilibrium, linearize
-from framework.robot import ROBOTS, make_robot
 
 G = 9.81
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from framework import export
 from framework.outputs import write_run
 from framework.rollout import closed_loop, load_run, member_policy
+from framework.tools import export
 from framework.trainer import train
 from tests.conftest import train_config
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 import torch
 
-from framework import export
 from framework.outputs import write_run
 from framework.rollout import load_run
+from framework.tools import export
 from framework.trainer import train
 from tests.conftest import train_config
 from tests.framework.test_export import CC, compile_c

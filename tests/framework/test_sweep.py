@@ -13,7 +13,7 @@ import pytest
 from hydra import compose, initialize_config_module
 
 from framework.config import register_configs
-from framework.sweep import collect, write_sweep_summary
+from framework.tools.sweep import collect, write_sweep_summary
 
 PINRL_TRAIN = str(Path(sys.executable).with_name("pinrl-train"))
 SWEEP = ["learner.gamma=0.7,0.8", "sim_time=1", "log.figures=false", "log.progress=false"]
@@ -143,4 +143,4 @@ def test_launcher_presets_compose(launcher, target, fields):
         cfg = compose("config", [f"hydra/launcher={launcher}"], return_hydra_config=True)
     assert cfg.hydra.launcher._target_.endswith(f".{target}")
     assert {k: cfg.hydra.launcher[k] for k in fields} == fields
-    assert cfg.hydra.callbacks.sweep_summary._target_ == "framework.sweep.SweepSummary"
+    assert cfg.hydra.callbacks.sweep_summary._target_ == "framework.tools.sweep.SweepSummary"

@@ -83,7 +83,7 @@ class MLPPolicy(nn.Module):
 
     def c_sources(self, info) -> dict[str, str]:
         """``pinrl_policy.h`` and ``pinrl_policy.c`` (C99, only ``<math.h>``)."""
-        from framework.export import c_double, c_header, c_rows
+        from framework.tools.export import c_double, c_header, c_rows
 
         d, nu = self.center.shape[0], self.offset.shape[0]
         weights = [layer.weight.T for layer in self.layers]

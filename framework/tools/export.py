@@ -3,7 +3,7 @@
 ``pinrl-export <run dir> --format c|torchscript|onnx [--out DIR] [--member i]`` rebuilds the
 run from its checkpoint.pt and writes member i's deterministic torque (no noise, clipped
 to ±u_max and to the effort limit) in the chosen format, for ``rbf_actor_critic`` (here) and
-``mlp_actor_critic`` (:mod:`framework.export_mlp`):
+``mlp_actor_critic`` (:mod:`framework.tools.export_mlp`):
 
 - ``c``: ``pinrl_policy.h`` + ``pinrl_policy.c`` with weights, centres and sizes embedded as
   ``%.17g`` literals (doubles round-trip exactly); only ``<math.h>`` is needed.
@@ -111,13 +111,13 @@ def rbf_actor_critic_policy(run: LoadedRun, member: int) -> RBFPolicy:
 
 
 def _mlp_policy(run: LoadedRun, member: int) -> nn.Module:
-    from framework.export_mlp import mlp_actor_critic_policy
+    from framework.tools.export_mlp import mlp_actor_critic_policy
 
     return mlp_actor_critic_policy(run, member)
 
 
 def _ppo_policy(run: LoadedRun, member: int) -> nn.Module:
-    from framework.export_mlp import ppo_policy
+    from framework.tools.export_mlp import ppo_policy
 
     return ppo_policy(run, member)
 

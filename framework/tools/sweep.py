@@ -4,7 +4,7 @@ A Hydra callback (``hydra.callbacks.sweep_summary`` in conf/config.yaml). At the
 multirun it reads every job directory of the sweep from disk (``summary.json`` and
 ``.hydra/overrides.yaml``), so it works whatever process or machine ran the jobs (basic,
 joblib, submitit). A job directory without a readable summary.json counts as failed.
-``python -m framework.sweep <sweep dir>`` writes the same files for an existing sweep.
+``python -m framework.tools.sweep <sweep dir>`` writes the same files for an existing sweep.
 """
 
 from __future__ import annotations
@@ -231,5 +231,5 @@ class SweepSummary(Callback):
 
 if __name__ == "__main__":
     if len(sys.argv) != 2 or not Path(sys.argv[1]).is_dir():
-        sys.exit("usage: python -m framework.sweep <sweep dir>")
+        sys.exit("usage: python -m framework.tools.sweep <sweep dir>")
     _write_and_report(Path(sys.argv[1]).absolute())
