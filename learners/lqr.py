@@ -5,7 +5,7 @@ zero-order hold at env.dt, or continuous) with the config's weights Q and R.
 
 The gain needs the robot's model, which :class:`~framework.learner.EnvInfo` does not carry:
 :meth:`LQR.bind` takes the env (``env.robot``, ``env.dt``) and linearises it;
-:meth:`LQR.set_linear_model` takes any :class:`~framework.linearize.Linearization`.
+:meth:`LQR.set_linear_model` takes any :class:`~framework.control.linearize.Linearization`.
 """
 
 from __future__ import annotations
@@ -18,10 +18,10 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
+from framework.control.linearize import Linearization, linearize
 from framework.control.lqr import RiccatiError, lqr_gain, solve_care, solve_dare
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
-from framework.linearize import Linearization, linearize
 
 __all__ = ["LQR", "LQRConfig", "RiccatiError", "lqr_gain", "solve_care", "solve_dare"]
 

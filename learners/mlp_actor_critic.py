@@ -240,7 +240,7 @@ class MLPActorCritic(Learner):
             self.prior = LQROffset(env.robot, env.dt)
         if "equilibrium" not in (cfg.obs_center, cfg.action_offset):
             return self
-        from framework.linearize import equilibrium
+        from framework.control.linearize import equilibrium
 
         eq = equilibrium(env.robot)
         f64 = torch.float64

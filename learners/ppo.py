@@ -228,7 +228,7 @@ class PPO(Learner):
         if self.cfg.action_offset == "lqr":
             self.prior = LQROffset(env.robot, env.dt)
         if self.cfg.action_offset == "equilibrium":
-            from framework.linearize import equilibrium
+            from framework.control.linearize import equilibrium
 
             self.tau_eq.copy_(torch.as_tensor(equilibrium(env.robot).tau, dtype=torch.float64))
         return self

@@ -9,6 +9,7 @@ of starts held by the member, by the median member and by the LQR.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -16,8 +17,10 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from framework.control.evaluation import Basin  # noqa: E402
-from framework.outputs import atomic_write  # noqa: E402
+from framework.atomic import atomic_write  # noqa: E402
+
+if TYPE_CHECKING:
+    from framework.control.evaluation import Basin
 
 
 def _map(ax, basin: Basin, held: np.ndarray, title: str, names: list[str]) -> None:

@@ -2,7 +2,7 @@
 measured against (framework/control/evaluation.py) and the ``lqr`` learner's gain.
 
 K minimises Σ_k δx_kᵀQδx_k + δu_kᵀRδu_k on the zero-order-hold model (Ad, Bd) of
-framework/linearize.py (discrete Riccati equation), or ∫ δxᵀQδx + δuᵀRδu dt on (A, B)
+framework/control/linearize.py (discrete Riccati equation), or ∫ δxᵀQδx + δuᵀRδu dt on (A, B)
 (continuous one). Both are solved in numpy (no scipy): the discrete one by the
 structure-preserving doubling algorithm (Chu, Fan & Lin 2005), the continuous one by the
 matrix sign function of the Hamiltonian (Roberts 1971; Byers 1987); both are checked by
@@ -16,7 +16,7 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from framework.linearize import Linearization, linearize
+from framework.control.linearize import Linearization, linearize
 
 
 class RiccatiError(ValueError):

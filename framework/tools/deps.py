@@ -25,11 +25,21 @@ def module_name(path: Path, root: Path = ROOT) -> str:
 
 
 def imports(path: Path, known: set[str]) -> list[tuple[str, bool]]:
-    """(imported pinrl module, lazy) for every import in ``path``."""
+    """(imported pinrl module, lazy) for every import in ``path`` that runs (not the ones
+    under ``if TYPE_CHECKING:``, which only type checkers read)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     top = {id(n) for n in tree.body}
+    typing_only = {
+        id(n)
+        for block in ast.walk(tree)
+        if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test)
+        for stmt in block.body
+        for n in ast.walk(stmt)
+    }
     found = []
     for node in ast.walk(tree):
+        if id(node) in typing_only:
+            continue
         names = []
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]

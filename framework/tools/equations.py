@@ -2,7 +2,7 @@
 
 Pinocchio's form is M(q) v̇ + b(q, v) = τ, b = C(q, v)v + g(q): M from CRBA (``pin.crba``), b from
 ``pin.nonLinearEffects``, g from ``pin.computeGeneralizedGravity``; the linearisation at the
-equilibrium from framework/linearize.py. For a point mass on one revolute joint about y (the
+equilibrium from framework/control/linearize.py. For a point mass on one revolute joint about y (the
 seed paper's pendulum, sec. III) the same quantities are also derived with sympy from the
 Lagrangian, which is what MapleSim showed the paper's authors.
 """
@@ -16,13 +16,11 @@ import numpy as np
 import pinocchio as pin
 import sympy as sp
 
-from framework.linearize import (
-    Linearization,
-    equilibrium,
+from framework.control.linearize import Linearization, equilibrium, linearize
+from framework.tools.linearize import (
     fail,
     format_eigenvalues,
     format_matrix,
-    linearize,
     load,
     parser,
     stability,

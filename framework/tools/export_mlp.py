@@ -11,6 +11,7 @@ import torch
 from torch import nn
 
 from framework.rollout import LoadedRun, torque_limit
+from framework.tools.c_source import c_double, c_header, c_rows
 
 C_ACTIVATIONS = {
     "tanh": "tanh(h)",
@@ -83,8 +84,6 @@ class MLPPolicy(nn.Module):
 
     def c_sources(self, info) -> dict[str, str]:
         """``pinrl_policy.h`` and ``pinrl_policy.c`` (C99, only ``<math.h>``)."""
-        from framework.tools.export import c_double, c_header, c_rows
-
         d, nu = self.center.shape[0], self.offset.shape[0]
         weights = [layer.weight.T for layer in self.layers]
         biases = [layer.bias for layer in self.layers]

@@ -17,12 +17,15 @@ def test_cycles_and_layering_violations_are_found(tmp_path):
         "learners/x.py": "from framework.tools import t\n",
         "robots/__init__.py": "",
         "robots/r.py": "import framework.core_a\n",
+        "robots/typed.py": "from typing import TYPE_CHECKING\n"
+        "if TYPE_CHECKING:\n    import learners.x\n",
     }
     for name, text in files.items():
         (tmp_path / name).parent.mkdir(parents=True, exist_ok=True)
         (tmp_path / name).write_text(text)
     g = deps.graph(tmp_path)
     assert g["framework.core_b"] == {"framework.core_a": True, "learners.x": True}  # lazy
+    assert g["robots.typed"] == {}  # a TYPE_CHECKING import does not run
     assert deps.cycles(g) == [["framework.core_a", "framework.core_b"]]
     bad = {(s, d) for s, d, _ in deps.violations(g)}
     assert bad == {("framework.core_b", "learners.x"), ("learners.x", "framework.tools.t")}

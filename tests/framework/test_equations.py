@@ -9,7 +9,7 @@ import pinocchio as pin
 import pytest
 import sympy as sp
 
-from framework.linearize import equilibrium, linearize
+from framework.control.linearize import equilibrium, linearize
 from framework.robot import ROBOTS, make_robot
 from framework.tools.equations import (
     dynamics_terms,

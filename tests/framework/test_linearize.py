@@ -10,10 +10,11 @@ import pinocchio as pin
 import pytest
 import torch
 
+from framework.control.linearize import equilibrium, linearize, zero_order_hold
 from framework.dynamics import Dynamics
 from framework.env import PinocchioEnv
-from framework.linearize import equilibrium, linearize, main, zero_order_hold
 from framework.robot import ROBOTS, make_robot
+from framework.tools.linearize import main
 
 G = 9.81
 

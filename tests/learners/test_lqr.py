@@ -11,10 +11,10 @@ import torch
 from tensordict import TensorDict
 
 import framework.trainer as trainer
+from framework.control.linearize import Linearization, linearize
 from framework.env import PinocchioEnv
 from framework.errors import ConfigError
 from framework.learner import EnvInfo
-from framework.linearize import Linearization, linearize
 from framework.robot import ROBOTS, make_robot
 from learners.lqr import LQR, LQRConfig, lqr_gain, solve_care, solve_dare
 from tests.conftest import train_config

@@ -320,7 +320,7 @@ def test_equilibrium_centre_and_torque_offset_come_from_the_robot():
     """With both switches, zero weights give τ_eq at any state: the leg holds its target."""
     import numpy as np
 
-    from framework.linearize import equilibrium
+    from framework.control.linearize import equilibrium
     from framework.trainer import build
 
     both = ["learner.obs_center=equilibrium", "learner.action_offset=equilibrium"]

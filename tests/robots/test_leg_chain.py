@@ -7,8 +7,8 @@ import pinocchio as pin
 import pytest
 import torch
 
+from framework.control.linearize import linearize
 from framework.errors import ConfigError
-from framework.linearize import linearize
 from framework.robot import ROBOTS, RobotLoadError, make_robot
 from robots.leg_chain import DEFAULT_JOINTS, load_model
 

@@ -1,0 +1,151 @@
+"""``pinrl-linearize``: A, B of the robot at its equilibrium, their eigenvalues, and the LQR's.
+
+The linearisation itself is :mod:`framework.control.linearize`; this module is the command
+(and the one-line-error parser the other model commands share).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from framework.control.linearize import (
+    Linearization,
+    linearize,
+)
+
+PROG = "pinrl-linearize"
+
+
+# --- console scripts ----------------------------------------------------------------------------
+class _Parser(argparse.ArgumentParser):
+    """argparse whose errors are one line ``<prog>: error: …`` and exit status 2."""
+
+    def error(self, message: str):
+        """Print the one-line error and exit with status 2."""
+        fail(self.prog, message)
+
+
+def fail(prog: str, message: str) -> None:
+    """``<prog>: error: <message>`` on stderr, exit status 2 (as ``pinrl-train``)."""
+    print(f"{prog}: error: {message}", file=sys.stderr)
+    sys.exit(2)
+
+
+def parser(prog: str, description: str) -> argparse.ArgumentParser:
+    """A parser taking Hydra-style overrides (``robot=pendulum``) as positional arguments."""
+    p = _Parser(prog=prog, description=description)
+    p.add_argument("overrides", nargs="*", help="Hydra overrides of conf/config.yaml")
+    return p
+
+
+def load(prog: str, overrides: list[str]):
+    """(cfg, robot, learner) of ``overrides``; config mistakes exit via :func:`fail`.
+
+    ``learner`` is a bound learner (one member) if the configured one has a gain (LQR), else
+    None: only the robot and ``env.dt`` are needed to linearise, so the RBF learner's grid
+    need not fit the robot.
+    """
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from framework.cli import _explain
+    from framework.config import compose_train_config
+    from framework.errors import ConfigError
+    from framework.learner import LEARNERS
+    from framework.registry import RegistryError
+    from framework.robot import make_robot
+
+    try:
+        cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
+        robot, learner = make_robot(cfg.robot), None
+        if callable(getattr(LEARNERS.get(cfg.learner.name), "closed_loop_eigenvalues", None)):
+            from framework.trainer import build
+
+            env, learner = build(cfg)  # build binds the learner to the env
+    except (HydraException, OmegaConfBaseException, ConfigError, RegistryError, ValueError) as exc:
+        fail(prog, _explain(exc))
+    return cfg, robot, learner
+
+
+def format_matrix(m: np.ndarray) -> str:
+    """A matrix as aligned rows of numbers (6 significant digits)."""
+    with np.printoptions(precision=6, suppress=True, linewidth=100, floatmode="maxprec"):
+        return np.array2string(np.asarray(m), separator=", ")
+
+
+def format_eigenvalues(values: np.ndarray) -> str:
+    """Comma-separated eigenvalues, a ± bj only where the imaginary part is non-zero."""
+
+    def one(z: complex) -> str:
+        if abs(z.imag) <= 1e-12 * max(1.0, abs(z)):
+            return f"{z.real:.6g}"
+        return f"{z.real:.6g}{z.imag:+.6g}j"
+
+    return ", ".join(one(complex(z)) for z in values)
+
+
+def stability(lin: Linearization) -> str:
+    """One line: how many modes are unstable in continuous and in discrete time."""
+    n_c = int((lin.eigenvalues().real > 1e-12).sum())
+    text = f"{n_c} eigenvalue(s) of A with Re > 0"
+    if lin.Ad is not None:
+        n_d = int((np.abs(lin.discrete_eigenvalues()) > 1 + 1e-12).sum())
+        text += f", {n_d} of Ad with |z| > 1"
+    if n_c:
+        return text + ": unstable"
+    stable = bool((lin.eigenvalues().real < -1e-12).all())
+    return text + (": asymptotically stable" if stable else ": eigenvalues on the imaginary axis")
+
+
+def report(cfg, robot, lin: Linearization, learner=None) -> str:
+    """The text ``pinrl-linearize`` prints; with ``learner=lqr`` also the gain and closed loop."""
+    lines = [
+        f"robot={cfg.robot.name}, dt={lin.dt} s (zero-order hold), nq={robot.model.nq}",
+        f"x = ({', '.join(robot.state_names())}), u = ({', '.join(robot.action_names())})",
+        f"equilibrium: q_eq = {format_matrix(lin.q_eq)}, v_eq = {format_matrix(lin.v_eq)}, "
+        f"tau_eq = {format_matrix(lin.tau_eq)}",
+    ]
+    for name in ("A", "B", "Ad", "Bd"):
+        lines += [f"{name} =", format_matrix(getattr(lin, name))]
+    lines += [
+        f"eigenvalues of A:  {format_eigenvalues(lin.eigenvalues())}",
+        f"eigenvalues of Ad: {format_eigenvalues(lin.discrete_eigenvalues())}",
+        stability(lin),
+    ]
+    if learner is not None:
+        lines += [
+            f"LQR gain K ({'discrete' if getattr(cfg.learner, 'discrete', True) else 'continuous'}"
+            " Riccati), "
+            "u = u_eq - K (x - x_eq):",
+            format_matrix(learner.gain.numpy()),
+            f"closed-loop eigenvalues of Ad - Bd K: "
+            f"{format_eigenvalues(learner.closed_loop_eigenvalues())}",
+        ]
+    return "\n".join(lines)
+
+
+def main(argv: list[str] | None = None) -> None:
+    """Console entry point of ``pinrl-linearize``: print A, B, Ad, Bd and their eigenvalues."""
+    p = parser(PROG, "Linearise the configured robot at its equilibrium (A, B, Ad, Bd).")
+    p.add_argument("--json", metavar="PATH", help="also write the matrices as JSON")
+    args = p.parse_args(argv)
+    cfg, robot, learner = load(PROG, args.overrides)
+    lin = linearize(robot, dt=cfg.env.dt)
+    print(report(cfg, robot, lin, learner))
+    if args.json:
+        names = {"state_names": robot.state_names(), "action_names": robot.action_names()}
+        out = {"robot": cfg.robot.name, **names, **lin.to_dict()}
+        if learner is not None:
+            out["lqr_gain"] = learner.gain.tolist()
+        path = Path(args.json)
+        try:
+            path.write_text(json.dumps(out, indent=2) + "\n")
+        except OSError as exc:
+            fail(PROG, f"--json={args.json!r} cannot be written ({exc.strerror})")
+        print(f"-> {path}")
