@@ -54,12 +54,12 @@ def load(prog: str, overrides: list[str]):
     from hydra.errors import HydraException
     from omegaconf.errors import OmegaConfBaseException
 
-    from framework.cli import _explain
     from framework.config import compose_train_config
     from framework.errors import ConfigError
     from framework.learner import LEARNERS
     from framework.registry import RegistryError
     from framework.robot import make_robot
+    from framework.tools.train import _explain
 
     try:
         cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)

@@ -15,7 +15,7 @@ from framework.learner import LEARNERS
 from framework.robot import ROBOTS
 from tests.conftest import PLUGIN_SITE
 
-TRAIN = [sys.executable, "-c", "from framework.cli import main; main()"]
+TRAIN = [sys.executable, "-c", "from framework.tools.train import main; main()"]
 
 
 def run_train(tmp_path: Path, *args: str, site: Path = PLUGIN_SITE, run: str = "run"):
