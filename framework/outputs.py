@@ -125,9 +125,11 @@ def write_stats(result: RunResult, path: Path) -> None:
     atomic_write(path, write)
 
 
-def write_run(result: RunResult, run_dir: Path, meta: dict, extra: dict | None = None) -> dict:
+def write_run(result: RunResult, run_dir: Path, meta: dict, extra: dict | None = None,
+              reference=None) -> dict:  # fmt: skip
     """Write every output of a finished run into ``run_dir``; returns the summary (with
-    ``extra`` fields added)."""
+    ``extra`` fields added). ``reference``: a trace drawn dashed in the figures (pinrl-train
+    passes the LQR's, :func:`framework.control.reference.lqr_reference`)."""
     from framework import plots  # matplotlib import only when writing
 
     run_dir.mkdir(parents=True, exist_ok=True)
@@ -135,7 +137,7 @@ def write_run(result: RunResult, run_dir: Path, meta: dict, extra: dict | None =
     if result.stats is not None:
         write_stats(result, run_dir / "stats.csv")
     if result.cfg.log.figures:
-        plots.paper_figures(result, run_dir / "figures")
+        plots.paper_figures(result, run_dir / "figures", reference)
         if result.stats is not None:
             plots.seed_statistics(result, run_dir / "figures")
     save_checkpoint(run_dir, result.final_checkpoint)

@@ -60,17 +60,13 @@ def _save(fig, path: Path) -> None:
     plt.close(fig)
 
 
-def paper_figures(result: RunResult, out_dir: Path) -> list[Path]:
-    """One PNG per paper figure for batch member 0, plus ``overview.png`` with all five."""
+def paper_figures(result: RunResult, out_dir: Path, reference=None) -> list[Path]:
+    """One PNG per paper figure for batch member 0, plus ``overview.png`` with all five;
+    ``reference`` (a :class:`~framework.control.reference.Reference`) is drawn dashed."""
     out_dir.mkdir(parents=True, exist_ok=True)
     if result.log.shape[1] == 0:
         return []
     paths = []
-    reference = None
-    if result.cfg.log.lqr_reference and result.cfg.learner.name != "lqr":
-        from framework.reference import lqr_reference
-
-        reference = lqr_reference(result.env, result.log.shape[0])
     caption = f"seed {result.cfg.seed}; red lines: failures ({len(result.failure_steps[0])})"
     if reference is not None:
         caption += "; dashed: LQR reference"

@@ -31,7 +31,7 @@ import pinocchio as pin
 
 from framework.atomic import commit
 from framework.robot import Robot
-from framework.rollout import (
+from framework.tools.loaded_run import (
     LoadedRun,
     Rollout,
     RunArgumentParser,

@@ -1,7 +1,7 @@
 """``pinrl-eval RUN``: the basin of a finished run's learned controllers, from chosen starts.
 
-The run is rebuilt from its checkpoint (:func:`framework.rollout.load_run`) and each member's
-deterministic policy is evaluated as ``pinrl-train`` does after learning
+The run is rebuilt from its checkpoint (:func:`framework.tools.loaded_run.load_run`) and each
+member's deterministic policy is evaluated as ``pinrl-train`` does after learning
 (:mod:`framework.control.evaluation`), with the run's own ``eval`` settings unless options
 replace them. Writes ``eval.json`` (the summary fields: basin, basin_lqr, basin_vs_lqr, kicks)
 and ``basin.png`` into ``--out`` (default ``RUN/eval``); eval.json last, so a folder with it is
@@ -19,8 +19,8 @@ from framework.control.basin_plot import basin_figure
 from framework.control.evaluation import evaluate
 from framework.errors import ConfigError
 from framework.outputs import atomic_write
-from framework.rollout import RunArgumentParser, RunError, load_run
 from framework.starts import EVAL_STARTS
+from framework.tools.loaded_run import RunArgumentParser, RunError, load_run
 
 PROG = "pinrl-eval"
 OPTIONS = {

@@ -27,7 +27,8 @@ from torch import nn
 
 from framework.atomic import commit
 from framework.robot import Robot
-from framework.rollout import (
+from framework.tools.c_source import ExportInfo, c_double, c_header, c_rows
+from framework.tools.loaded_run import (
     LoadedRun,
     RunArgumentParser,
     RunError,
@@ -36,7 +37,6 @@ from framework.rollout import (
     load_run,
     torque_limit,
 )
-from framework.tools.c_source import ExportInfo, c_double, c_header, c_rows
 
 PROG = "pinrl-export"
 FORMATS = ("c", "torchscript", "onnx")

@@ -10,8 +10,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from framework.rollout import LoadedRun, torque_limit
 from framework.tools.c_source import c_double, c_header, c_rows
+from framework.tools.loaded_run import LoadedRun, torque_limit
 
 C_ACTIVATIONS = {
     "tanh": "tanh(h)",

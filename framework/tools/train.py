@@ -118,6 +118,19 @@ def precheck(argv: list[str]) -> None:
             _validate([*plain, f"{o.get_key_element()}={value}"])
 
 
+def lqr_trace(result):
+    """The LQR's closed loop from the run's initial state, for the figures (None if the figures
+    or ``log.lqr_reference`` are off, nothing is logged, or the learner is the LQR)."""
+    cfg = result.cfg
+    if not (cfg.log.figures and cfg.log.lqr_reference) or result.log.shape[1] == 0:
+        return None
+    if cfg.learner.name == "lqr":
+        return None
+    from framework.control.reference import lqr_reference
+
+    return lqr_reference(result.env, result.log.shape[0])
+
+
 def _run(cfg: DictConfig) -> dict:
     """The Hydra task: one run into Hydra's output directory."""
     from framework.control.evaluation import evaluate_run
@@ -144,7 +157,7 @@ def _run(cfg: DictConfig) -> dict:
                 print(f"resuming {run_dir} from {path.name} at step {payload['step']}")
             result = train(tc, resume=payload, on_checkpoint=lambda p: save_checkpoint(run_dir, p))
             extra = evaluate_run(result, run_dir / "figures" if tc.log.figures else None)
-            summary = write_run(result, run_dir, meta, extra)
+            summary = write_run(result, run_dir, meta, extra, lqr_trace(result))
     except (RunDirError, CheckpointError) as exc:
         _fail(str(exc), exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"

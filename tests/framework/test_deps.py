@@ -29,3 +29,8 @@ def test_cycles_and_layering_violations_are_found(tmp_path):
     assert deps.cycles(g) == [["framework.core_a", "framework.core_b"]]
     bad = {(s, d) for s, d, _ in deps.violations(g)}
     assert bad == {("framework.core_b", "learners.x"), ("learners.x", "framework.tools.t")}
+
+
+def test_pinrl_has_no_import_cycle_and_keeps_its_layers(capsys):
+    """tools → control → core, plugins → core: the repository's own graph is clean."""
+    assert deps.main([]) == 0, capsys.readouterr().out

@@ -13,8 +13,8 @@ import pytest
 import torch
 
 from framework.outputs import write_run
-from framework.rollout import closed_loop, load_run, member_policy
 from framework.tools import export
+from framework.tools.loaded_run import closed_loop, load_run, member_policy
 from framework.trainer import train
 from tests.conftest import train_config
 

@@ -10,8 +10,8 @@ import pytest
 import torch
 
 from framework.outputs import write_run
-from framework.rollout import load_run
 from framework.tools import export
+from framework.tools.loaded_run import load_run
 from framework.trainer import train
 from tests.conftest import train_config
 from tests.framework.test_export import CC, compile_c

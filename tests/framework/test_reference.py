@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from framework.reference import lqr_reference
+from framework.control.reference import lqr_reference
 from framework.trainer import build
 from tests.conftest import train_config
 

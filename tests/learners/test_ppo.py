@@ -135,8 +135,8 @@ def test_bad_ppo_fields_are_refused_naming_the_field(override, field):
 @pytest.mark.parametrize("offset", ["none", "lqr"])
 def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path, offset):
     from framework.outputs import write_run
-    from framework.rollout import load_run, member_policy
     from framework.tools import export
+    from framework.tools.loaded_run import load_run, member_policy
     from tests.framework.test_export import load_c_policy
 
     opts = (*PPO, "sim_time=0.5", "log.figures=false", f"learner.action_offset={offset}")
