@@ -9,6 +9,7 @@ missing, truncated or corrupted.
 from __future__ import annotations
 
 import os
+import shutil
 import warnings
 from pathlib import Path
 
@@ -29,8 +30,14 @@ def save_checkpoint(run_dir: Path, payload: dict) -> Path:
     torch.save(payload, tmp)
     with open(tmp, "rb+") as f:
         os.fsync(f.fileno())
-    if path.exists():
-        os.replace(path, run_dir / PREVIOUS)
+    if path.exists():  # keep the previous one, while checkpoint.pt never stops existing
+        link = run_dir / f".{PREVIOUS}.tmp"
+        link.unlink(missing_ok=True)
+        try:
+            os.link(path, link)
+        except OSError:  # a file system without hard links
+            shutil.copy2(path, link)
+        os.replace(link, run_dir / PREVIOUS)
     os.replace(tmp, path)
     dir_fd = os.open(run_dir, os.O_RDONLY)
     try:

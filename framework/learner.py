@@ -74,6 +74,11 @@ class Learner(nn.Module):
     """The largest value V̂ can reach (1/(1 − γ) for rewards in [0, 1]); None if not defined.
     Recorded in summary.json."""
 
+    gamma: float | None = None
+    """The critic's discount factor γ; None if the learner has none. With ``log.td_gram_every``
+    and a learner that writes ``features`` and ``td_direction`` (ψ = φ(x) − γφ(x')), the trainer
+    records E[ψψᵀ] (:mod:`framework.diagnostics`)."""
+
     def bind(self, env) -> Learner:
         """Called once with the built env before the loop: read what the learner needs from the
         robot (its equilibrium, its LQR law, its start box). Default: nothing."""
@@ -96,6 +101,16 @@ class Learner(nn.Module):
         without one raises NotImplementedError and is trained but not evaluated.
         """
         raise NotImplementedError(f"learner {self.cfg.name!r} has no deterministic policy(obs)")
+
+    def export_policy(self, member: int, limit: torch.Tensor) -> nn.Module:
+        """Member ``member``'s deterministic controller as a standalone float64 ``nn.Module``,
+        obs [N, d] → torque [N, nu] within ±``limit`` [nu] (the robot's effort limit): what
+        ``pinrl-export`` writes. TorchScript and ONNX need nothing more; ``--format c`` also needs
+        a method ``c_sources(info: ExportInfo) -> {file name: text}``
+        (:mod:`framework.control.c_source`), and an optional ``example_obs()`` [N, d] names the
+        states the export is checked at. Raise :class:`~framework.errors.ConfigError` for a
+        configuration that cannot be exported. Default: the learner is not exportable."""
+        raise NotImplementedError(f"learner {self.cfg.name!r} has no export_policy")
 
     def learning_curves(self) -> dict[str, torch.Tensor]:
         """Signals recorded once per learning update, name → [U, B] (``step``: the control

@@ -30,7 +30,7 @@ def td_gram_condition(result: RunResult) -> dict:
     m = result.td_moments
     if m is None:
         return {}
-    gamma = result.cfg.learner.gamma
+    gamma = result.learner.gamma
     return {
         "td_gram_condition": m.visited_condition(gamma),
         "td_gram_relative_condition": m.relative_condition(gamma),

@@ -92,16 +92,54 @@ def resume_argv(argv: list[str]) -> list[str]:
         load_checkpoint(run_dir)
     except CheckpointError as exc:
         raise RunDirError(f"resume={run_dir}: {exc}") from None
-    others = [a for a in argv if not a.startswith("resume=")]
-    changed = [a for a in others if not a.startswith(RESUME_KEEPS)]
-    if changed:
-        raise RunDirError(
-            f"resume={run_dir} continues the run with its own config; "
-            f"remove {' '.join(changed)} (only log.* and debug may change)"
-        )
     saved = [
         str(o)
         for o in OmegaConf.load(overrides_file)
         if not str(o).startswith(("resume=", "hydra.run.dir=", *RESUME_KEEPS))
     ]
-    return [*saved, *others, f"resume={run_dir}", f"hydra.run.dir={run_dir}"]
+    others = [a for a in argv if not a.startswith("resume=")]
+    same_dir = [a for a in others if a.startswith("hydra.run.dir=")
+                and Path(a.split("=", 1)[1]).expanduser().resolve() == run_dir]  # fmt: skip
+    others = [a for a in others if a not in same_dir]
+    changed = differing(saved, [a for a in others if not a.startswith(RESUME_KEEPS)])
+    if changed:
+        raise RunDirError(
+            f"resume={run_dir} continues the run with its own config; "
+            f"remove {' '.join(changed)} (only log.* and debug may change; the run's own "
+            "values may be repeated)"
+        )
+    kept = [a for a in others if a.startswith(RESUME_KEEPS)]
+    return [*saved, *kept, f"resume={run_dir}", f"hydra.run.dir={run_dir}"]
+
+
+def differing(saved: list[str], others: list[str]) -> list[str]:
+    """The overrides in ``others`` that change the config composed from ``saved``: re-running a
+    command with ``resume=DIR`` appended repeats the run's own values, which are accepted."""
+    if not others:
+        return []
+    from hydra import compose, initialize_config_module
+    from hydra.errors import HydraException
+    from omegaconf.errors import OmegaConfBaseException
+
+    from framework.config import register_configs
+
+    register_configs()
+
+    def composed(overrides: list[str]):
+        with initialize_config_module(config_module="conf", version_base="1.3"):
+            cfg = compose("config", overrides=overrides)
+        return OmegaConf.to_container(cfg, resolve=False)
+
+    try:
+        base = composed(saved)
+    except (HydraException, OmegaConfBaseException):  # the run's own overrides fail now
+        return others
+    changed = []
+    for a in others:
+        try:
+            same = composed([*saved, a]) == base
+        except (HydraException, OmegaConfBaseException):  # not the run's own value
+            same = False
+        if not same:
+            changed.append(a)
+    return changed

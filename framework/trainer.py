@@ -268,7 +268,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
-    gram_every, gamma = cfg.log.td_gram_every, getattr(cfg.learner, "gamma", None)
+    gram_every, gamma = cfg.log.td_gram_every, learner.gamma
     ckpt_every = cfg.checkpoint_every
     nan = torch.tensor(float("nan"), dtype=torch.float64)
     q, v = state.q, state.v
@@ -315,7 +315,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 elif m < b:
                     row = [x[:m] for x in row]
                 torch.cat(row, dim=1, out=state.log[k])
-            if gram_every and k % gram_every == 0 and "td_direction" in td.keys():
+            if gram_every and gamma and k % gram_every == 0 and "td_direction" in td.keys():
                 phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
                 state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])
                 state.moments.add(phi, (phi - psi) / gamma)  # φ' from ψ = φ − γφ'

@@ -75,3 +75,32 @@ class BatchedMLP(nn.Module):
             if layer < last:
                 h = self._act(h)
         return h.squeeze(-2) if x.dim() == 2 else h.reshape(*x.shape[:-1], h.shape[-1])
+
+
+class ValueNet(nn.Module):
+    """V̂(x) [B] = MLP((x − x_c) / obs_scale): the critic, one net per member."""
+
+    def __init__(self, mlp: BatchedMLP, obs_scale: torch.Tensor, obs_center: torch.Tensor):
+        super().__init__()
+        self.mlp, self.obs_scale, self.obs_center = mlp, obs_scale, obs_center
+
+    def forward(self, observation: torch.Tensor) -> torch.Tensor:
+        """[B, obs_dim] → [B]."""
+        return self.mlp((observation - self.obs_center) / self.obs_scale).squeeze(-1)
+
+
+def member_rows(per_member: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
+    """[B] viewed as [B, 1, …] to broadcast against ``like``."""
+    return per_member.view(-1, *([1] * (like.dim() - 1)))
+
+
+def member_norm(tensors: list[torch.Tensor]) -> torch.Tensor:
+    """‖(t_1[b], t_2[b], …)‖ [B]: each member's norm over all its tensors.
+
+    The tensors' squared norms are added one after the other, not by a reduction over a
+    stacked dim, whose order of summation would depend on B.
+    """
+    total = tensors[0].flatten(1).square().sum(1)
+    for t in tensors[1:]:
+        total = total + t.flatten(1).square().sum(1)
+    return total.sqrt()

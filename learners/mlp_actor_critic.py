@@ -21,14 +21,14 @@ from typing import Any
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule
-from torch import nn
 from torch.func import functional_call
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import noise_std
 from learners.losses import ResidualGradientLoss
-from learners.mlp import ACTIVATIONS, BatchedMLP
+from learners.mlp import ACTIVATIONS, BatchedMLP, ValueNet, member_norm, member_rows
+from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable, OUNoise
 from learners.rbf_actor_critic import FAILURE_VALUES
 from learners.residual import LQROffset
@@ -149,35 +149,6 @@ class MLPActorCriticConfig(LearnerConfig):
                 )
 
 
-class ValueNet(nn.Module):
-    """V̂(x) [B] = MLP((x − x_c) / obs_scale): the critic, one net per member."""
-
-    def __init__(self, mlp: BatchedMLP, obs_scale: torch.Tensor, obs_center: torch.Tensor):
-        super().__init__()
-        self.mlp, self.obs_scale, self.obs_center = mlp, obs_scale, obs_center
-
-    def forward(self, observation: torch.Tensor) -> torch.Tensor:
-        """[B, obs_dim] → [B]."""
-        return self.mlp((observation - self.obs_center) / self.obs_scale).squeeze(-1)
-
-
-def _rows(per_member: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    """[B] viewed as [B, 1, …] to broadcast against ``like``."""
-    return per_member.view(-1, *([1] * (like.dim() - 1)))
-
-
-def member_norm(tensors: list[torch.Tensor]) -> torch.Tensor:
-    """‖(t_1[b], t_2[b], …)‖ [B]: each member's norm over all its tensors.
-
-    The tensors' squared norms are added one after the other, not by a reduction over a
-    stacked dim, whose order of summation would depend on B.
-    """
-    total = tensors[0].flatten(1).square().sum(1)
-    for t in tensors[1:]:
-        total = total + t.flatten(1).square().sum(1)
-    return total.sqrt()
-
-
 @LEARNERS.register("mlp_actor_critic")
 class MLPActorCritic(Learner):
     """Critic V̂(x) and actor A(x) as B independent MLPs; u = u_max ⊙ (tanh A(x) + σn/u_max).
@@ -229,6 +200,7 @@ class MLPActorCritic(Learner):
             for i, p in enumerate(self.actor.parameters()):
                 z = torch.zeros_like(p).repeat_interleave(self.k, 0)
                 self.register_buffer(f"actor_trace_{i}", z)
+        self.gamma = cfg.gamma
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
 
@@ -286,6 +258,11 @@ class MLPActorCritic(Learner):
         """τ_eq (or 0), or u_LQR(x) with ``action_offset: lqr``: what the learned part adds to."""
         return self.action_offset if self.prior is None else self.prior(obs)
 
+    def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
+        """Member ``member``'s actor (eq. 11 without noise) as a standalone module."""
+        return member_policy(self.actor, member, len(self.u_max), self.obs_center, self.obs_scale,
+                             self.action_offset, self.u_max, limit, self.prior)  # fmt: skip
+
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max ⊙ tanh(A(x)) + σ ⊙ n (eq. 11), σ = u_max·σ0·clip((V_max − V̂)/V_max).
 
@@ -337,7 +314,7 @@ class MLPActorCritic(Learner):
         delta = loss["td_error"]
         if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
             norm2 = member_norm(list(critic_grads)).square().clamp_min(1e-300)
-            critic_grads = [g * _rows(delta.square() / norm2, g) for g in critic_grads]
+            critic_grads = [g * member_rows(delta.square() / norm2, g) for g in critic_grads]
         actor_dirs = actor_grads
         if cfg.actor_trace:  # z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a
             actor_dirs = self.actor_traces
@@ -347,16 +324,16 @@ class MLPActorCritic(Learner):
         step = torch.where(finite, delta, 0.0)
         critic_scale = self._clip_scale(critic_grads, finite)
         if critic_scale is not None:
-            critic_grads = [g * _rows(critic_scale, g) for g in critic_grads]
+            critic_grads = [g * member_rows(critic_scale, g) for g in critic_grads]
         actor_scale = self._clip_scale(actor_dirs, finite, step.abs())
         if actor_scale is not None:
             step = step * actor_scale
         self._critic_step(critic_params, [self._mean_over_robots(g) for g in critic_grads])
         for p, z in zip(actor_params, actor_dirs):  # w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10)
             if self.k == 1:
-                p.data.addcmul_(z, _rows(step, z), value=cfg.actor_lr)
+                p.data.addcmul_(z, member_rows(step, z), value=cfg.actor_lr)
             else:  # the mean of the member's K robot steps
-                p.data.add_(self._mean_over_robots(z * _rows(step, z)), alpha=cfg.actor_lr)
+                p.data.add_(self._mean_over_robots(z * member_rows(step, z)), alpha=cfg.actor_lr)
         if cfg.actor_trace and failed.any():  # a failure ends the trajectory z belongs to
             for z in actor_dirs:
                 z[failed] = 0.0

@@ -32,8 +32,8 @@ from torchrl.objectives.value import GAE
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from framework.seeding import member_generator
-from learners.mlp import ACTIVATIONS, BatchedMLP
-from learners.mlp_actor_critic import member_norm
+from learners.mlp import ACTIVATIONS, BatchedMLP, member_norm
+from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 from learners.residual import LQROffset
 
@@ -245,6 +245,12 @@ class PPO(Learner):
         """The mean action u_max·tanh(loc(x)) (+ u_LQR(x)) [B, …, nu]: no sampling."""
         dist, _ = self._dist(obs)
         return dist.deterministic_sample + self._offset(obs)
+
+    def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
+        """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
+        (loc) behind its ObservationNorm."""
+        return member_policy(self.actor_net, member, self.nu, self.norm.loc, self.norm.scale,
+                             self.tau_eq, self.u_max, limit, self.prior)  # fmt: skip
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise;

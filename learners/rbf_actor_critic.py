@@ -20,6 +20,7 @@ from learners.critics import (
 )
 from learners.features import RBFConfig, RBFFeatures
 from learners.noise import NoiseTable, OUNoise
+from learners.rbf_policy import RBFPolicy
 from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
@@ -138,6 +139,7 @@ class RBFActorCritic(Learner):
             self.register_buffer("actor_trace", torch.zeros(rows, k, nu, dtype=torch.float64))
         if cfg.critic_trace:
             self.register_buffer("critic_trace", torch.zeros(rows, k, dtype=torch.float64))
+        self.gamma = cfg.gamma
         self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
         self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
@@ -190,6 +192,15 @@ class RBFActorCritic(Learner):
             pre = torch.matmul(phi.flatten(1, -2), self.actor_weight).reshape(*phi.shape[:-1], -1)
         u = self.cfg.u_max * torch.tanh(pre)
         return u if self.prior is None else self.prior(obs) + u
+
+    def export_policy(self, member: int, limit: torch.Tensor) -> RBFPolicy:
+        """Member ``member``'s actor u = clip(u_max·tanh(φ(x)ᵀw_a), ±min(limit, u_max))."""
+        if self.prior is not None:
+            allowed = "none to export (a residual RBF run is not exported yet)"
+            raise ConfigError("learner.action_offset", self.cfg.action_offset, allowed)
+        u_max, feats = self.cfg.u_max, self.features
+        limit = torch.clamp(limit.to(torch.float64), max=u_max)
+        return RBFPolicy(feats.centres, feats.size, self.actor_weight[member], u_max, limit)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""

@@ -1,17 +1,11 @@
 # @package _global_
-# The paper's pendulum, reward, failure |x| >= 0.3, u_max = 5, dt and 10 x 10 RBF grid, trained to
-# balance from the whole evaluation box rather than to survive one state: members start and are
-# re-initialised uniformly over the pendulum's start box (|x| <= 0.25 rad, |x_dot| <= 1 rad/s) and
-# are pushed at random while they learn. Learner switches as pendulum_robust, with a grid that
-# spans x_dot in [-2, 2] (pushes reach it), larger actor steps and much more exploration noise.
-# Results: docs/results/presets.md (pinrl-presets).
+# The paper's learner trained to balance from the whole start box.
+# Why each value: docs/guides/presets.md#pendulum_balance
 defaults:
   - override /robot: pendulum
   - override /learner: rbf_actor_critic
 
 sim_time: 300.0
-env:
-  dt: 0.01
 starts:
   mode: uniform               # over robot.start_box(): |x| <= 0.25, |x_dot| <= 1
 pushes:
@@ -20,9 +14,7 @@ pushes:
 eval:
   kicks: [1.0]
 learner:
-  u_max: 5.0
   rbf:
-    num_centres: [10, 10]
     low: [-0.3, -2.0]
     high: [0.3, 2.0]
   gamma: 0.98                 # horizon 0.5 s (V_max = 50)

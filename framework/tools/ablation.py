@@ -7,12 +7,12 @@ of V_max on the successful seeds) goes to stdout and, with ``--out``, to a markd
 
 from __future__ import annotations
 
-import argparse
 import statistics
 from pathlib import Path
 
 from framework.config import compose_train_config
 from framework.outputs import atomic_write
+from framework.tools.cli import CommandParser, positive_int, run_command
 from framework.trainer import train
 
 ROWS = [
@@ -45,10 +45,14 @@ def measure(overrides: list[str], seeds: int, seed: int, sim_time: float = 120.0
     }
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-ablation``."""
-    p = argparse.ArgumentParser(prog="pinrl-ablation", description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=100)
+    return run_command("pinrl-ablation", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int | None:
+    p = CommandParser(prog="pinrl-ablation", description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--sim-time", type=float, default=120.0, help="s per run (the preset's 120)")
     p.add_argument("--out", help="also write the markdown table here")

@@ -31,11 +31,10 @@ import pinocchio as pin
 
 from framework.atomic import commit
 from framework.robot import Robot
+from framework.tools.cli import CommandParser, UsageError, run_command
 from framework.tools.loaded_run import (
     LoadedRun,
     Rollout,
-    RunArgumentParser,
-    RunError,
     check_member,
     closed_loop,
     joint_units,
@@ -72,7 +71,7 @@ def robot_geometry(robot: Robot) -> Geometry:
         return Geometry(model, *custom)
     urdf = getattr(robot.cfg, "urdf", None)
     if not urdf or not Path(urdf).is_file():
-        raise RunError(
+        raise UsageError(
             f"robot {robot.cfg.name!r} has no URDF file (robot.urdf={urdf!r}); "
             "allowed: a robot with robot.urdf or a geometry_models() method"
         )
@@ -332,7 +331,7 @@ def animate(run: LoadedRun, member: int, seconds: float, out: Path) -> tuple[Rol
 
 def parser() -> argparse.ArgumentParser:
     """The command line of pinrl-animate."""
-    p = RunArgumentParser(
+    p = CommandParser(
         prog=PROG, description="Animate a trained controller: 3-D HTML and a 2-D GIF."
     )
     p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
@@ -346,24 +345,24 @@ def parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-animate``; returns the exit status (0, or 2 on bad input)."""
-    try:
-        args = parser().parse_args(argv)
-        if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
-            raise RunError(f"--seconds={args.seconds} is invalid; allowed: 0 < seconds ≤ 3600")
-        if importlib.util.find_spec("meshcat") is None:
-            raise RunError("the meshcat package is missing; allowed: pip install meshcat==0.3.2")
-        run = load_run(args.run_dir)
-        member = check_member(run, args.member)
-        member_policy(run, member)  # refuses learners without a deterministic policy
-        robot_geometry(run.robot)  # refuses robots without geometry, before writing
-        name = "animation" if member == 0 else f"animation_member{member}"
-        out = args.out or run.run_dir / name
-        if out.exists() and not out.is_dir():
-            raise RunError(f"--out={str(out)!r} is a file; allowed: a directory")
-        rollout, paths = animate(run, member, args.seconds, out)
-    except RunError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+    return run_command(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
+    args = parser().parse_args(argv)
+    if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
+        raise UsageError(f"--seconds={args.seconds} is invalid; allowed: 0 < seconds ≤ 3600")
+    if importlib.util.find_spec("meshcat") is None:
+        raise UsageError("the meshcat package is missing; allowed: pip install meshcat==0.3.2")
+    run = load_run(args.run_dir)
+    member = check_member(run, args.member)
+    member_policy(run, member)  # refuses learners without a deterministic policy
+    robot_geometry(run.robot)  # refuses robots without geometry, before writing
+    name = "animation" if member == 0 else f"animation_member{member}"
+    out = args.out or run.run_dir / name
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
+    rollout, paths = animate(run, member, args.seconds, out)
     times = [f"{(k + 1) * rollout.dt:.2f}" for k in rollout.failure_steps]
     failed = f"{len(times)} failure(s) at t = {', '.join(times)} s" if times else "no failure"
     print(

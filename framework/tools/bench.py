@@ -9,7 +9,6 @@ Machines are shared and noisy: every timing is the best of ``--repeat`` runs.
 
 from __future__ import annotations
 
-import argparse
 import json
 import platform
 import time
@@ -21,6 +20,8 @@ import torch
 
 from framework.config import compose_train_config
 from framework.control.evaluation import evaluate_run
+from framework.robot import ROBOTS
+from framework.tools.cli import CommandParser, UsageError, positive_int, positive_ints, run_command
 from framework.trainer import build, train
 
 
@@ -135,12 +136,23 @@ def gymnasium_pendulum(batch: int, steps: int, repeat: int) -> float | None:
     return us
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-bench``."""
-    p = argparse.ArgumentParser(prog="pinrl-bench", description=__doc__.splitlines()[0])
+    return run_command("pinrl-bench", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int | None:
+    p = CommandParser(prog="pinrl-bench", description=__doc__.splitlines()[0])
     p.add_argument("--sim-time", type=float, default=120.0, help="s simulated per paper run")
-    p.add_argument("--batch", type=int, default=1024, help="seeds in the batched paper run")
-    p.add_argument("--env-batches", default="1,1024,8192", help="batch sizes for env stepping")
+    p.add_argument(
+        "--batch", type=positive_int, default=1024, help="seeds in the batched paper run"
+    )
+    p.add_argument(
+        "--env-batches",
+        type=positive_ints,
+        default="1,1024,8192",
+        help="batch sizes for env stepping",
+    )
     p.add_argument("--env-steps", type=int, default=200, help="control steps per env timing")
     p.add_argument(
         "--env-robots", default="pendulum,leg_swing,leg_balance", help="robots for env stepping"
@@ -184,11 +196,15 @@ def main(argv: list[str] | None = None) -> None:
         "| TorchRL EnvBase.step µs | gymnasium Pendulum-v1 µs |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    for robot in args.env_robots.split(","):
+    robots = args.env_robots.split(",")
+    if unknown := [r for r in robots if r not in ROBOTS.names()]:
+        allowed = ", ".join(ROBOTS.names())
+        raise UsageError(f"--env-robots={unknown[0]!r} is unknown; allowed: {allowed}")
+    for robot in robots:
         # the pendulum under the default experiment; other robots under the LQR (any dimension)
         overrides = [] if robot == "pendulum" else ["~experiment", f"robot={robot}", "learner=lqr"]
         results["env"][robot] = {}
-        for b in (int(x) for x in args.env_batches.split(",")):
+        for b in args.env_batches:
             steps = max(2, args.env_steps // max(1, b // 1024))
             r = env_stepping(b, steps, args.repeat, overrides)
             gym_us = None

@@ -14,7 +14,6 @@ bound allows a good linear controller.
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
 import numpy as np
@@ -28,6 +27,7 @@ from framework.control.rollout import Controller, closed_loop
 from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
 from framework.starts import equilibrium_state
+from framework.tools.cli import CommandParser, UsageError, positive_int, run_command
 from framework.trainer import build, train
 
 PRESETS = ("paper_pendulum", "pendulum_robust", "pendulum_balance", "lqr_pendulum")
@@ -97,8 +97,9 @@ def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str) -> dict
     env, _ = build(compose_train_config([f"experiment={preset}", "log.progress=false"]))
     law = lqr_controller(env.robot, env.dt)
     if law is None:
-        raise SystemExit(f"pinrl-disturbance: --reference: {env.robot.cfg.name} has no "
-                         "stabilising LQR")  # fmt: skip
+        name = env.robot.cfg.name
+        allowed = "presets of a robot the LQR balances"
+        raise UsageError(f"--reference: {name} has no stabilising LQR; allowed: {allowed}")
     ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt), 1)
     fr = ok.double().mean(1).numpy()
     return row(f"LQR of {env.robot.cfg.name} (model)", 1, 1, kicks, fr, fr)
@@ -122,10 +123,14 @@ def largest(kicks: np.ndarray, fractions: np.ndarray) -> float | None:
     return float(kicks[first_fail - 1]) if first_fail > 0 else 0.0
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-disturbance``: the table, and with ``--out`` its files."""
-    p = argparse.ArgumentParser(prog="pinrl-disturbance", description=__doc__.splitlines()[0])
-    p.add_argument("--seeds", type=int, default=100)
+    return run_command("pinrl-disturbance", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int | None:
+    p = CommandParser(prog="pinrl-disturbance", description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--max-kick", type=float, default=3.0, help="largest push tried (--unit)")
     p.add_argument("--step", type=float, default=0.05, help="push grid step (--unit)")

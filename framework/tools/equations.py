@@ -17,8 +17,8 @@ import pinocchio as pin
 import sympy as sp
 
 from framework.control.linearize import Linearization, equilibrium, linearize
+from framework.tools.cli import UsageError, run_command
 from framework.tools.linearize import (
-    fail,
     format_eigenvalues,
     format_matrix,
     load,
@@ -273,12 +273,16 @@ def equations_report(cfg, robot) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-equations``: the report to stdout or ``--out``."""
+    return run_command(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> None:
     p = parser(PROG, "Markdown report of the configured robot's equations of motion.")
     p.add_argument("--out", metavar="PATH", help="write the report here instead of stdout")
     args = p.parse_args(argv)
-    cfg, robot, _ = load(PROG, args.overrides)
+    cfg, robot, _ = load(args.overrides)
     text = equations_report(cfg, robot)
     if not args.out:
         print(text)
@@ -286,5 +290,5 @@ def main(argv: list[str] | None = None) -> None:
     try:
         Path(args.out).write_text(text + "\n")
     except OSError as exc:
-        fail(PROG, f"--out={args.out!r} cannot be written ({exc.strerror})")
+        raise UsageError(f"--out={args.out!r} cannot be written ({exc.strerror})") from exc
     print(f"-> {args.out}")

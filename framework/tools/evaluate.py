@@ -20,7 +20,8 @@ from framework.control.evaluation import evaluate
 from framework.errors import ConfigError
 from framework.outputs import atomic_write
 from framework.starts import EVAL_STARTS
-from framework.tools.loaded_run import RunArgumentParser, RunError, load_run
+from framework.tools.cli import CommandParser, UsageError, run_command
+from framework.tools.loaded_run import load_run
 
 PROG = "pinrl-eval"
 OPTIONS = {
@@ -36,9 +37,9 @@ OPTIONS = {
 """EvalConfig field → the option that sets it (errors name the option)."""
 
 
-def parser() -> RunArgumentParser:
+def parser() -> CommandParser:
     """The command line of pinrl-eval."""
-    p = RunArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    p = CommandParser(prog=PROG, description=__doc__.splitlines()[0])
     p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
     p.add_argument("--seconds", type=float, help="hold time per start, s")
     p.add_argument("--starts", help=f"one of: {', '.join(EVAL_STARTS)}")
@@ -54,41 +55,41 @@ def parser() -> RunArgumentParser:
 
 
 def eval_config(run, args):
-    """The run's EvalConfig with the options given on the command line (raises RunError)."""
+    """The run's EvalConfig with the options given on the command line (raises UsageError)."""
     given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
     cfg = dataclasses.replace(run.cfg.eval, **given)
     try:
         cfg.validate()
     except ConfigError as exc:
         option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
-        raise RunError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
+        raise UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
     return cfg
 
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-eval``; returns the exit status (0, or 2 on bad input)."""
+    return run_command(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int:
+    args = parser().parse_args(argv)
+    if not (args.run_dir / "summary.json").is_file():
+        raise UsageError(
+            f"{str(args.run_dir)!r} is not a finished run (no summary.json); allowed: a "
+            "run directory that pinrl-train completed"
+        )
+    run = load_run(args.run_dir)
+    cfg = eval_config(run, args)
+    out = args.out or run.run_dir / "eval"
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
     try:
-        args = parser().parse_args(argv)
-        if not (args.run_dir / "summary.json").is_file():
-            raise RunError(
-                f"{str(args.run_dir)!r} is not a finished run (no summary.json); allowed: a "
-                "run directory that pinrl-train completed"
-            )
-        run = load_run(args.run_dir)
-        cfg = eval_config(run, args)
-        out = args.out or run.run_dir / "eval"
-        if out.exists() and not out.is_dir():
-            raise RunError(f"--out={str(out)!r} is a file; allowed: a directory")
-        try:
-            basin = evaluate(run.env, run.learner, cfg, lqr=not args.no_lqr)
-        except NotImplementedError as exc:
-            raise RunError(str(exc)) from exc
-        except ConfigError as exc:
-            option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
-            raise RunError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
-    except RunError as exc:
-        print(f"{PROG}: error: {exc}", file=sys.stderr)
-        return 2
+        basin = evaluate(run.env, run.learner, cfg, lqr=not args.no_lqr)
+    except NotImplementedError as exc:
+        raise UsageError(str(exc)) from exc
+    except ConfigError as exc:
+        option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
+        raise UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
     out.mkdir(parents=True, exist_ok=True)
     basin_figure(basin, run.robot.state_names(), out / "basin.png")
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],

@@ -7,13 +7,13 @@ second moments of the visited (φ(x), φ(x')). Written to ``--out``: ``gamma_stu
 
 from __future__ import annotations
 
-import argparse
 import statistics
 import warnings
 from pathlib import Path
 
 from framework.config import compose_train_config
 from framework.outputs import atomic_write
+from framework.tools.cli import CommandParser, positive_int, run_command
 from framework.trainer import train
 
 COLUMNS = [
@@ -107,11 +107,15 @@ def write(rows: list[dict], out: Path, command: str) -> None:
     atomic_write(out / "gamma_study.png", lambda p: fig.savefig(p, dpi=110, format="png"))
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-gamma-study``."""
-    p = argparse.ArgumentParser(prog="pinrl-gamma-study", description=__doc__.splitlines()[0])
+    return run_command("pinrl-gamma-study", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int | None:
+    p = CommandParser(prog="pinrl-gamma-study", description=__doc__.splitlines()[0])
     p.add_argument("--gammas", default="0.6,0.7,0.8,0.85,0.9,0.95")
-    p.add_argument("--seeds", type=int, default=100)
+    p.add_argument("--seeds", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--sim-time", type=float, default=120.0)
     p.add_argument("--out", default="docs/gamma_study")

@@ -6,70 +6,43 @@ The linearisation itself is :mod:`framework.control.linearize`; this module is t
 
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-from framework.control.linearize import (
-    Linearization,
-    linearize,
-)
+from framework.control.linearize import Linearization, linearize
+from framework.tools.cli import CommandParser, UsageError, run_command
 
 PROG = "pinrl-linearize"
 
 
 # --- console scripts ----------------------------------------------------------------------------
-class _Parser(argparse.ArgumentParser):
-    """argparse whose errors are one line ``<prog>: error: …`` and exit status 2."""
-
-    def error(self, message: str):
-        """Print the one-line error and exit with status 2."""
-        fail(self.prog, message)
-
-
-def fail(prog: str, message: str) -> None:
-    """``<prog>: error: <message>`` on stderr, exit status 2 (as ``pinrl-train``)."""
-    print(f"{prog}: error: {message}", file=sys.stderr)
-    sys.exit(2)
-
-
-def parser(prog: str, description: str) -> argparse.ArgumentParser:
+def parser(prog: str, description: str) -> CommandParser:
     """A parser taking Hydra-style overrides (``robot=pendulum``) as positional arguments."""
-    p = _Parser(prog=prog, description=description)
+    p = CommandParser(prog=prog, description=description)
     p.add_argument("overrides", nargs="*", help="Hydra overrides of conf/config.yaml")
     return p
 
 
-def load(prog: str, overrides: list[str]):
-    """(cfg, robot, learner) of ``overrides``; config mistakes exit via :func:`fail`.
+def load(overrides: list[str]):
+    """(cfg, robot, learner) of ``overrides``; config mistakes raise pinrl's input errors.
 
     ``learner`` is a bound learner (one member) if the configured one has a gain (LQR), else
     None: only the robot and ``env.dt`` are needed to linearise, so the RBF learner's grid
     need not fit the robot.
     """
-    from hydra.errors import HydraException
-    from omegaconf.errors import OmegaConfBaseException
-
     from framework.config import compose_train_config
-    from framework.errors import ConfigError
     from framework.learner import LEARNERS
-    from framework.registry import RegistryError
     from framework.robot import make_robot
-    from framework.tools.train import _explain
 
-    try:
-        cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
-        robot, learner = make_robot(cfg.robot), None
-        if callable(getattr(LEARNERS.get(cfg.learner.name), "closed_loop_eigenvalues", None)):
-            from framework.trainer import build
+    cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
+    robot, learner = make_robot(cfg.robot), None
+    if callable(getattr(LEARNERS.get(cfg.learner.name), "closed_loop_eigenvalues", None)):
+        from framework.trainer import build
 
-            env, learner = build(cfg)  # build binds the learner to the env
-    except (HydraException, OmegaConfBaseException, ConfigError, RegistryError, ValueError) as exc:
-        fail(prog, _explain(exc))
+        env, learner = build(cfg)  # build binds the learner to the env
     return cfg, robot, learner
 
 
@@ -130,12 +103,16 @@ def report(cfg, robot, lin: Linearization, learner=None) -> str:
     return "\n".join(lines)
 
 
-def main(argv: list[str] | None = None) -> None:
+def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-linearize``: print A, B, Ad, Bd and their eigenvalues."""
+    return run_command(PROG, lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> None:
     p = parser(PROG, "Linearise the configured robot at its equilibrium (A, B, Ad, Bd).")
     p.add_argument("--json", metavar="PATH", help="also write the matrices as JSON")
     args = p.parse_args(argv)
-    cfg, robot, learner = load(PROG, args.overrides)
+    cfg, robot, learner = load(args.overrides)
     lin = linearize(robot, dt=cfg.env.dt)
     print(report(cfg, robot, lin, learner))
     if args.json:
@@ -147,5 +124,5 @@ def main(argv: list[str] | None = None) -> None:
         try:
             path.write_text(json.dumps(out, indent=2) + "\n")
         except OSError as exc:
-            fail(PROG, f"--json={args.json!r} cannot be written ({exc.strerror})")
+            raise UsageError(f"--json={args.json!r} cannot be written ({exc.strerror})") from exc
         print(f"-> {path}")

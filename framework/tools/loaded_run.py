@@ -9,7 +9,6 @@ robot's effort limit as the env clips every torque.
 
 from __future__ import annotations
 
-import argparse
 import hashlib
 import warnings
 from dataclasses import dataclass
@@ -27,23 +26,12 @@ from framework.errors import ConfigError
 from framework.learner import LEARNERS, Learner
 from framework.registry import RegistryError
 from framework.robot import ROBOTS, Robot
+from framework.tools.cli import UsageError
 
 CHECKPOINT = "checkpoint.pt"
 
 Rollout = Trajectory
 """One robot's closed loop (the name the export and animation tools use)."""
-
-
-class RunError(Exception):
-    """A run directory, or an option about it, that the command cannot use; one line."""
-
-
-class RunArgumentParser(argparse.ArgumentParser):
-    """argparse whose errors are RunError (one line, no usage block)."""
-
-    def error(self, message: str):
-        """Raise instead of printing usage and exiting."""
-        raise RunError(message)
 
 
 @dataclass
@@ -68,7 +56,7 @@ class LoadedRun:
 
 
 def config_from_yaml(text: str) -> TrainConfig:
-    """The validated TrainConfig of a checkpoint's ``config`` YAML (raises RunError)."""
+    """The validated TrainConfig of a checkpoint's ``config`` YAML (raises UsageError)."""
     try:
         raw = OmegaConf.create(text)
         robot_cls = ROBOTS.get(raw.robot.name).config_class
@@ -78,25 +66,25 @@ def config_from_yaml(text: str) -> TrainConfig:
             warnings.simplefilter("ignore")  # e.g. critic_lr above the stability bound
             return to_train_config(OmegaConf.merge(base, raw))
     except (RegistryError, ConfigError) as exc:
-        raise RunError(f"the run's config cannot be used here: {exc}") from exc
+        raise UsageError(f"the run's config cannot be used here: {exc}") from exc
     except Exception as exc:  # a YAML or schema mismatch: report its first line
         first = str(exc).strip().split("\n")[0]
-        raise RunError(f"the run's config cannot be read: {first}") from exc
+        raise UsageError(f"the run's config cannot be read: {first}") from exc
 
 
 def load_run(run_dir: str | Path) -> LoadedRun:
-    """Rebuild env and learner of ``run_dir`` from its checkpoint.pt (raises RunError)."""
+    """Rebuild env and learner of ``run_dir`` from its checkpoint.pt (raises UsageError)."""
     from framework.trainer import build
 
     run_dir = Path(run_dir)
     if not run_dir.is_dir():
-        raise RunError(
+        raise UsageError(
             f"run directory {str(run_dir)!r} does not exist; allowed: a directory "
             f"written by pinrl-train (with {CHECKPOINT})"
         )
     path = run_dir / CHECKPOINT
     if not path.is_file():
-        raise RunError(
+        raise UsageError(
             f"{str(run_dir)!r} has no {CHECKPOINT}; allowed: a run directory written by pinrl-train"
         )
     from framework.checkpoint import CheckpointError, load_checkpoint
@@ -105,9 +93,9 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         ckpt, path = load_checkpoint(run_dir)
         data = path.read_bytes()
     except (CheckpointError, OSError) as exc:
-        raise RunError(f"{exc}; allowed: a run directory written by pinrl-train") from exc
+        raise UsageError(f"{exc}; allowed: a run directory written by pinrl-train") from exc
     if not {"learner", "config"} <= set(ckpt):
-        raise RunError(f"{str(path)!r} lacks 'learner' or 'config'; allowed: a pinrl checkpoint")
+        raise UsageError(f"{str(path)!r} lacks 'learner' or 'config'; allowed: a pinrl checkpoint")
     cfg = config_from_yaml(ckpt["config"])
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -116,18 +104,18 @@ def load_run(run_dir: str | Path) -> LoadedRun:
         learner.load_state_dict(ckpt["learner"])
     except (RuntimeError, KeyError) as exc:
         first = str(exc).strip().split("\n")[0]
-        raise RunError(f"{str(path)!r} does not fit its own config: {first}") from exc
+        raise UsageError(f"{str(path)!r} does not fit its own config: {first}") from exc
     learner.eval()
     sha = hashlib.sha256(data).hexdigest()
     return LoadedRun(run_dir.resolve(), ckpt, sha, cfg, env, learner)
 
 
 def check_member(run: LoadedRun, member: int) -> int:
-    """``member`` if the run has that batch member (raises RunError)."""
+    """``member`` if the run has that batch member (raises UsageError)."""
     b = run.cfg.num_seeds
     if not 0 <= member < b:
         allowed = "0" if b == 1 else f"0 … {b - 1}"
-        raise RunError(f"--member={member} is invalid; allowed: {allowed} (num_seeds={b})")
+        raise UsageError(f"--member={member} is invalid; allowed: {allowed} (num_seeds={b})")
     return member
 
 
@@ -161,7 +149,7 @@ def member_policy(run: LoadedRun, member: int) -> Controller:
     try:
         learner.policy(env.robot.observation(env.q_reinit[:b], env.v_reinit[:b]))
     except NotImplementedError as exc:
-        raise RunError(f"{exc}; allowed: a learner with one, e.g. rbf_actor_critic") from exc
+        raise UsageError(f"{exc}; allowed: a learner with one, e.g. rbf_actor_critic") from exc
     limit = torque_limit(run)
 
     def policy(obs: torch.Tensor) -> torch.Tensor:

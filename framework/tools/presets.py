@@ -13,7 +13,6 @@ same seeds; it is added first if ``--presets`` lacks it).
 
 from __future__ import annotations
 
-import argparse
 import datetime
 import json
 import sys
@@ -25,6 +24,7 @@ import torch
 from framework.config import compose_train_config
 from framework.control.evaluation import evaluate
 from framework.outputs import atomic_write
+from framework.tools.cli import CommandParser, positive_int, run_command
 from framework.trainer import build, train
 
 PRESETS = (
@@ -172,9 +172,13 @@ def figure(rows: list[dict], path: Path) -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-presets``."""
-    p = argparse.ArgumentParser(prog="pinrl-presets", description=__doc__.splitlines()[0])
+    return run_command("pinrl-presets", lambda: _main(argv))
+
+
+def _main(argv: list[str] | None) -> int | None:
+    p = CommandParser(prog="pinrl-presets", description=__doc__.splitlines()[0])
     p.add_argument("--presets", default=",".join(PRESETS))
-    p.add_argument("--seeds", type=int, default=100)
+    p.add_argument("--seeds", type=positive_int, default=100)
     p.add_argument("--seed", type=int, default=0, help="first seed")
     p.add_argument("--kick", type=float, default=1.0, help="kick from upright, rad/s")
     p.add_argument("--at", default="", help="also evaluate at these simulated times, s (a,b,…)")

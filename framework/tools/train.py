@@ -16,13 +16,10 @@ import hydra
 from hydra import compose, initialize_config_module
 from hydra.core.hydra_config import HydraConfig
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from hydra.errors import HydraException, MissingConfigException
+from hydra.errors import HydraException
 from omegaconf import DictConfig
 from omegaconf.errors import (
-    ConfigAttributeError,
-    ConfigKeyError,
     OmegaConfBaseException,
-    ValidationError,
 )
 
 from framework.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
@@ -31,49 +28,9 @@ from framework.errors import ConfigError
 from framework.registry import RegistryError
 from framework.robot import RobotLoadError
 from framework.rundir import RunDirError, hold, resume_argv
+from framework.tools.cli import UsageError, explain, report, run_command
 
 PROG = "pinrl-train"
-GROUP_OPTIONS_HIDDEN_SUFFIX = "_schema"
-
-
-class UsageError(Exception):
-    """A mistake in the command line or config, reported as one line."""
-
-
-def _explain(exc: BaseException) -> str:
-    """One line for a Hydra / OmegaConf / pinrl config error."""
-    if isinstance(exc, ConfigError | RegistryError | RobotLoadError):
-        return str(exc)
-    if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
-        group, _, option = exc.missing_cfg_file.rpartition("/")
-        options = [o for o in (exc.options or []) if not o.endswith(GROUP_OPTIONS_HIDDEN_SUFFIX)]
-        return f"{group}={option!r} is unknown; available: {', '.join(options)}"
-    chain, e = [], exc
-    while e is not None:
-        chain.append(e)
-        e = e.__cause__ or e.__context__
-    for c in chain:
-        if isinstance(c, OmegaConfBaseException) and getattr(c, "full_key", None):
-            return _explain_omegaconf(c)
-    first_lines = dict.fromkeys(str(c).strip().split("\n")[0] for c in chain)
-    return ": ".join(m for m in first_lines if m) or type(exc).__name__
-
-
-def _explain_omegaconf(exc: OmegaConfBaseException) -> str:
-    """``field=value is invalid; allowed: <type>`` or ``field is not a config field; …``."""
-    key, msg = exc.full_key, str(exc.msg).split("\n")[0]
-    if isinstance(exc, ConfigAttributeError | ConfigKeyError):
-        parent, _, _ = key.rpartition(".")
-        typ = getattr(exc, "object_type", None)
-        fields = (
-            sorted(f.name for f in dataclasses.fields(typ)) if dataclasses.is_dataclass(typ) else []
-        )
-        where = f"fields of {parent or 'the top level'}" if fields else "see --cfg job"
-        return f"{key} is not a config field; {where}: {', '.join(fields)}".rstrip(": ")
-    if isinstance(exc, ValidationError) and "converted to " in msg:
-        wanted = msg.rsplit("converted to ", 1)[1]
-        return f"{key}={exc.value!r} is invalid; allowed: a value of type {wanted}"
-    return f"{key}: {msg}"
 
 
 def _validate(overrides: list[str]) -> None:
@@ -96,7 +53,7 @@ def _validate(overrides: list[str]) -> None:
         RegistryError,
         RobotLoadError,
     ) as exc:
-        raise UsageError(_explain(exc)) from exc
+        raise UsageError(explain(exc)) from exc
 
 
 def precheck(argv: list[str]) -> None:
@@ -107,7 +64,7 @@ def precheck(argv: list[str]) -> None:
     try:
         parsed = OverridesParser.create().parse_overrides(args)
     except HydraException as exc:
-        raise UsageError(_explain(exc)) from exc
+        raise UsageError(explain(exc)) from exc
     parsed = [o for o in parsed if not o.key_or_group.startswith("hydra")]
     plain = [o.input_line for o in parsed if not o.is_sweep_override()]
     sweeps = [o for o in parsed if o.is_sweep_override()]
@@ -140,7 +97,7 @@ def _run(cfg: DictConfig) -> dict:
     try:
         tc = to_train_config(cfg)
     except (ConfigError, RegistryError) as exc:
-        _fail(str(exc), exc, debug=bool(cfg.get("debug", False)))
+        _fail(exc, bool(cfg.get("debug", False)))
     hc = HydraConfig.get()
     run_dir = Path(hc.runtime.output_dir)
     meta = {
@@ -159,7 +116,7 @@ def _run(cfg: DictConfig) -> dict:
             extra = evaluate_run(result, run_dir / "figures" if tc.log.figures else None)
             summary = write_run(result, run_dir, meta, extra, lqr_trace(result))
     except (RunDirError, CheckpointError) as exc:
-        _fail(str(exc), exc, tc.debug)
+        _fail(exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
     basin = summary.get("basin_vs_lqr_median")
     print(
@@ -188,11 +145,11 @@ def same_config(tc, payload: dict, path: Path) -> None:
         raise CheckpointError(f"{path}: was written by a run with a different config")
 
 
-def _fail(message: str, exc: BaseException | None, debug: bool) -> None:
-    if debug and exc is not None:
-        raise exc
-    print(f"{PROG}: error: {message}", file=sys.stderr)
-    sys.exit(2)
+def _fail(exc: BaseException, debug: bool) -> None:
+    """Exit with the one-line error of ``exc`` (re-raise it with ``debug=true``)."""
+    if debug:
+        raise exc.__cause__ if isinstance(exc, UsageError) and exc.__cause__ else exc
+    sys.exit(report(PROG, exc))
 
 
 hydra_app = hydra.main(version_base="1.3", config_path="pkg://conf", config_name="config")(_run)
@@ -205,14 +162,18 @@ def main() -> None:
     try:
         register_configs()  # loads the plugins: a name registered twice stops here
     except RegistryError as exc:
-        _fail(str(exc), exc, debug)
+        _fail(exc, debug)
+    if argv and argv[0] == "--help-fields":
+        from framework.tools.fields import help_fields
+
+        sys.exit(run_command(PROG, lambda: print(help_fields(argv[1:])), debug))
     try:
         argv = resume_argv(argv)
         precheck(argv)
     except RunDirError as exc:
-        _fail(str(exc), exc, debug)
+        _fail(exc, debug)
     except UsageError as exc:
-        _fail(str(exc), exc.__cause__, debug)
+        _fail(exc, debug)
     sys.argv = [sys.argv[0], *argv]
     try:
         hydra_app()

@@ -165,3 +165,40 @@ def test_any_robot_and_learner_compose_with_no_experiment():
     assert r.cfg.learner.name == "lqr" and r.failures.tolist() == [0]  # it balances
     cfg = train_config("robot=leg_swing", "learner=mlp_actor_critic")
     assert (cfg.robot.name, cfg.learner.name) == ("leg_swing", "mlp_actor_critic")
+
+
+@pytest.mark.parametrize("section,overrides", [
+    ("learner", ["learner=rbf_actor_critic"]),
+    *[("learner", [f"learner={n}", "robot=leg_balance"]) for n in ("mlp_actor_critic", "ppo")],
+    ("learner", ["learner=lqr", "robot=leg_balance"]),
+    *[("robot", [f"robot={n}", "learner=lqr"]) for n in ("pendulum", "leg_swing", "leg_balance")],
+    *[(s, []) for s in ("env", "log", "eval", "starts", "pushes", "run")],
+])  # fmt: skip
+def test_help_fields_lists_every_field_with_its_value_and_docstring(section, overrides):
+    import dataclasses
+
+    from framework.config import compose_train_config
+    from framework.tools.fields import help_fields
+
+    text = help_fields([section, *overrides])
+    cfg = compose_train_config(overrides)
+    node = cfg if section == "run" else getattr(cfg, section)
+    prefix = "" if section == "run" else f"{section}."
+    for f in dataclasses.fields(node):
+        value = getattr(node, f.name)
+        if section == "run" and dataclasses.is_dataclass(value):
+            continue
+        assert f"\n{prefix}{f.name}: " in f"\n{text}" and f"= {value!r}\n" in f"{text}\n", f.name
+    assert "(no docstring)" not in text
+
+
+def test_help_fields_shows_a_presets_values_and_refuses_an_unknown_section(tmp_path):
+    p = run(tmp_path, "--help-fields", "learner", "experiment=leg_balance")
+    assert p.returncode == 0, p.stderr
+    assert "learner=ppo (learners.ppo.PPOConfig)" in p.stdout
+    assert "learner.explore_until: float = 0.5\n" in p.stdout  # the preset's, not the default
+    bad = run(tmp_path, "--help-fields", "hydra")
+    assert bad.returncode == 2 and bad.stdout == ""
+    assert bad.stderr == ("pinrl-train: error: --help-fields 'hydra' is unknown; allowed: robot, "
+                          "learner, env, log, eval, starts, pushes, run\n")  # fmt: skip
+    assert not (tmp_path / "outputs").exists()

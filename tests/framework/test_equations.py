@@ -97,9 +97,7 @@ def test_report_for_every_robot(robot_name, capsys):
 
 
 def test_bad_input_is_one_line(capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(["robot=unicycle"])
-    assert exit_info.value.code == 2
+    assert main(["robot=unicycle"]) == 2
     err = capsys.readouterr().err
     assert err.startswith("pinrl-equations: error: robot='unicycle' is unknown")
     assert err.count("\n") == 1

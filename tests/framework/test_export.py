@@ -16,6 +16,7 @@ from framework.outputs import write_run
 from framework.tools import export
 from framework.tools.loaded_run import closed_loop, load_run, member_policy
 from framework.trainer import train
+from learners.rbf_policy import RBFPolicy, c_sources
 from tests.conftest import train_config
 
 CC = shutil.which("cc")
@@ -178,7 +179,7 @@ def test_multi_joint_policy_exports_a_torque_vector(tmp_path):
         pytest.skip("no C compiler (cc) on PATH")
     g = torch.Generator().manual_seed(1)
     k, d, nu = 27, 3, 2
-    policy = export.RBFPolicy(
+    policy = RBFPolicy(
         torch.rand(k, d, generator=g, dtype=torch.float64),
         torch.tensor([3.0, 2.0, 1.5], dtype=torch.float64),
         torch.randn(k, nu, generator=g, dtype=torch.float64),
@@ -191,7 +192,7 @@ def test_multi_joint_policy_exports_a_torque_vector(tmp_path):
         obs_units=["rad", "rad", "rad/s"], action_names=["u_a", "u_b"],
         action_units=["N*m", "N*m"], obs_is_q_v=True, effort_limit=[4.0, 2.5],
     )  # fmt: skip
-    for name, text in export.c_sources(policy, info).items():
+    for name, text in c_sources(policy, info).items():
         (tmp_path / name).write_text(text)
     assert (
         "void pinrl_policy(const double *obs, double *torque);"
@@ -235,20 +236,18 @@ def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, expected, run_dir
     assert not out.exists()
 
 
-def test_learner_without_exporter_is_refused(run_dir, tmp_path, capsys, monkeypatch):
-    monkeypatch.setattr(export, "EXPORTERS", {"my_learner": export.rbf_actor_critic_policy})
-    assert export.main([str(run_dir), "--format", "c", "--out", str(tmp_path / "out")]) == 2
-    err = capsys.readouterr().err
-    assert err == (
-        "pinrl-export: error: learner 'rbf_actor_critic' has no exporter; allowed: my_learner\n"
+def test_a_learner_without_export_policy_is_refused(tmp_path, capsys):
+    cfg = train_config("learner=lqr", "sim_time=0.1", "log.figures=false")
+    write_run(train(cfg), tmp_path / "run", {"robot": "pendulum", "learner": "lqr"})
+    assert export.main([str(tmp_path / "run"), "--format", "c", "--out", str(tmp_path / "o")]) == 2
+    assert capsys.readouterr().err == (
+        "pinrl-export: error: learner 'lqr' has no export_policy; allowed: a learner that "
+        "defines export_policy\n"
     )
-    assert not (tmp_path / "out").exists()
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_residual_rbf_run_is_refused(tmp_path, capsys):
-    from framework.outputs import write_run
-    from framework.trainer import train
-    from tests.conftest import train_config
 
     cfg = train_config("experiment=pendulum_robust", "learner.action_offset=lqr", "sim_time=0.1")
     write_run(train(cfg), tmp_path / "run", {"robot": "pendulum", "learner": "rbf_actor_critic"})
@@ -259,7 +258,7 @@ def test_a_residual_rbf_run_is_refused(tmp_path, capsys):
 
 
 def test_failed_export_leaves_no_partial_file(run_dir, tmp_path, monkeypatch):
-    def half_written(policy, path):
+    def half_written(policy, path, states):
         path.write_bytes(b"partial")
         raise RuntimeError("disk full")
 

@@ -188,8 +188,6 @@ def test_pinrl_linearize_prints_and_writes_json(tmp_path, capsys):
     ],
 )
 def test_pinrl_linearize_refuses_bad_input_in_one_line(argv, expected, capsys):
-    with pytest.raises(SystemExit) as exit_info:
-        main(argv)
-    assert exit_info.value.code == 2
+    assert main(argv) == 2
     err = capsys.readouterr().err
     assert err.startswith(f"pinrl-linearize: error: {expected}") and err.count("\n") == 1

@@ -70,3 +70,46 @@ def test_a_name_registered_twice_is_an_error_naming_both_sources(tmp_path):
     assert line.count("\n") == 0
     assert "robot 'pendulum' is registered twice: by robots.pendulum.Pendulum" in line
     assert "entry point pinrl_double_pendulum.robot:DoublePendulum of pinrl-clash" in line
+
+
+def test_a_plugin_learner_exports_through_its_own_export_policy(tmp_path):
+    """pd_hold lives in tests/plugins/ and defines export_policy (with a C form): pinrl-export
+    writes it as C and TorchScript with no exporter table in the framework."""
+    import ctypes
+    import shutil
+    import warnings
+
+    import torch
+
+    from framework.tools import export
+    from framework.tools.loaded_run import load_run, member_policy
+
+    p = run_train(tmp_path, "robot=double_pendulum", "learner=pd_hold", "sim_time=0.2",
+                  "log.figures=false")  # fmt: skip
+    assert p.returncode == 0, p.stderr
+    run_dir = tmp_path / "run"
+    assert (
+        export.main([str(run_dir), "--format", "torchscript", "--out", str(tmp_path / "ts")]) == 0
+    )
+    policy = member_policy(load_run(run_dir), 0)
+    states = torch.randn(50, 4, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", DeprecationWarning)  # torch.jit is deprecated in 2.13
+        scripted = torch.jit.load(str(tmp_path / "ts" / "policy.pt"))
+    assert torch.equal(scripted(states), policy(states))
+    cc = shutil.which("cc")
+    if cc is None:
+        return
+    out = tmp_path / "c"
+    assert export.main([str(run_dir), "--format", "c", "--out", str(out)]) == 0
+    build = subprocess.run([cc, "-std=c99", "-Wall", "-Werror", "-shared", "-fPIC", "-o", "lib.so",
+                            "pinrl_policy.c"], cwd=out, capture_output=True, text=True)  # fmt: skip
+    assert build.returncode == 0, build.stderr
+    lib = ctypes.CDLL(str(out / "lib.so"))
+    lib.pinrl_policy.restype = None
+    got = []
+    for row in states.tolist():
+        u = (ctypes.c_double * 2)()
+        lib.pinrl_policy((ctypes.c_double * 4)(*row), u)
+        got.append(list(u))
+    assert (torch.tensor(got, dtype=torch.float64) - policy(states)).abs().max() <= 1e-12

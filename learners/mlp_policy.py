@@ -1,8 +1,9 @@
-"""``pinrl-export`` for ``mlp_actor_critic``: one member's actor MLP as a module and as C99.
+"""One member's deterministic MLP actor as a module and as C99 (``pinrl-export``).
 
 u = clip(τ_off + u_max ⊙ tanh(A((x − x_c)/s)), ±limit), A an MLP with the learner's
 activation between layers: the learner's deterministic ``policy`` (eq. 11 without noise). A
 residual on the LQR (``action_offset: lqr``) adds the prior u_eq − K(x − x_eq) in place of τ_off.
+The ``export_policy`` of ``mlp_actor_critic`` and of ``ppo`` return it.
 """
 
 from __future__ import annotations
@@ -10,8 +11,7 @@ from __future__ import annotations
 import torch
 from torch import nn
 
-from framework.tools.c_source import c_double, c_header, c_rows
-from framework.tools.loaded_run import LoadedRun, torque_limit
+from framework.control.c_source import c_double, c_header, c_rows
 
 C_ACTIVATIONS = {
     "tanh": "tanh(h)",
@@ -182,48 +182,14 @@ static double clip(double u, double bound)
         return {"pinrl_policy.h": header, "pinrl_policy.c": source}
 
 
-def mlp_actor_critic_policy(run: LoadedRun, member: int) -> MLPPolicy:
-    """Member ``member``'s deterministic actor of an ``mlp_actor_critic`` learner."""
-    learner = run.learner
-    actor = learner.actor
-    return MLPPolicy(
-        [w[member].detach() for w in actor.weights],
-        [b[member, 0].detach() for b in actor.biases],
-        actor.activation,
-        learner.obs_center,
-        learner.obs_scale,
-        learner.action_offset if learner.prior is None else learner.prior.u_eq,
-        learner.u_max,
-        torque_limit(run),
-        _prior(learner),
-    )
-
-
-def _prior(learner):
-    """(K, x_eq) of a residual learner's LQR law, or None."""
-    prior = learner.prior
-    return None if prior is None else (prior.gain, prior.x_eq)
-
-
-def ppo_policy(run: LoadedRun, member: int) -> MLPPolicy:
-    """Member ``member``'s mean action u_max·tanh(loc(x)) of a ``ppo`` learner: the actor net's
-    first nu outputs (loc) behind its ObservationNorm."""
-    learner = run.learner
-    net, nu = learner.actor_net, learner.nu
-    weights = [w[member].detach() for w in net.weights]
+def member_policy(net, member: int, nu: int, center, scale, offset, u_max, limit,
+                  prior=None) -> MLPPolicy:  # fmt: skip
+    """The :class:`MLPPolicy` of member ``member`` of a ``BatchedMLP`` ``net`` (its first ``nu``
+    outputs); ``prior``: the residual's ``LQROffset``, whose u_eq then replaces ``offset``."""
+    weights = [w[member].detach()[:, :nu] if i == len(net.weights) - 1 else w[member].detach()
+               for i, w in enumerate(net.weights)]  # fmt: skip
     biases = [b[member, 0].detach() for b in net.biases]
-    weights[-1], biases[-1] = weights[-1][:, :nu], biases[-1][:nu]  # loc, not the scale
-    norm, offset = learner.norm, learner.tau_eq  # the constant offset (0 unless equilibrium)
-    if learner.prior is not None:
-        offset = learner.prior.u_eq
-    return MLPPolicy(
-        weights,
-        biases,
-        net.activation,
-        norm.loc,
-        norm.scale,
-        offset,
-        learner.u_max,
-        torque_limit(run),
-        _prior(learner),
-    )
+    biases[-1] = biases[-1][:nu]
+    law = None if prior is None else (prior.gain, prior.x_eq)
+    offset = offset if prior is None else prior.u_eq
+    return MLPPolicy(weights, biases, net.activation, center, scale, offset, u_max, limit, law)
