@@ -47,3 +47,8 @@ def residual_gradient_step(
 def stable_lr_bound(gamma: float) -> float:
     """2/(1+γ)²: below it eq. 9 is stable for any normalized φ, as ‖φ − γφ'‖² ≤ (1+γ)²."""
     return 2.0 / (1.0 + gamma) ** 2
+
+
+def max_value(gamma: float, r_max: float = 1.0) -> float:
+    """V_max = Σ_t γ^t · r_max = r_max / (1 − γ): the largest value V̂ can reach (sec. I-C)."""
+    return r_max / (1.0 - gamma)

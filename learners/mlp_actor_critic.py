@@ -26,6 +26,7 @@ from torch.func import functional_call
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import noise_std
+from learners.critics import max_value
 from learners.losses import ResidualGradientLoss
 from learners.mlp import ACTIVATIONS, BatchedMLP, ValueNet, member_norm, member_rows
 from learners.mlp_policy import MLPPolicy, member_policy
@@ -201,7 +202,7 @@ class MLPActorCritic(Learner):
                 z = torch.zeros_like(p).repeat_interleave(self.k, 0)
                 self.register_buffer(f"actor_trace_{i}", z)
         self.gamma = cfg.gamma
-        self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
+        self.v_max = max_value(cfg.gamma)  # rewards in [0, 1]
         self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
 
     def bind(self, env) -> MLPActorCritic:

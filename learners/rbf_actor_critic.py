@@ -14,6 +14,7 @@ from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
     linear_value,
+    max_value,
     residual_direction,
     residual_gradient_step,
     stable_lr_bound,
@@ -140,7 +141,7 @@ class RBFActorCritic(Learner):
         if cfg.critic_trace:
             self.register_buffer("critic_trace", torch.zeros(rows, k, dtype=torch.float64))
         self.gamma = cfg.gamma
-        self.v_max = 1.0 / (1.0 - cfg.gamma)  # V_max = Σ γ^t · r_max, r_max = 1
+        self.v_max = max_value(cfg.gamma)  # rewards in [0, 1]
         self.register_buffer("reinit_features", self.features(env.reinit_observation))
         self._cached: tuple[torch.Tensor, torch.Tensor] | None = (
             None  # (x', φ(x')) of the last update

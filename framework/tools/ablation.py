@@ -33,7 +33,7 @@ def measure(overrides: list[str], seeds: int, seed: int, sim_time: float = 120.0
     )  # fmt: skip
     r = train(cfg)
     ok = r.success()
-    v_max = 1.0 / (1.0 - cfg.learner.gamma)
+    v_max = r.learner.v_max
     near = sum(
         1 for s, v in zip(ok, r.final_value.tolist()) if s and abs(v - v_max) <= 0.05 * v_max
     )

@@ -353,7 +353,7 @@ def _main(argv: list[str] | None) -> int:
     if not (math.isfinite(args.seconds) and 0 < args.seconds <= 3600):
         raise UsageError(f"--seconds={args.seconds} is invalid; allowed: 0 < seconds ≤ 3600")
     if importlib.util.find_spec("meshcat") is None:
-        raise UsageError("the meshcat package is missing; allowed: pip install meshcat==0.3.2")
+        raise UsageError("the meshcat package is missing; allowed: pip install 'pinrl[animate]'")
     run = load_run(args.run_dir)
     member = check_member(run, args.member)
     member_policy(run, member)  # refuses learners without a deterministic policy

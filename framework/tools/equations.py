@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
-import sympy as sp
+import sympy as sp  # always there: torch requires it (the equations extra only says who uses it)
 
 from framework.control.linearize import Linearization, equilibrium, linearize
 from framework.tools.cli import UsageError, run_command

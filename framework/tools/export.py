@@ -111,7 +111,7 @@ def onnx_missing() -> str | None:
     try:
         import onnx  # noqa: F401
     except ImportError:
-        return "--format=onnx needs the onnx package (pip install onnx onnxruntime)"
+        return "--format=onnx needs the onnx package; allowed: pip install 'pinrl[onnx]'"
     return None
 
 

@@ -44,7 +44,7 @@ def study(gammas: list[float], seeds: int, seed: int, sim_time: float, extra: li
                 "failures_q10": q[0],
                 "failures_q90": q[-1],
                 "final_value_median": statistics.median(r.final_value.tolist()),
-                "v_max": 1 / (1 - g),
+                "v_max": r.learner.v_max,
                 "relative_condition": r.td_moments.relative_condition(g),
                 "visited_condition": r.td_moments.visited_condition(g),
                 "wall_s": r.wall_time,

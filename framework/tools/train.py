@@ -56,10 +56,33 @@ def _validate(overrides: list[str]) -> None:
         raise UsageError(explain(exc)) from exc
 
 
+LAUNCHER_PLUGINS = {
+    "local_parallel": "hydra_joblib_launcher", "joblib": "hydra_joblib_launcher",
+    "slurm": "hydra_submitit_launcher", "submitit_local": "hydra_submitit_launcher",
+    "submitit_slurm": "hydra_submitit_launcher",
+}  # fmt: skip
+"""hydra/launcher option → the Hydra plugin it needs (the ``launchers`` extra)."""
+
+
+def check_launcher(argv: list[str]) -> None:
+    """Refuse a launcher whose Hydra plugin is not installed, naming the extra (UsageError)."""
+    import importlib.util
+
+    for a in argv:
+        if a.startswith("hydra/launcher="):
+            plugin = LAUNCHER_PLUGINS.get(a.split("=", 1)[1])
+            if plugin and importlib.util.find_spec(f"hydra_plugins.{plugin}") is None:
+                raise UsageError(
+                    f"{a} needs Hydra's {plugin.replace('_', '-')} plugin; allowed: pip install "
+                    "'pinrl[launchers]'"
+                )
+
+
 def precheck(argv: list[str]) -> None:
     """Validate every config the command line describes (each sweep value on its own)."""
     if any(a in ("--help", "-h", "--hydra-help", "--info", "--cfg", "-c") for a in argv):
         return
+    check_launcher(argv)
     args = [a for a in argv if not a.startswith("-")]
     try:
         parsed = OverridesParser.create().parse_overrides(args)

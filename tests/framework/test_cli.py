@@ -202,3 +202,14 @@ def test_help_fields_shows_a_presets_values_and_refuses_an_unknown_section(tmp_p
     assert bad.stderr == ("pinrl-train: error: --help-fields 'hydra' is unknown; allowed: robot, "
                           "learner, env, log, eval, starts, pushes, run\n")  # fmt: skip
     assert not (tmp_path / "outputs").exists()
+
+
+def test_a_launcher_without_its_plugin_names_the_extra(monkeypatch):
+    from framework.tools import train
+    from framework.tools.cli import UsageError
+
+    train.check_launcher(["-m", "hydra/launcher=local_parallel"])  # installed: accepted
+    monkeypatch.setitem(train.LAUNCHER_PLUGINS, "local_parallel", "hydra_absent_launcher")
+    with pytest.raises(UsageError, match=r"needs Hydra's hydra-absent-launcher plugin; allowed: "
+                                         r"pip install 'pinrl\[launchers\]'"):  # fmt: skip
+        train.check_launcher(["-m", "hydra/launcher=local_parallel"])
