@@ -98,8 +98,3 @@ class Dynamics:
         q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
         v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
         return q_next, v_next
-
-
-def effort_limit(model: pin.Model) -> np.ndarray:
-    """The joint torque bounds ``[nv]`` of a model (URDF ``effort``)."""
-    return np.asarray(model.effortLimit, dtype=np.float64).copy()

@@ -8,13 +8,14 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from framework.dynamics import INTEGRATORS, Dynamics, effort_limit
+from framework.dynamics import INTEGRATORS, Dynamics
 from framework.robot import Robot
 from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
 
 class PinocchioEnv(EnvBase):
-    """B independent copies of a robot; action = joint torques within the effort limits.
+    """B independent copies of a robot; action = actuator commands u [nu] within the effort
+    limits, applied as joint torques τ = Sᵀu (passive joints get none).
 
     Keys: ``q``, ``v``, ``observation`` (the learner's x), ``action``, ``reward``,
     ``terminated`` (= the robot's failure predicate), ``done``, ``truncated``, and ``sensors``
@@ -53,10 +54,13 @@ class PinocchioEnv(EnvBase):
         self.max_acceleration = float(max_acceleration)
         self.dynamics = Dynamics(robot.model, batch_size, parallel_threshold)
         model = robot.model
-        self.nq, self.nv = model.nq, model.nv
-        self.tau_max = torch.as_tensor(effort_limit(model))
-        self._tau_high = effort_limit(model)
+        self.nq, self.nv, self.nu = model.nq, model.nv, robot.nu
+        self._dofs = robot.actuated_dofs
+        self._all_actuated = self.nu == self.nv
+        self._tau_high = robot.effort_bound()
         self._tau_low = -self._tau_high
+        self.tau_max = torch.as_tensor(self._tau_high.copy())
+        """|u| bound [nu] of the actuators."""
         seeds = list(range(batch_size))
         self.starts = starts or StartDistribution(StartConfig(), robot, seeds)
         self.pushes = pushes or Pushes(PushConfig(), model, seeds, dt)
@@ -101,14 +105,15 @@ class PinocchioEnv(EnvBase):
     # --- the fast path, shared by _step and the trainer ------------------------------------
     def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
                    reward: bool = True):  # fmt: skip
-        """One control period: (q', v', reward [B], failure [B]); τ is clipped to the limits.
+        """One control period: (q', v', reward [B], failure [B]); u [B, nu] is clipped to the
+        limits and acts as τ = Sᵀu.
 
         ``reward=False`` (a closed loop that learns nothing) returns None for the reward.
 
         The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
         fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
         """
-        tau = np.clip(tau.numpy(), self._tau_low, self._tau_high)
+        tau = self.joint_torques(np.clip(tau.numpy(), self._tau_low, self._tau_high))
         robot = self.robot
         if self.sensor_names:
             self.last_sensors = robot.sensors(q, v, torch.from_numpy(tau))
@@ -117,6 +122,14 @@ class PinocchioEnv(EnvBase):
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
         return q, v, robot.reward(q, v) if reward else None, failed
+
+    def joint_torques(self, u: np.ndarray) -> np.ndarray:
+        """τ = Sᵀu [B, nv] for actuator commands u [B, nu]."""
+        if self._all_actuated:
+            return u
+        tau = np.zeros((u.shape[0], self.nv))
+        tau[:, self._dofs] = u
+        return tau
 
     def diverged(
         self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor

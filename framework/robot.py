@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.errors import ConfigError
 from framework.registry import Registry
 
 ROBOTS: Registry[type[Robot]] = Registry("robot", "pinrl.robots", "robots")
@@ -28,7 +29,11 @@ class RobotConfig:
     name: str = "???"
     """Registry key of the robot plugin (the Hydra option name)."""
     effort_limit: float | None = None
-    """Override of the joint torque bound in N·m; null keeps the model's (URDF ``effort``)."""
+    """Override of the actuated joints' torque bound in N·m (N for a prismatic joint); null
+    keeps the model's (URDF ``effort``)."""
+    actuated_joints: list[str] | None = None
+    """Names of the model's joints the actuators drive; null: every joint. The action u has one
+    entry per degree of freedom of these joints, and the joint torques are τ = Sᵀu."""
 
 
 class RobotLoadError(ValueError):
@@ -85,6 +90,46 @@ def check_masses(model: pin.Model) -> None:
                 )
 
 
+def dof_names(model: pin.Model) -> np.ndarray:
+    """The joint name of each velocity dof [nv] (``<joint>_<k>`` for a joint with several)."""
+    names = []
+    for j in range(1, model.njoints):
+        n = model.joints[j].nv
+        names += [model.names[j]] if n == 1 else [f"{model.names[j]}_{k}" for k in range(n)]
+    return np.array(names, dtype=object)
+
+
+def actuated_dofs(model: pin.Model, joints: list[str] | None) -> np.ndarray:
+    """Velocity indices of the dofs of ``joints`` (all if None), in the model's order.
+
+    Raises ConfigError for an unknown joint name or an empty list.
+    """
+    if joints is None:
+        return np.arange(model.nv)
+    known = [model.names[j] for j in range(1, model.njoints)]
+    if len(joints) == 0:
+        raise ConfigError("robot.actuated_joints", [], f"null (all) or joint names of {known}")
+    for name in joints:
+        if name not in known:
+            raise ConfigError("robot.actuated_joints", name, f"joints of the model: {known}")
+    dofs = []
+    for j in range(1, model.njoints):
+        if model.names[j] in joints:
+            dofs += range(model.joints[j].idx_v, model.joints[j].idx_v + model.joints[j].nv)
+    return np.array(dofs, dtype=np.int64)
+
+
+def check_efforts(model: pin.Model, dofs: np.ndarray) -> None:
+    """Every actuated dof needs an effort limit > 0, else its actuator can do nothing."""
+    names = dof_names(model)
+    for i in dofs.tolist():
+        if not model.effortLimit[i] > 0:
+            raise ConfigError(
+                "robot.actuated_joints", str(names[i]),
+                "joints whose URDF effort limit is > 0 (or set robot.effort_limit)",
+            )  # fmt: skip
+
+
 class Robot:
     """Base class of robot plugins. Subclasses set ``config_class`` and implement the task."""
 
@@ -94,8 +139,22 @@ class Robot:
         self.cfg = cfg
         self.model: pin.Model = self.build_model()
         check_masses(self.model)
+        self.actuated_dofs: np.ndarray = actuated_dofs(self.model, cfg.actuated_joints)
+        """Velocity indices [nu] the actuators drive (row i of S selects τ[actuated_dofs[i]])."""
+        self.nu = len(self.actuated_dofs)
         if cfg.effort_limit is not None:
-            self.model.effortLimit[:] = cfg.effort_limit
+            self.model.effortLimit[self.actuated_dofs] = cfg.effort_limit
+        check_efforts(self.model, self.actuated_dofs)
+
+    def actuation(self) -> np.ndarray:
+        """The selection matrix S [nu, nv]: u = S τ picks the actuated entries, τ = Sᵀu."""
+        s = np.zeros((self.nu, self.model.nv))
+        s[np.arange(self.nu), self.actuated_dofs] = 1.0
+        return s
+
+    def effort_bound(self) -> np.ndarray:
+        """|u| bound [nu] of the actuators: the model's effort limit of the actuated dofs."""
+        return np.asarray(self.model.effortLimit, dtype=np.float64)[self.actuated_dofs].copy()
 
     # --- to implement -------------------------------------------------------------
     def build_model(self) -> pin.Model:
@@ -177,8 +236,9 @@ class Robot:
         return [f"q_{j}" for j in joints] + [f"v_{j}" for j in joints]
 
     def action_names(self) -> list[str]:
-        """Column names of the torques."""
-        return [f"u_{self.model.names[i]}" for i in range(1, self.model.njoints)]
+        """Column names of the actuator commands u [nu]: ``u_<joint>`` (``u_<joint>_<k>`` for
+        a joint with several dofs)."""
+        return [f"u_{name}" for name in dof_names(self.model)[self.actuated_dofs].tolist()]
 
 
 def make_robot(cfg: RobotConfig) -> Robot:

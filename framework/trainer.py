@@ -123,7 +123,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     info = EnvInfo(
         batch_size=b,
         obs_dim=env.obs_dim,
-        action_dim=env.nv,
+        action_dim=env.nu,
         action_max=env.tau_max,
         reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
         dt=env.dt,

@@ -1,9 +1,10 @@
 """Linearisation at the robot's equilibrium: ẋ ≈ A δx + B δu, and its zero-order hold over dt.
 
-x = (q, v), u = τ, δx = x − x_eq, δu = u − u_eq. From Pinocchio's analytic ABA derivatives
-(Carpentier & Mansard, RSS 2018), at (q_eq, v_eq, τ_eq):
+x = (q, v), u the actuator commands (τ = Sᵀu, S the robot's selection of its actuated dofs),
+δx = x − x_eq, δu = u − u_eq. From Pinocchio's analytic ABA derivatives (Carpentier & Mansard,
+RSS 2018), at (q_eq, v_eq, τ_eq = Sᵀu_eq):
 
-    A = [[0, I], [∂ABA/∂q, ∂ABA/∂v]],   B = [[0], M(q_eq)⁻¹].
+    A = [[0, I], [∂ABA/∂q, ∂ABA/∂v]],   B = [[0], M(q_eq)⁻¹ Sᵀ].
 
 The env holds τ over each control period (zero-order hold), so the exact discrete model of the
 linear system is Ad = e^{A dt}, Bd = ∫₀^dt e^{As} ds B, read off one exponential of the augmented
@@ -23,11 +24,12 @@ import torch
 
 @dataclass
 class Equilibrium:
-    """A state (q, v) and the torque τ that keeps it: ABA(q, v, τ) = 0."""
+    """A state (q, v) and the actuator command u [nu] that keeps it: ABA(q, v, Sᵀu) = 0."""
 
     q: np.ndarray
     v: np.ndarray
     tau: np.ndarray
+    """u_eq [nu] (the joint torques when every joint is actuated)."""
 
 
 @dataclass
@@ -37,6 +39,7 @@ class Linearization:
     q_eq: np.ndarray
     v_eq: np.ndarray
     tau_eq: np.ndarray
+    """u_eq [nu], the actuator command at the equilibrium."""
     A: np.ndarray
     B: np.ndarray
     dt: float | None = None
@@ -100,6 +103,30 @@ def _vector(value, n: int, name: str) -> np.ndarray:
     return out
 
 
+def actuation(robot) -> np.ndarray:
+    """S [nu, nv] of a robot plugin (:meth:`framework.robot.Robot.actuation`); I for a model
+    (or an object with a ``model`` and no actuation: every joint actuated)."""
+    select = getattr(robot, "actuation", None)
+    return np.eye(_model(robot).nv) if select is None else select()
+
+
+def actuator_command(robot, tau: np.ndarray, what: str = "the equilibrium") -> np.ndarray:
+    """u [nu] with Sᵀu = τ [nv]; ValueError if τ needs torque on a passive joint."""
+    s = actuation(robot)
+    u = s @ tau
+    passive = tau - s.T @ u
+    scale = max(1.0, float(np.abs(tau).max(initial=0.0)))
+    if np.abs(passive).max(initial=0.0) > 1e-9 * scale:
+        from framework.robot import dof_names
+
+        names = dof_names(_model(robot))[np.abs(passive) > 1e-9 * scale].tolist()
+        raise ValueError(
+            f"{what} needs torque on the passive joint(s) {', '.join(names)}; allowed: a state "
+            "the actuated joints alone can hold"
+        )
+    return u
+
+
 def gravity_compensation(model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """τ = RNEA(q, v, 0) = C(q, v)v + g(q): the torque giving zero acceleration at (q, v)."""
     data = model.createData()
@@ -109,9 +136,10 @@ def gravity_compensation(model: pin.Model, q: np.ndarray, v: np.ndarray) -> np.n
 def equilibrium(robot) -> Equilibrium:
     """Where to linearise: ``robot.equilibrium()`` (:meth:`framework.robot.Robot.equilibrium`).
 
-    It returns (q, v) or (q, v, τ) (tensors, arrays or lists). For a bare model and by default,
-    q = pin.neutral (all zeros for revolute joints: the pendulum's upright x = 0) and v = 0;
-    τ defaults to gravity compensation, RNEA(q, v, 0) (0 for the upright pendulum).
+    It returns (q, v) or (q, v, u) (tensors, arrays or lists; u [nu], the actuator command).
+    For a bare model and by default, q = pin.neutral (all zeros for revolute joints: the
+    pendulum's upright x = 0) and v = 0; u defaults to gravity compensation, S·RNEA(q, v, 0)
+    (0 for the upright pendulum), which must need no torque on a passive joint.
     """
     model = _model(robot)
     if isinstance(robot, pin.Model):
@@ -119,8 +147,12 @@ def equilibrium(robot) -> Equilibrium:
     else:
         q, v, *tau = robot.equilibrium()
     q, v = _vector(q, model.nq, "equilibrium q"), _vector(v, model.nv, "equilibrium v")
-    tau = _vector(tau[0], model.nv, "equilibrium tau") if tau else gravity_compensation(model, q, v)
-    return Equilibrium(q, v, tau)
+    nu = actuation(robot).shape[0]
+    if tau:
+        u = _vector(tau[0], nu, "equilibrium u")
+    else:
+        u = actuator_command(robot, gravity_compensation(model, q, v))
+    return Equilibrium(q, v, u)
 
 
 def zero_order_hold(A: np.ndarray, B: np.ndarray, dt: float) -> tuple[np.ndarray, np.ndarray]:
@@ -136,26 +168,30 @@ def linearize(robot, q_eq=None, v_eq=None, tau_eq=None, dt: float | None = None)
     """(A, B) of ẋ = f(x, u) at (q_eq, v_eq, τ_eq) from ABA derivatives; (Ad, Bd) if dt is given.
 
     ``robot`` is a robot plugin or a bare ``pin.Model``. Unset q_eq/v_eq come from
-    :func:`equilibrium`; an unset τ_eq is the equilibrium's, or RNEA(q_eq, v_eq, 0) when q_eq or
-    v_eq is given. Torque limits are not part of the model (the env clips τ, this does not).
+    :func:`equilibrium`; an unset τ_eq (the command u_eq [nu]) is the equilibrium's, or the one
+    of RNEA(q_eq, v_eq, 0) when q_eq or v_eq is given. Torque limits are not part of the model
+    (the env clips u, this does not).
     """
     model = _model(robot)
     nq, nv = model.nq, model.nv
+    s = actuation(robot)
     eq = equilibrium(robot)
     q = eq.q if q_eq is None else _vector(q_eq, nq, "q_eq")
     v = eq.v if v_eq is None else _vector(v_eq, nv, "v_eq")
     if tau_eq is not None:
-        tau = _vector(tau_eq, nv, "tau_eq")
+        u = _vector(tau_eq, s.shape[0], "tau_eq")
+    elif q_eq is None and v_eq is None:
+        u = eq.tau
     else:
-        tau = eq.tau if q_eq is None and v_eq is None else gravity_compensation(model, q, v)
+        u = actuator_command(robot, gravity_compensation(model, q, v), "(q_eq, v_eq)")
     data = model.createData()  # the returned arrays are views into data: keep it alive
-    ddq_dq, ddq_dv, minv = pin.computeABADerivatives(model, data, q, v, tau)
+    ddq_dq, ddq_dv, minv = pin.computeABADerivatives(model, data, q, v, s.T @ u)
     A = np.zeros((nq + nv, nq + nv))
     A[:nq, nq:] = np.eye(nv)  # q̇ = v
     A[nq:, :nq], A[nq:, nq:] = ddq_dq, ddq_dv  # v̇ = ABA(q, v, τ)
-    B = np.zeros((nq + nv, nv))
-    B[nq:] = minv  # ∂ABA/∂τ = M(q)⁻¹
-    lin = Linearization(q, v, tau, A + 0.0, B + 0.0)  # + 0.0: no -0.0 in the output
+    B = np.zeros((nq + nv, s.shape[0]))
+    B[nq:] = minv @ s.T  # ∂ABA/∂u = M(q)⁻¹ Sᵀ
+    lin = Linearization(q, v, u, A + 0.0, B + 0.0)  # + 0.0: no -0.0 in the output
     if dt is not None:
         if not (np.isfinite(dt) and dt > 0):
             raise ValueError(f"dt={dt!r} is invalid; allowed: a finite number of seconds > 0")

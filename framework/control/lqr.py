@@ -126,13 +126,13 @@ def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 
 def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:
     """The reference controller u = u_eq − K(x − x_eq) of :func:`lqr_law`, clipped to the
-    effort limit; None if the robot has none. obs [..., nq + nv] → torque [..., nv]."""
+    effort limit; None if the robot has none. obs [..., nq + nv] → command u [..., nu]."""
     try:
         k, x_eq, u_eq = lqr_law(robot, dt)
     except ValueError:
         return None
     gain, x_eq, u_eq = torch.from_numpy(k), torch.from_numpy(x_eq), torch.from_numpy(u_eq)
-    limit = torch.as_tensor(np.asarray(robot.model.effortLimit, dtype=np.float64))
+    limit = torch.as_tensor(robot.effort_bound())
 
     def controller(obs: torch.Tensor) -> torch.Tensor:
         """u = u_eq − K (x − x_eq), within ±effort limit."""

@@ -94,7 +94,7 @@ def closed_loop(
     with torch.no_grad():
         for k in range(steps):
             u = torch.as_tensor(controller(env.robot.observation(q, v)), dtype=torch.float64)
-            u = torch.maximum(torch.minimum(u.reshape(n, env.nv), env.tau_max), -env.tau_max)
+            u = torch.maximum(torch.minimum(u.reshape(n, env.nu), env.tau_max), -env.tau_max)
             q_next, v_next, _, failed = env.transition(q, v, u)
             failed = failed | env.diverged(v, u, q_next, v_next)
             first = torch.where(failed & (first < 0), k, first)
@@ -120,7 +120,7 @@ def _until_failure(env: PinocchioEnv, controller: Controller, q0, v0, steps: int
     with torch.no_grad():
         for k in range(steps):
             u = torch.as_tensor(controller(env.robot.observation(q, v)), dtype=torch.float64)
-            u = u.reshape(n, env.nv)[live]
+            u = u.reshape(n, env.nu)[live]
             u = torch.maximum(torch.minimum(u, env.tau_max), -env.tau_max)
             ql, vl = q[live], v[live]
             q_next, v_next, _, failed = env.transition(ql, vl, u, reward=False)

@@ -63,7 +63,7 @@ def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]
     env, _ = build(cfg)
     g = torch.Generator().manual_seed(0)
     q, v = env.q_init.clone(), env.v_init.clone()
-    tau = (torch.rand(batch, env.nv, generator=g, dtype=torch.float64) - 0.5) * env.tau_max
+    tau = (torch.rand(batch, env.nu, generator=g, dtype=torch.float64) - 0.5) * env.tau_max
 
     def ours():
         qq, vv = q, v
@@ -71,7 +71,7 @@ def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]
             qq, vv, _, _ = env.transition(qq, vv, tau)
 
     model = env.robot.model
-    qn, vn, tn = q.numpy().copy(), v.numpy().copy(), tau.numpy().copy()
+    qn, vn, tn = q.numpy().copy(), v.numpy().copy(), env.joint_torques(tau.numpy())
     evals = 4 * env.substeps if env.integrator == "rk4" else env.substeps
     if env.dynamics.parallel:
         pool, threads = env.dynamics.pool, env.dynamics.num_threads

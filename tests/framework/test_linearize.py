@@ -95,12 +95,15 @@ def test_ab_equal_central_finite_differences_of_aba(model, at):
 def test_every_robot_linearises_at_its_equilibrium(robot_name):
     r = robot(robot_name)
     lin = linearize(r, dt=0.01)
-    n, nv = r.model.nq + r.model.nv, r.model.nv
-    assert lin.A.shape == (n, n) and lin.B.shape == (n, nv)
-    assert lin.Ad.shape == (n, n) and lin.Bd.shape == (n, nv)
+    n, nv, nu = r.model.nq + r.model.nv, r.model.nv, r.nu
+    assert lin.A.shape == (n, n) and lin.B.shape == (n, nu)
+    assert lin.Ad.shape == (n, n) and lin.Bd.shape == (n, nu)
     np.testing.assert_array_equal(lin.A[: r.model.nq, r.model.nq :], np.eye(nv))
-    acc = pin.aba(r.model, r.model.createData(), lin.q_eq, lin.v_eq, lin.tau_eq)
-    np.testing.assert_allclose(acc, 0.0, atol=1e-9)  # τ_eq holds the equilibrium
+    tau = r.actuation().T @ lin.tau_eq  # τ = Sᵀu_eq
+    acc = pin.aba(r.model, r.model.createData(), lin.q_eq, lin.v_eq, tau)
+    np.testing.assert_allclose(acc, 0.0, atol=1e-9)  # u_eq holds the equilibrium
+    _, b_full = finite_difference_ab(r.model, lin.q_eq, lin.v_eq, tau)
+    np.testing.assert_allclose(lin.B, b_full @ r.actuation().T, atol=1e-6 * np.abs(b_full).max())
 
 
 @pytest.mark.parametrize("model", models(), ids=lambda m: m.name)

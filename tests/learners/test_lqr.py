@@ -32,7 +32,7 @@ def make_lqr(env: PinocchioEnv, **cfg) -> LQR:
     info = EnvInfo(
         batch_size=env.batch_size[0],
         obs_dim=env.obs_dim,
-        action_dim=env.nv,
+        action_dim=env.nu,
         action_max=env.tau_max,
         reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
         dt=env.dt,

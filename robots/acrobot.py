@@ -1,0 +1,76 @@
+"""The acrobot of Spong (1995), balanced upright by its elbow alone.
+
+q = (shoulder, elbow), both 0 with the two links straight up; the shoulder is passive, the
+elbow is the actuator (``actuated_joints: [elbow]``, |τ| ≤ 20 N·m). Parameters are Spong's
+(m1 = m2 = 1 kg, l1 = 1 m, l2 = 2 m, lc1 = 0.5 m, lc2 = 1 m, I1 = 0.083, I2 = 0.33 kg·m²,
+g = 9.8 m/s²). The task is the balancing phase of his swing-up: hold the links upright.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
+
+URDF = Path(__file__).with_name("acrobot.urdf")
+GRAVITY = 9.8
+"""m/s², Spong's g."""
+
+
+@dataclass
+class AcrobotConfig(RobotConfig):
+    """The acrobot balancing task."""
+
+    name: str = "acrobot"
+    actuated_joints: list[str] | None = field(default_factory=lambda: ["elbow"])
+    """Only the elbow has a motor; the shoulder is passive."""
+    urdf: str = str(URDF)
+    """URDF of the acrobot (Spong 1995)."""
+    failure_angle: float = 0.5
+    """The first link's |q1| or the second link's absolute |q1 + q2| ≥ this (rad) fails."""
+    reinit_state: list[float] = field(default_factory=lambda: [0.011, 0.0, 0.001, 0.0])
+    """(q1, q2, q̇1, q̇2) at the start and after each failure."""
+
+
+@ROBOTS.register("acrobot")
+class Acrobot(Robot):
+    """Hold both links upright; r = ½ r_1 + ½ r_2 on the links' absolute angles."""
+
+    config_class = AcrobotConfig
+
+    def build_model(self) -> pin.Model:
+        """The shipped URDF, with Spong's g."""
+        model = load_urdf(self.cfg.urdf)
+        model.gravity.linear = np.array([0.0, 0.0, -GRAVITY])
+        return model
+
+    def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(q, v) = reinit_state."""
+        s = torch.tensor(self.cfg.reinit_state, dtype=torch.float64)
+        return s[:2], s[2:]
+
+    def link_angles(self, q: torch.Tensor) -> torch.Tensor:
+        """Absolute angles [B, 2] of the two links from upright: (q1, q1 + q2)."""
+        return torch.stack((q[:, 0], q[:, 0] + q[:, 1]), dim=-1)
+
+    def start_box(self) -> tuple[list[float], list[float]]:
+        """|q1| ≤ 0.02 rad, |q2| ≤ 0.04 rad, |q̇| ≤ 0.05 rad/s around upright at rest: the
+        acrobot's LQR (Q = I, R = I) holds 97 % of it (its basin is small, and not limited by
+        the torque: it is the same at 20, 50 and 200 N·m)."""
+        high = [0.02, 0.04, 0.05, 0.05]
+        return [-h for h in high], high
+
+    def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """r = mean over the links of (cos φ − cos φ_f)/(1 − cos φ_f): 1 upright, 0 at failure."""
+        cos_f = math.cos(self.cfg.failure_angle)
+        return ((torch.cos(self.link_angles(q)) - cos_f) / (1.0 - cos_f)).mean(-1)
+
+    def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """A link's absolute angle |φ| ≥ failure_angle."""
+        return (self.link_angles(q).abs() >= self.cfg.failure_angle).any(-1)
