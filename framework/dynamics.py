@@ -2,6 +2,8 @@
 
 State tensors are ``[B, nq]`` / ``[B, nv]`` float64 on the CPU. ``pin.aba`` is called per
 member for small batches; large batches use ``pin.abaInParallel`` over a ``ModelPool``.
+Configurations move on the model's manifold (:mod:`framework.configuration`): q + h v for
+revolute and prismatic joints, ``pin.integrate`` for continuous, spherical and free-flyer ones.
 """
 
 from __future__ import annotations
@@ -11,6 +13,8 @@ from typing import Literal
 import numpy as np
 import pinocchio as pin
 import torch
+
+from framework.configuration import ConfigurationSpace
 
 MANY_THREADS_FROM = 1024
 """From this batch size on, pin.abaInParallel runs on torch's thread count, below on one thread."""
@@ -22,18 +26,14 @@ class Dynamics:
     """ẍ = ABA(q, v, τ) for a batch of B copies of one Pinocchio model.
 
     Args:
-        model: the Pinocchio model (revolute/prismatic joints, so that nq == nv).
+        model: the Pinocchio model (any joints; nq may differ from nv).
         batch_size: B, the number of independent robots.
         parallel_threshold: at or above this B, use ``pin.abaInParallel``.
     """
 
     def __init__(self, model: pin.Model, batch_size: int, parallel_threshold: int = 64):
-        if model.nq != model.nv:
-            raise ValueError(
-                f"model {model.name!r} has nq={model.nq} != nv={model.nv}: pinrl integrates "
-                "q additively, so only revolute/prismatic joints are supported"
-            )
         self.model = model
+        self.space = ConfigurationSpace(model)
         self.batch_size = batch_size
         self.parallel = batch_size >= parallel_threshold
         if self.parallel:
@@ -79,11 +79,13 @@ class Dynamics:
         h = dt / substeps
         for _ in range(substeps):
             if integrator == "euler":
-                # semi-implicit (symplectic) Euler: v' = v + h a(q, v); q' = q + h v'
+                # semi-implicit (symplectic) Euler: v' = v + h a(q, v); q' = q ⊕ h v'
                 vn = vn + h * self.acceleration(qn, vn, taun)
-                qn = qn + h * vn
-            else:
+                qn = self.space.integrate(qn, h * vn)
+            elif self.space.vector_space:
                 qn, vn = self._rk4(qn, vn, taun, h)
+            else:
+                qn, vn = self._rk4_manifold(qn, vn, taun, h)
         return torch.from_numpy(qn), torch.from_numpy(vn)
 
     def _rk4(self, q, v, tau, h):
@@ -96,5 +98,25 @@ class Dynamics:
         v4 = v + h * a3
         a4 = self.acceleration(q + h * v3, v4, tau)
         q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
+        v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
+        return q_next, v_next
+
+    def _rk4_manifold(self, q, v, tau, h):
+        """RK4 in the exponential chart δ ↦ q ⊕ δ at q (Munthe-Kaas): the stages move δ, whose
+        rate is J(q, δ)⁻¹ v (:meth:`ConfigurationSpace.chart_velocity`); fourth order on SO(3)
+        and SE(3) too. With q ⊕ δ = q + δ it is :meth:`_rk4` exactly."""
+        space = self.space
+        a1 = self.acceleration(q, v, tau)
+        d1 = v
+        e2, v2 = 0.5 * h * d1, v + 0.5 * h * a1
+        q2 = space.integrate(q, e2)
+        d2, a2 = space.chart_velocity(q, e2, v2), self.acceleration(q2, v2, tau)
+        e3, v3 = 0.5 * h * d2, v + 0.5 * h * a2
+        q3 = space.integrate(q, e3)
+        d3, a3 = space.chart_velocity(q, e3, v3), self.acceleration(q3, v3, tau)
+        e4, v4 = h * d3, v + h * a3
+        q4 = space.integrate(q, e4)
+        d4, a4 = space.chart_velocity(q, e4, v4), self.acceleration(q4, v4, tau)
+        q_next = space.integrate(q, (h / 6.0) * (d1 + 2.0 * (d2 + d3) + d4))
         v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
         return q_next, v_next

@@ -193,13 +193,14 @@ class Robot:
     the one above it."""
 
     def start_box(self) -> tuple[list[float], list[float]]:
-        """(low, high) offsets (δq, δv) [nq + nv] from :meth:`equilibrium` that a learned
-        controller is evaluated from (and training starts may be drawn over).
+        """(low, high) offsets (δq, δv) [2 nv] from :meth:`equilibrium` that a learned
+        controller is evaluated from (and training starts may be drawn over); δq is a tangent
+        vector (q = q_eq ⊕ δq), so a continuous joint's entry is an angle.
 
-        Default: ±0.1 rad (or m) and ±0.5 rad/s (or m/s) on every joint.
+        Default: ±0.1 rad (or m) and ±0.5 rad/s (or m/s) on every dof.
         """
-        nq, nv = self.model.nq, self.model.nv
-        high = [0.1] * nq + [0.5] * nv
+        nv = self.model.nv
+        high = [0.1] * nv + [0.5] * nv
         return [-h for h in high], high
 
     def observation(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
@@ -231,9 +232,14 @@ class Robot:
         return torch.zeros(sensors.shape[0], dtype=torch.bool)
 
     def state_names(self) -> list[str]:
-        """Column names of the observation, for metrics.csv and figures."""
-        joints = [self.model.names[i] for i in range(1, self.model.njoints)]
-        return [f"q_{j}" for j in joints] + [f"v_{j}" for j in joints]
+        """Column names of the observation (q, v), for metrics.csv and figures: ``q_<joint>``
+        (``q_<joint>_<k>`` per coordinate of a joint with nq > 1, e.g. cos and sin of a
+        continuous joint), then ``v_<joint>`` per velocity dof."""
+        model, names = self.model, []
+        for j in range(1, model.njoints):
+            n = model.joints[j].nq
+            names += [model.names[j]] if n == 1 else [f"{model.names[j]}_{k}" for k in range(n)]
+        return [f"q_{j}" for j in names] + [f"v_{j}" for j in dof_names(model).tolist()]
 
     def action_names(self) -> list[str]:
         """Column names of the actuator commands u [nu]: ``u_<joint>`` (``u_<joint>_<k>`` for

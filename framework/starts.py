@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.configuration import ConfigurationSpace
 from framework.errors import ConfigError
 from framework.seeding import member_generator
 
@@ -87,8 +88,9 @@ def state_vector(value, n: int, field: str, allowed: str) -> torch.Tensor:
 
 
 def box(robot, low, high, field: str) -> tuple[torch.Tensor, torch.Tensor]:
-    """The box of offsets (low, high) [nq + nv]: the given corners or the robot's start box."""
-    n = robot.model.nq + robot.model.nv
+    """The box of offsets (low, high) [2 nv] (δq in the tangent space, then δv): the given
+    corners or the robot's start box."""
+    n = 2 * robot.model.nv
     default_low, default_high = robot.start_box()
     allowed = f"{n} finite numbers (δq then δv of {robot.cfg.name}), or null"
     lo = state_vector(default_low if low is None else low, n, f"{field}.low", allowed)
@@ -96,6 +98,19 @@ def box(robot, low, high, field: str) -> tuple[torch.Tensor, torch.Tensor]:
     if not (hi >= lo).all():
         raise ConfigError(f"{field}.high", hi.tolist(), f"each ≥ the matching {field}.low")
     return lo, hi
+
+
+def offset_state(robot, space: ConfigurationSpace, offset: torch.Tensor) -> torch.Tensor:
+    """x = (q_eq ⊕ δq, v_eq + δv) [..., nq + nv] for offsets (δq, δv) [..., 2 nv] from the
+    robot's equilibrium (q_eq + δq where q is in a vector space)."""
+    q_eq, v_eq = equilibrium_state(robot)
+    if space.vector_space:
+        return torch.cat((q_eq, v_eq)) + offset
+    nv = space.nv
+    flat = offset.reshape(-1, 2 * nv).numpy()
+    q = space.integrate(np.tile(q_eq.numpy(), (len(flat), 1)), flat[:, :nv])
+    x = np.concatenate((q, v_eq.numpy() + flat[:, nv:]), -1)
+    return torch.from_numpy(x).reshape(*offset.shape[:-1], -1)
 
 
 def equilibrium_state(robot) -> tuple[torch.Tensor, torch.Tensor]:
@@ -125,8 +140,7 @@ class StartDistribution:
         self.std = state_vector(std, n, "starts.std", f"{n} finite numbers ≥ 0, or null")
         if (self.std < 0).any():
             raise ConfigError("starts.std", self.std.tolist(), f"{n} finite numbers ≥ 0, or null")
-        q_eq, v_eq = equilibrium_state(robot)
-        self.centre = torch.cat((q_eq, v_eq))
+        self.space = ConfigurationSpace(robot.model)
         self.generators = row_generators(self.seeds, num_envs, START_STREAM)
         state = self.generators[0].get_state()
         self.draw(0)  # a box whose every start already fails is refused before the run
@@ -140,7 +154,7 @@ class StartDistribution:
                 x = lo + (hi - lo) * torch.rand(len(lo), generator=g, dtype=torch.float64)
             else:
                 x = self.std * torch.randn(len(lo), generator=g, dtype=torch.float64)
-            x = self.centre + x
+            x = offset_state(self.robot, self.space, x)
             q, v = x[None, : self.nq], x[None, self.nq :]
             if not bool(self.robot.failure(q, v)[0]):
                 return x
@@ -270,7 +284,7 @@ def test_starts(cfg, robot) -> TestStarts:
     Box starts that already fail are left out; a set left empty is refused (ConfigError).
     """
     lo, hi = box(robot, cfg.low, cfg.high, "eval")
-    n, nq = len(lo), robot.model.nq
+    n, nq, nv = len(lo), robot.model.nq, robot.model.nv
     grid = cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
     if grid:
         axes = [torch.linspace(a, b, cfg.grid_points if b > a else 1, dtype=torch.float64)
@@ -284,14 +298,13 @@ def test_starts(cfg, robot) -> TestStarts:
         for j in range(robot.model.nv):
             for sign in (1.0, -1.0):
                 d = torch.zeros(n, dtype=torch.float64)
-                d[nq + j] = sign * k
+                d[nv + j] = sign * k
                 kicks.append((d, k))
     kick = torch.zeros(len(offset), dtype=torch.float64)
     if kicks:
         offset = torch.cat((offset, torch.stack([d for d, _ in kicks])))
         kick = torch.cat((kick, torch.tensor([k for _, k in kicks], dtype=torch.float64)))
-    q_eq, v_eq = equilibrium_state(robot)
-    x = torch.cat((q_eq, v_eq)) + offset
+    x = offset_state(robot, ConfigurationSpace(robot.model), offset)
     q, v = x[:, :nq].contiguous(), x[:, nq:].contiguous()
     keep = ~robot.failure(q, v)
     if not keep.any():

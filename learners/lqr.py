@@ -18,7 +18,8 @@ import numpy as np
 import torch
 from tensordict import TensorDictBase
 
-from framework.control.linearize import Linearization, linearize
+from framework.configuration import ConfigurationSpace
+from framework.control.linearize import Linearization, linearize, state_offset
 from framework.control.lqr import RiccatiError, lqr_gain, solve_care, solve_dare
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
@@ -70,6 +71,7 @@ class LQR(Learner):
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim)
         self.linear_model: Linearization | None = None
+        self.space: ConfigurationSpace | None = None  # the robot's q manifold; set by bind()
         # derived from the model and cfg alone, so not saved in checkpoints
         for name in ("gain", "cost_to_go", "x_eq", "u_eq"):
             self.register_buffer(name, None, persistent=False)
@@ -77,6 +79,7 @@ class LQR(Learner):
     def bind(self, env) -> LQR:
         """Linearise ``env.robot`` at its equilibrium with the zero-order hold of ``env.dt``."""
         robot = env.robot
+        self.space = ConfigurationSpace(robot.model)
         lin = linearize(robot, dt=env.dt)
         q = torch.as_tensor(lin.q_eq)[None] + 0.1
         v = torch.as_tensor(lin.v_eq)[None] - 0.2
@@ -91,9 +94,10 @@ class LQR(Learner):
         """Use ``lin`` (A, B, Ad, Bd, x_eq, u_eq) and compute the gain K and cost-to-go P."""
         cfg, info = self.cfg, self.env_info
         nx, nu = lin.B.shape
-        if (nx, nu) != (info.obs_dim, info.action_dim):
+        n_x = info.obs_dim if self.space is None else 2 * self.space.nv  # tangent states
+        if (nx, nu) != (n_x, info.action_dim):
             raise ValueError(
-                f"linear model has {nx} states and {nu} inputs; the env: {info.obs_dim} and "
+                f"linear model has {nx} states and {nu} inputs; the env: {n_x} and "
                 f"{info.action_dim}"
             )
         weights = np.ones(nx) if cfg.q_weights is None else np.asarray(cfg.q_weights, float)
@@ -131,13 +135,19 @@ class LQR(Learner):
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
         """u = u_eq − K (x − x_eq), clipped to ±action_max."""
         self._model()
-        u = self.u_eq - (obs - self.x_eq) @ self.gain.T
+        u = self.u_eq - self._offset(obs) @ self.gain.T
         return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
+
+    def _offset(self, obs: torch.Tensor) -> torch.Tensor:
+        """δx = (q ⊖ q_eq, v − v_eq) (x − x_eq when q is in a vector space)."""
+        if self.space is None:
+            return obs - self.x_eq
+        return state_offset(self.space, obs, self.x_eq)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_eq − K (x − x_eq), clipped to ±action_max; V = −δxᵀPδx."""
         u = self.policy(td["observation"])
-        dx = td["observation"] - self.x_eq
+        dx = self._offset(td["observation"])
         value = -((dx @ self.cost_to_go) * dx).sum(-1)
         zeros = torch.zeros_like(value)
         td.update({"action": u, "state_value": value, "noise": torch.zeros_like(u),

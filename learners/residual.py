@@ -12,6 +12,8 @@ from __future__ import annotations
 import torch
 from torch import nn
 
+from framework.configuration import ConfigurationSpace
+from framework.control.linearize import state_offset
 from framework.control.lqr import lqr_law
 from framework.errors import ConfigError
 
@@ -29,7 +31,8 @@ class LQROffset(nn.Module):
         self.register_buffer("gain", torch.from_numpy(k), persistent=False)
         self.register_buffer("x_eq", torch.from_numpy(x_eq), persistent=False)
         self.register_buffer("u_eq", torch.from_numpy(u_eq), persistent=False)
+        self.space = ConfigurationSpace(robot.model)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        """u_eq − K (x − x_eq)."""
-        return self.u_eq - (obs - self.x_eq) @ self.gain.T
+        """u_eq − K δx, δx = (q ⊖ q_eq, v − v_eq) (x − x_eq when q is in a vector space)."""
+        return self.u_eq - state_offset(self.space, obs, self.x_eq) @ self.gain.T

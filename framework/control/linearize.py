@@ -10,6 +10,10 @@ The env holds τ over each control period (zero-order hold), so the exact discre
 linear system is Ad = e^{A dt}, Bd = ∫₀^dt e^{As} ds B, read off one exponential of the augmented
 matrix [[A, B], [0, 0]]·dt (Van Loan, IEEE TAC 1978). This replaces MapleSim's linearisation
 of the seed paper's Modelica model.
+
+Where nq ≠ nv (continuous joints, free-flyers) the linearisation is in the tangent space: δx =
+(q ⊖ q_eq, v − v_eq) [2 nv] (:func:`state_offset`), and A, B have 2 nv rows; ABA's derivatives
+are already taken in that space.
 """
 
 from __future__ import annotations
@@ -20,6 +24,8 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 import torch
+
+from framework.configuration import ConfigurationSpace
 
 
 @dataclass
@@ -84,13 +90,21 @@ def _complex_json(values: np.ndarray) -> dict:
 
 def _model(robot) -> pin.Model:
     """The Pinocchio model of a robot plugin, or the model itself."""
-    model = getattr(robot, "model", robot)
-    if model.nq != model.nv:
-        raise ValueError(
-            f"model {model.name!r} has nq={model.nq} != nv={model.nv}: x = (q, v) is linearised "
-            "additively, so only revolute/prismatic joints are supported"
-        )
-    return model
+    return getattr(robot, "model", robot)
+
+
+def state_offset(space: ConfigurationSpace, x, x_eq) -> torch.Tensor:
+    """δx = (q ⊖ q_eq, v − v_eq) [..., 2 nv] of states x [..., nq + nv] (x − x_eq when q is in
+    a vector space): what a linear law u = u_eq − K δx acts on."""
+    x = torch.as_tensor(x, dtype=torch.float64)
+    x_eq = torch.as_tensor(x_eq, dtype=torch.float64)
+    if space.vector_space:
+        return x - x_eq
+    nq = space.nq
+    flat = x.reshape(-1, x.shape[-1]).numpy()
+    dq = space.difference(x_eq[:nq].numpy()[None], flat[:, :nq])
+    dv = flat[:, nq:] - x_eq[nq:].numpy()
+    return torch.from_numpy(np.concatenate((dq, dv), -1)).reshape(*x.shape[:-1], -1)
 
 
 def _vector(value, n: int, name: str) -> np.ndarray:
@@ -186,11 +200,11 @@ def linearize(robot, q_eq=None, v_eq=None, tau_eq=None, dt: float | None = None)
         u = actuator_command(robot, gravity_compensation(model, q, v), "(q_eq, v_eq)")
     data = model.createData()  # the returned arrays are views into data: keep it alive
     ddq_dq, ddq_dv, minv = pin.computeABADerivatives(model, data, q, v, s.T @ u)
-    A = np.zeros((nq + nv, nq + nv))
-    A[:nq, nq:] = np.eye(nv)  # q̇ = v
-    A[nq:, :nq], A[nq:, nq:] = ddq_dq, ddq_dv  # v̇ = ABA(q, v, τ)
-    B = np.zeros((nq + nv, s.shape[0]))
-    B[nq:] = minv @ s.T  # ∂ABA/∂u = M(q)⁻¹ Sᵀ
+    A = np.zeros((2 * nv, 2 * nv))  # in the tangent space: δx = (q ⊖ q_eq, v − v_eq)
+    A[:nv, nv:] = np.eye(nv)  # (q ⊖ q_eq)˙ = v
+    A[nv:, :nv], A[nv:, nv:] = ddq_dq, ddq_dv  # v̇ = ABA(q, v, τ)
+    B = np.zeros((2 * nv, s.shape[0]))
+    B[nv:] = minv @ s.T  # ∂ABA/∂u = M(q)⁻¹ Sᵀ
     lin = Linearization(q, v, u, A + 0.0, B + 0.0)  # + 0.0: no -0.0 in the output
     if dt is not None:
         if not (np.isfinite(dt) and dt > 0):

@@ -16,7 +16,8 @@ from collections.abc import Callable
 import numpy as np
 import torch
 
-from framework.control.linearize import Linearization, linearize
+from framework.configuration import ConfigurationSpace
+from framework.control.linearize import Linearization, linearize, state_offset
 
 
 class RiccatiError(ValueError):
@@ -133,10 +134,11 @@ def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] |
         return None
     gain, x_eq, u_eq = torch.from_numpy(k), torch.from_numpy(x_eq), torch.from_numpy(u_eq)
     limit = torch.as_tensor(robot.effort_bound())
+    space = ConfigurationSpace(robot.model)
 
     def controller(obs: torch.Tensor) -> torch.Tensor:
-        """u = u_eq − K (x − x_eq), within ±effort limit."""
-        u = u_eq - (obs - x_eq) @ gain.T
+        """u = u_eq − K δx (δx = x − x_eq in a vector space), within ±effort limit."""
+        u = u_eq - state_offset(space, obs, x_eq) @ gain.T
         return torch.maximum(torch.minimum(u, limit), -limit)
 
     controller.gain = k  # type: ignore[attr-defined]
