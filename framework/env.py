@@ -8,7 +8,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from framework.dynamics import INTEGRATORS, Dynamics
+from framework.dynamics import INTEGRATORS
 from framework.robot import Robot
 from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
@@ -52,7 +52,7 @@ class PinocchioEnv(EnvBase):
         self.robot = robot
         self.dt, self.integrator, self.substeps = float(dt), integrator, int(substeps)
         self.max_acceleration = float(max_acceleration)
-        self.dynamics = Dynamics(robot.model, batch_size, parallel_threshold)
+        self.dynamics = robot.make_dynamics(batch_size, parallel_threshold)
         model = robot.model
         self.nq, self.nv, self.nu = model.nq, model.nv, robot.nu
         self._dofs = robot.actuated_dofs

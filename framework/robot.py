@@ -16,6 +16,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.dynamics import Dynamics
 from framework.errors import ConfigError
 from framework.registry import Registry
 
@@ -187,6 +188,12 @@ class Robot:
         """(visual, collision) geometry for ``pinrl-animate``; None (the default): parse
         ``cfg.urdf``, its ``package://`` meshes looked up in :attr:`package_dirs`."""
         return None
+
+    def make_dynamics(self, batch_size: int, parallel_threshold: int = 64):
+        """The stepper of B copies of this robot: :class:`framework.dynamics.Dynamics` (ABA and
+        the integrators) by default. A robot with contacts returns its own object with the same
+        ``step(q, v, tau, dt, integrator, substeps) -> (q', v')`` method."""
+        return Dynamics(self.model, batch_size, parallel_threshold)
 
     package_dirs: list[str] | None = None
     """Folders searched for ``package://`` meshes of ``cfg.urdf``; None: the URDF's folder and

@@ -80,7 +80,10 @@ class LQR(Learner):
         """Linearise ``env.robot`` at its equilibrium with the zero-order hold of ``env.dt``."""
         robot = env.robot
         self.space = ConfigurationSpace(robot.model)
-        lin = linearize(robot, dt=env.dt)
+        try:
+            lin = linearize(robot, dt=env.dt)
+        except ValueError as exc:  # e.g. an equilibrium the actuated joints cannot hold
+            raise ConfigError("learner", "lqr", f"a robot it can linearise: {exc}") from None
         q = torch.as_tensor(lin.q_eq)[None] + 0.1
         v = torch.as_tensor(lin.v_eq)[None] - 0.2
         if not torch.equal(robot.observation(q, v), torch.cat((q, v), dim=-1)):

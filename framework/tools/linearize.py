@@ -113,7 +113,10 @@ def _main(argv: list[str] | None) -> None:
     p.add_argument("--json", metavar="PATH", help="also write the matrices as JSON")
     args = p.parse_args(argv)
     cfg, robot, learner = load(args.overrides)
-    lin = linearize(robot, dt=cfg.env.dt)
+    try:
+        lin = linearize(robot, dt=cfg.env.dt)
+    except ValueError as exc:  # e.g. an equilibrium that needs torque on a passive joint
+        raise UsageError(f"robot {cfg.robot.name!r} cannot be linearised: {exc}") from None
     print(report(cfg, robot, lin, learner))
     if args.json:
         names = {"state_names": robot.state_names(), "action_names": robot.action_names()}

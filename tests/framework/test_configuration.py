@@ -160,3 +160,33 @@ def test_the_lqr_balances_a_robot_with_continuous_joints():
     v0 = torch.from_numpy(0.1 * rng.standard_normal((6, 2)))
     rollout = closed_loop(env, law, q0, v0, steps=500)
     assert (rollout.first_failure < 0).all()  # held for 5 s
+
+
+@dataclass
+class FloatingConfig(RobotConfig):
+    """A free-flying body with one motor, on its arm (a robot defined in this test only)."""
+
+    name: str = "floating"
+    actuated_joints: list[str] | None = None
+
+
+class Floating(Robot):
+    """The free-flyer model above; only ``arm`` is actuated."""
+
+    config_class = FloatingConfig
+
+    def build_model(self):
+        model = free_flyer()
+        model.effortLimit[6] = 10.0
+        return model
+
+
+def test_a_free_flyer_is_refused_a_linearisation_about_a_state_it_cannot_hold():
+    """In the air, gravity pulls the base: holding it would need torque on the passive base."""
+    robot = Floating(FloatingConfig(actuated_joints=["arm"]))
+    assert robot.nu == 1 and robot.actuated_dofs.tolist() == [6]
+    with pytest.raises(ValueError) as exc:
+        linearize(robot)
+    assert str(exc.value).startswith("the equilibrium needs torque on the passive joint(s) base_")
+    assert "allowed: a state the actuated joints alone can hold" in str(exc.value)
+    assert lqr_controller(robot, 0.01) is None  # no reference LQR, rather than a wrong one
