@@ -11,6 +11,7 @@ import math
 from collections.abc import Callable, Sequence
 
 import torch
+from tensordict.nn.utils import mappings
 from torch import nn
 from torch.nn import functional as F
 
@@ -104,3 +105,21 @@ def member_norm(tensors: list[torch.Tensor]) -> torch.Tensor:
     for t in tensors[1:]:
         total = total + t.flatten(1).square().sum(1)
     return total.sqrt()
+
+
+class MemberScale(nn.Module):
+    """loc → (loc, σ): one learned σ per member and joint, whatever the state.
+
+    TorchRL's ``AddStateIndependentNormalScale`` with a scale per member: its scale shape must
+    be loc's trailing dims, which would share one σ among the members.
+    """
+
+    def __init__(self, members: int, nu: int, mapping: str):
+        super().__init__()
+        self.scale = nn.Parameter(torch.zeros(members, nu, dtype=torch.float64))
+        self.mapping = mappings(mapping)
+
+    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """loc [B, …, nu] → (loc, σ_b broadcast to loc's shape)."""
+        scale = self.mapping(self.scale).view(loc.shape[0], *[1] * (loc.dim() - 2), -1)
+        return loc, scale.expand_as(loc)

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from framework.control.c_source import c_double, c_header, c_rows
+from framework.errors import ConfigError
 
 C_ACTIVATIONS = {
     "tanh": "tanh(h)",
@@ -190,6 +191,9 @@ def member_policy(net, member: int, nu: int, center, scale, offset, u_max, limit
                for i, w in enumerate(net.weights)]  # fmt: skip
     biases = [b[member, 0].detach() for b in net.biases]
     biases[-1] = biases[-1][:nu]
+    if prior is not None and not prior.space.vector_space:
+        allowed = "none or equilibrium to export on a robot whose q is not a vector space"
+        raise ConfigError("learner.action_offset", "lqr", allowed)  # δx needs q ⊖ q_eq
     law = None if prior is None else (prior.gain, prior.x_eq)
     offset = offset if prior is None else prior.u_eq
     return MLPPolicy(weights, biases, net.activation, center, scale, offset, u_max, limit, law)

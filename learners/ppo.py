@@ -22,7 +22,6 @@ from dataclasses import dataclass, field
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
-from tensordict.nn.utils import mappings
 from torch import nn
 from torchrl.envs.transforms import ObservationNorm
 from torchrl.modules import ProbabilisticActor, TanhNormal, ValueOperator
@@ -32,7 +31,7 @@ from torchrl.objectives.value import GAE
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from framework.seeding import member_generator
-from learners.mlp import ACTIVATIONS, BatchedMLP, member_norm
+from learners.mlp import ACTIVATIONS, BatchedMLP, MemberScale, member_norm
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 from learners.residual import LQROffset
@@ -118,24 +117,6 @@ class PPOConfig(LearnerConfig):
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if self.action_offset not in OFFSETS:
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
-
-
-class MemberScale(nn.Module):
-    """loc → (loc, σ): one learned σ per member and joint, whatever the state.
-
-    TorchRL's ``AddStateIndependentNormalScale`` with a scale per member: its scale shape must
-    be loc's trailing dims, which would share one σ among the members.
-    """
-
-    def __init__(self, members: int, nu: int, mapping: str):
-        super().__init__()
-        self.scale = nn.Parameter(torch.zeros(members, nu, dtype=torch.float64))
-        self.mapping = mappings(mapping)
-
-    def forward(self, loc: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """loc [B, …, nu] → (loc, σ_b broadcast to loc's shape)."""
-        scale = self.mapping(self.scale).view(loc.shape[0], *[1] * (loc.dim() - 2), -1)
-        return loc, scale.expand_as(loc)
 
 
 @LEARNERS.register("ppo")

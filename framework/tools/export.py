@@ -66,7 +66,7 @@ def export_info(run: LoadedRun, member: int) -> ExportInfo:
         obs_names=names,
         obs_units=q_u + v_u if obs_is_q_v else ["see the robot plugin"] * len(names),
         action_names=robot.action_names(),
-        action_units=t_u,
+        action_units=[t_u[i] for i in robot.actuated_dofs.tolist()],
         obs_is_q_v=obs_is_q_v,
         effort_limit=run.env.tau_max.tolist(),
     )

@@ -120,12 +120,17 @@ def check_member(run: LoadedRun, member: int) -> int:
 
 
 def joint_units(model: pin.Model) -> tuple[list[str], list[str], list[str]]:
-    """Units of q, v and τ per joint: rad, rad/s, N*m (revolute) or m, m/s, N (prismatic)."""
+    """Units of q [nq], v and τ [nv]: rad, rad/s, N*m (revolute) or m, m/s, N (prismatic); a
+    joint with nq ≠ nv names its coordinates by the joint type."""
     q_u, v_u, t_u = [], [], []
     for j in range(1, model.njoints):
-        prismatic = "JointModelP" in model.joints[j].shortname()
-        for _ in range(model.joints[j].nv):
-            q_u.append("m" if prismatic else "rad")
+        joint = model.joints[j]
+        prismatic = "JointModelP" in joint.shortname()
+        if joint.nq != joint.nv:  # continuous (cos, sin), spherical or free-flyer coordinates
+            q_u += [f"{joint.shortname()} coordinate"] * joint.nq
+        for _ in range(joint.nv):
+            if joint.nq == joint.nv:
+                q_u.append("m" if prismatic else "rad")
             v_u.append("m/s" if prismatic else "rad/s")
             t_u.append("N" if prismatic else "N*m")
     return q_u, v_u, t_u

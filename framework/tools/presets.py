@@ -37,7 +37,7 @@ PRESETS = (
 )
 BASELINE = "paper_pendulum"
 """The paper's learner on the paper's task: the wall-time unit of the learner table."""
-ROBOT_ORDER = {"pendulum": 0, "leg_swing": 1, "leg_balance": 2}
+ROBOT_ORDER = {"pendulum": 0, "cartpole": 1, "acrobot": 2, "leg_swing": 3, "leg_balance": 4}
 TARGET = 0.8
 """The basin bar: a seed holds at least this fraction of the LQR-held starts."""
 

@@ -10,7 +10,7 @@ from tensordict import TensorDict
 
 from framework.errors import ConfigError
 from framework.trainer import build, train
-from learners.ppo import MemberScale
+from learners.mlp import MemberScale
 from tests.conftest import train_config
 
 PPO = ("experiment=pendulum_ppo", "num_envs=4", "learner.rollout_steps=16",
