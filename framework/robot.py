@@ -189,6 +189,10 @@ class Robot:
         ``cfg.urdf``, its ``package://`` meshes looked up in :attr:`package_dirs`."""
         return None
 
+    linearizable: bool = True
+    """False if the contact-free model (ABA) does not describe the robot, e.g. a stepper with
+    contacts: the linearisation, the LQR reference and ``learner=lqr`` are then refused."""
+
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64):
         """The stepper of B copies of this robot: :class:`framework.dynamics.Dynamics` (ABA and
         the integrators) by default. A robot with contacts returns its own object with the same

@@ -13,6 +13,13 @@ q = 0 is the source at the posture, and a positive angle bends the joint the sam
 frame is the sole's: origin on the sole plane under the ankle, z along the sole's normal (up),
 x forward. Upright (the equilibrium) is the posture with the ankle turned so that the whole
 robot's CoM is above the ankle; it is unstable, like the paper's pendulum at x = 0.
+
+Standing on one leg the CoM must be over the stance foot in y as well: half-sitting leaves
+Talos's 8.5 cm to the side (between the feet). With ``one_leg_posture`` (the default) the frozen
+posture first gets the hip and ankle roll of :func:`one_leg_posture` (Talos: hip roll −0.1422 rad,
+ankle roll +0.1422 rad), which put the CoM over the sole in y at upright; the upright search
+then runs as before (x). The frozen right leg moves with the pelvis: its sole ends 6.5 mm below
+the ground plane, 7.9 cm to the side (no contact is modelled there).
 """
 
 from __future__ import annotations
@@ -28,19 +35,14 @@ from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, RobotLoadError
 from robots.leg_chain import (
     LegChainConfig,
-    Source,
     check_state,
     limit_failure,
     load_source,
     source_geometry,
     vector,
 )
-
-_FLIP = {  # a rotation by π that reverses the joint axis of each aligned revolute type
-    "JointModelRX": (pin.JointModelRX, pin.utils.rotate("z", math.pi)),
-    "JointModelRY": (pin.JointModelRY, pin.utils.rotate("x", math.pi)),
-    "JointModelRZ": (pin.JointModelRZ, pin.utils.rotate("x", math.pi)),
-}
+from robots.one_leg import one_leg_posture
+from robots.reroot import joint_axis, reroot, reroot_geometry
 
 
 @dataclass
@@ -64,121 +66,16 @@ class LegBalanceConfig(LegChainConfig):
     """(δq, δv) from upright at the start and after a failure, model order (ankle, knee, hip)."""
     reward_com_weight: float = 0.5
     """w of r = (1 − w)·r_tilt + w·r_com."""
-
-
-@dataclass
-class ReRooted:
-    """The re-rooted chain and what stays outside it: the foot welded to the ground."""
-
-    model: pin.Model
-    foot: pin.Inertia
-    """The stance foot's spatial inertia in the world frame (the universe: no algorithm sees it)."""
-    ground: pin.SE3
-    """The new world frame in the source's world frame at the posture."""
-    carrier: dict[int, int]
-    """Source joint id → the new joint whose body now carries that source body (0: the ground)."""
-    frames: list[pin.SE3]
-    """World placement of each new joint at q = 0, universe first (the source at the posture)."""
-
-
-def reroot(
-    src: Source, sole_frame: str | None = None, ankle_height: float | None = None
-) -> ReRooted:
-    """The :class:`ReRooted` model of ``src``'s kept chain (hip → ankle) standing on its foot."""
-    model, q = src.model, src.posture
-    data = model.createData()
-    pin.forwardKinematics(model, data, q)
-    pin.updateFramePlacements(model, data)
-    chain = src.joint_ids
-    ground = _ground(src, data, sole_frame, ankle_height)
-    w_m_i = [ground.actInv(data.oMi[j]) for j in range(model.njoints)]
-
-    def inertia(joints) -> pin.Inertia:
-        total = pin.Inertia.Zero()
-        for j in joints:
-            total += w_m_i[j].act(model.inertias[j])
-        return total
-
-    subtree = [set(model.subtrees[j]) for j in chain]
-    moved = [subtree[k - 1] - subtree[k] for k in range(len(chain) - 1, 0, -1)]
-    moved.append(set(range(model.njoints)) - subtree[0])  # the top body: the rest of the robot
-    new = pin.Model()
-    new.name = f"{src.name}_stance_leg"
-    parent, parent_frame = 0, pin.SE3.Identity()
-    carrier = dict.fromkeys(subtree[-1], 0)
-    frames = [pin.SE3.Identity()]
-    for body, j in zip(moved, reversed(chain), strict=True):
-        jmodel = model.joints[j]
-        kind = jmodel.shortname()
-        if kind in _FLIP:
-            joint_type, rot = _FLIP[kind]
-            new_joint, frame = joint_type(), w_m_i[j] * pin.SE3(rot, np.zeros(3))
-        else:  # revolute unaligned: reverse its axis
-            new_joint, frame = pin.JointModelRevoluteUnaligned(-jmodel.axis), w_m_i[j]
-        iq, iv = jmodel.idx_q, jmodel.idx_v
-        parent = new.addJoint(
-            parent,
-            new_joint,
-            parent_frame.actInv(frame),
-            model.names[j],
-            model.effortLimit[iv : iv + 1].copy(),
-            model.upperVelocityLimit[iv : iv + 1].copy(),
-            model.lowerPositionLimit[iq : iq + 1] - q[iq],
-            model.upperPositionLimit[iq : iq + 1] - q[iq],
-        )
-        new.appendBodyToJoint(parent, frame.actInv(inertia(body)), pin.SE3.Identity())
-        carrier.update(dict.fromkeys(body, parent))
-        frames.append(frame)
-        parent_frame = frame
-    new.lowerVelocityLimit = -new.upperVelocityLimit  # pin 4 sets lower = +upper
-    new.armature = np.array([model.armature[model.joints[j].idx_v] for j in reversed(chain)])
-    return ReRooted(new, inertia(subtree[-1]), ground, carrier, frames)
-
-
-def reroot_geometry(src: Source, rerooted: ReRooted, geometry: pin.GeometryModel):
-    """``geometry`` of the source moved onto the re-rooted model: each object keeps its place
-    at the posture and follows the new joint that carries its body (the foot's: the ground)."""
-    data = src.model.createData()
-    pin.forwardKinematics(src.model, data, src.posture)
-    out = pin.GeometryModel()
-    for g in geometry.geometryObjects:
-        world = rerooted.ground.actInv(data.oMi[g.parentJoint] * g.placement)
-        joint = rerooted.carrier[g.parentJoint]
-        moved = g.copy()
-        moved.parentJoint, moved.parentFrame = joint, 0
-        moved.placement = rerooted.frames[joint].actInv(world)
-        out.addGeometryObject(moved)
-    return out
-
-
-def _ground(src: Source, data: pin.Data, sole_frame: str | None, ankle_height: float | None):
-    """The world frame: on the sole plane under the ankle, the sole's axes (z up)."""
-    model, ankle = src.model, src.joint_ids[-1]
-    p_ankle = data.oMi[ankle].translation
-    if ankle_height is not None:
-        if sole_frame is not None or not (math.isfinite(ankle_height) and ankle_height > 0):
-            allowed = "a height > 0 in m, and null when robot.sole_frame is set"
-            raise ConfigError("robot.ankle_height", ankle_height, allowed)
-        return pin.SE3(np.eye(3), p_ankle - np.array([0.0, 0.0, ankle_height]))
-    foot = set(model.subtrees[ankle])
-    on_foot = [f for f in model.frames if f.parentJoint in foot]
-    if sole_frame is None:
-        soles = [f.name for f in on_foot if "sole" in f.name.lower()]
-        if not soles:
-            raise RobotLoadError(
-                f"robot.sole_frame=None: {src.name}'s foot has no frame named *sole*; name one of "
-                f"{', '.join(f.name for f in on_foot)}, or set robot.ankle_height"
-            )
-        sole_frame = soles[-1]
-    elif sole_frame not in [f.name for f in on_foot]:
-        raise RobotLoadError(
-            f"robot.sole_frame={sole_frame!r} is not a frame on {src.name}'s foot; its frames: "
-            f"{', '.join(f.name for f in on_foot)}"
-        )
-    sole = data.oMf[model.getFrameId(sole_frame)]
-    normal = sole.rotation[:, 2]
-    height = float(normal @ (p_ankle - sole.translation))
-    return pin.SE3(sole.rotation, p_ankle - height * normal)
+    one_leg_posture: bool = True
+    """Solve hip and ankle roll (leg_left_2_joint, leg_left_6_joint, or the configured names) so
+    the whole robot's CoM is over the stance sole along y, keeping the torso's roll (ankle roll =
+    −hip roll); false: the reference posture as given (the old behaviour)."""
+    hip_roll_joint: str | None = None
+    """Source joint solved as the stance hip's roll (one_leg_posture); null: the kept hip's
+    parent joint (Talos's left leg: leg_left_2_joint)."""
+    ankle_roll_joint: str | None = None
+    """Source joint solved as the stance ankle's roll (one_leg_posture); null: the kept ankle's
+    only child joint (Talos's left leg: leg_left_6_joint)."""
 
 
 @ROBOTS.register("leg_balance")
@@ -212,7 +109,7 @@ class LegBalance(Robot):
         self._chain = []  # per joint: E0 + sin q·E1 + (1 − cos q)·E2 = placement·exp(q [a]×)
         for x, j, y in zip(m.jointPlacements[1:], m.joints[1:], m.inertias[1:], strict=True):
             k = np.zeros((4, 4))
-            k[:3, :3] = pin.skew(_axis(j))
+            k[:3, :3] = pin.skew(joint_axis(j))
             e0 = x.homogeneous
             self._chain.append((e0, e0 @ k, e0 @ k @ k, y.mass, np.append(y.lever, 1.0)))
         self._cache: tuple | None = None
@@ -229,6 +126,10 @@ class LegBalance(Robot):
     def build_model(self) -> pin.Model:
         """The stance leg re-rooted at the sole (see :func:`reroot`)."""
         self.source = load_source(self.cfg)
+        self.one_leg = one_leg_posture(self.source, self.cfg) if self.cfg.one_leg_posture else None
+        """The solved hip and ankle roll (None: one_leg_posture off), set in ``source.posture``."""
+        if self.one_leg is not None:
+            self.source.posture = self.one_leg.posture
         rerooted = reroot(self.source, self.cfg.sole_frame, self.cfg.ankle_height)
         self.foot, self.ground, self._rerooted = rerooted.foot, rerooted.ground, rerooted
         return rerooted.model
@@ -368,11 +269,3 @@ class LegBalance(Robot):
     def action_names(self) -> list[str]:
         """u_<label>: the joint torques, ankle first."""
         return [f"u_{x}" for x in self.source.labels[::-1]]
-
-
-def _axis(joint: pin.JointModel) -> np.ndarray:
-    """The unit axis of a 1-DoF revolute joint in its own frame."""
-    kind = joint.shortname()
-    if kind == "JointModelRevoluteUnaligned":
-        return np.asarray(joint.axis, dtype=np.float64)
-    return np.eye(3)["XYZ".index(kind[-1])]

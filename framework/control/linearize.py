@@ -187,6 +187,11 @@ def linearize(robot, q_eq=None, v_eq=None, tau_eq=None, dt: float | None = None)
     (the env clips u, this does not).
     """
     model = _model(robot)
+    if not getattr(robot, "linearizable", True):
+        raise ValueError(
+            f"robot {robot.cfg.name!r} is not linearisable: its stepper adds contacts the model "
+            "alone does not have; allowed: a robot whose ABA describes it"
+        )
     nq, nv = model.nq, model.nv
     s = actuation(robot)
     eq = equilibrium(robot)

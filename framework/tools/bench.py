@@ -155,7 +155,9 @@ def _main(argv: list[str] | None) -> int | None:
     )
     p.add_argument("--env-steps", type=int, default=200, help="control steps per env timing")
     p.add_argument(
-        "--env-robots", default="pendulum,leg_swing,leg_balance", help="robots for env stepping"
+        "--env-robots",
+        default="pendulum,leg_swing,leg_balance,leg_stand",
+        help="robots for env stepping (leg_stand: the foot on Pinocchio's contact solver)",
     )
     p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
     p.add_argument("--json", help="also write the results to this JSON file")
@@ -201,8 +203,9 @@ def _main(argv: list[str] | None) -> int | None:
         allowed = ", ".join(ROBOTS.names())
         raise UsageError(f"--env-robots={unknown[0]!r} is unknown; allowed: {allowed}")
     for robot in robots:
-        # the pendulum under the default experiment; other robots under the LQR (any dimension)
-        overrides = [] if robot == "pendulum" else ["~experiment", f"robot={robot}", "learner=lqr"]
+        # the pendulum under the default config; other robots under PPO (any dimension, and
+        # no linearisation needed); only the env is timed
+        overrides = [] if robot == "pendulum" else [f"robot={robot}", "learner=ppo"]
         results["env"][robot] = {}
         for b in args.env_batches:
             steps = max(2, args.env_steps // max(1, b // 1024))

@@ -264,7 +264,11 @@ def equations_report(cfg, robot) -> str:
         f"q = q_eq + {POSTURE_DQ} per joint (clipped to the position limits), v = {POSTURE_V} "
         "per joint, so that b includes the velocity terms.",
     )
-    lines += _linearization_section(linearize(robot, dt=cfg.env.dt))
+    if robot.linearizable:
+        lines += _linearization_section(linearize(robot, dt=cfg.env.dt))
+    else:
+        lines += ["## Linearisation", "", "(None: the robot's stepper adds contacts that the "
+                  "model's ABA, and so its linearisation, do not have.)", ""]  # fmt: skip
     params = pendulum_parameters(model)
     if params is not None:
         lines += _pendulum_section(model, params, postures)

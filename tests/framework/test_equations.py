@@ -93,7 +93,10 @@ def test_report_of_the_pendulum(tmp_path, capsys):
 def test_report_for_every_robot(robot_name, capsys):
     main([f"robot={robot_name}"])
     text = capsys.readouterr().out
-    assert f"robot `{robot_name}`" in text and "## Linearisation at the equilibrium" in text
+    linearizable = make_robot(ROBOTS.get(robot_name).config_class()).linearizable
+    heading = "## Linearisation at the equilibrium" if linearizable else (
+        "(None: the robot's stepper adds contacts")  # fmt: skip
+    assert f"robot `{robot_name}`" in text and heading in text
 
 
 def test_bad_input_is_one_line(capsys):

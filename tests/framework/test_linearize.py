@@ -94,6 +94,10 @@ def test_ab_equal_central_finite_differences_of_aba(model, at):
 
 def test_every_robot_linearises_at_its_equilibrium(robot_name):
     r = robot(robot_name)
+    if not r.linearizable:  # contacts: refused in one line, not linearised wrongly
+        with pytest.raises(ValueError, match=f"robot '{robot_name}' is not linearisable"):
+            linearize(r, dt=0.01)
+        return
     lin = linearize(r, dt=0.01)
     n, nv, nu = r.model.nq + r.model.nv, r.model.nv, r.nu
     assert lin.A.shape == (n, n) and lin.B.shape == (n, nu)
@@ -123,6 +127,8 @@ def test_discrete_model_predicts_the_env_step_to_second_order(robot_name):
     remainder is O(ε³) (sin x has no quadratic term).
     """
     r = robot(robot_name)
+    if not r.linearizable:
+        pytest.skip(f"{robot_name} is not linearisable (contacts): refused, tested above")
     env = PinocchioEnv(r, batch_size=1, dt=0.01, substeps=20)
     lin = linearize(r, dt=env.dt)
     nq = r.model.nq
@@ -159,8 +165,8 @@ def test_bad_input_is_refused():
         linearize(robot(), dt=-0.01)
     with pytest.raises(ValueError, match="q_eq has 2 entries; allowed: 1"):
         linearize(robot(), q_eq=[0.0, 0.0])
-    with pytest.raises(ValueError, match="nq=35 != nv=34"):  # a free-flyer
-        linearize(pin.buildSampleModelHumanoid())
+    lin = linearize(pin.buildSampleModelHumanoid())  # a free-flyer: nq = 35, nv = 34
+    assert lin.A.shape == (68, 68) and lin.B.shape == (68, 34)  # in the tangent space
 
 
 def test_zero_order_hold_of_an_integrator():

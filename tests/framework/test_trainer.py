@@ -66,5 +66,5 @@ def test_short_training_run_every_robot(robot_name):
     assert r.log.shape[:2] == (30, 2)
     assert torch.isfinite(r.log).all()  # states, torques, V̂, δ, σ, sensors: no NaN, no inf
     assert (r.diverged == 0).all()
-    u = r.log[:, :, r.env.obs_dim : r.env.obs_dim + r.env.nv]
+    u = r.log[:, :, r.env.obs_dim : r.env.obs_dim + r.env.nu]
     assert (u.abs() <= r.env.tau_max + 1e-12).all()

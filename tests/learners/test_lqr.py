@@ -123,7 +123,12 @@ def test_heavier_angle_weight_gives_a_stiffer_gain():
 
 
 def test_every_robot_gets_a_stabilising_gain(robot_name):
-    lqr = make_lqr(make_env(robot_name))
+    env = make_env(robot_name)
+    if not env.robot.linearizable:  # contacts: learner=lqr is refused in one line
+        with pytest.raises(ConfigError, match="learner='lqr' is invalid; allowed: a robot it can"):
+            make_lqr(env)
+        return
+    lqr = make_lqr(env)
     assert np.abs(lqr.closed_loop_eigenvalues()).max() < 1.0
 
 

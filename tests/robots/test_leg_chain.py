@@ -11,6 +11,7 @@ from framework.control.linearize import linearize
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, RobotLoadError, make_robot
 from robots.leg_chain import DEFAULT_JOINTS, load_model
+from robots.reroot import joint_axis
 
 G = 9.81
 ROMEO = dict(
@@ -156,8 +157,13 @@ def test_upright_is_an_unstable_equilibrium(balance):
     np.testing.assert_allclose(tau, pin.rnea(model, data, q, v, v), atol=1e-12)
     assert np.abs(pin.aba(model, data, q, v, tau)).max() < 1e-9
     foot = balance.foot
-    # it holds the foot's weight only (about an axis 0.0017 rad off y: the posture's ankle roll)
-    assert tau[0] == pytest.approx(-foot.mass * G * foot.lever[0], rel=1e-5)
+    # it holds the foot's weight only: τ = (r × m g)·a about the ankle's axis a, which the
+    # one-leg posture's ankle roll tilts off y (re-rooted, it points along −y)
+    pin.forwardKinematics(model, data, q)
+    axis = data.oMi[1].rotation @ joint_axis(model.joints[1])
+    weight = np.array([0.0, 0.0, -foot.mass * np.linalg.norm(model.gravity.linear)])
+    assert tau[0] == pytest.approx(np.cross(foot.lever, weight) @ axis, rel=1e-9)
+    assert abs(tau[0]) > 0.4
     lin = linearize(balance, dt=0.01)
     assert lin.eigenvalues().real.max() > 1.0
     assert np.abs(lin.discrete_eigenvalues()).max() > 1.0
@@ -217,7 +223,7 @@ def test_zmp_under_zero_ankle_torque_is_at_the_ankle_up_to_foot_weight_and_shear
 
     With armature I_a the joint passes τ − I_a q̈ about its axis: the rotor takes the rest.
     """
-    rob = robot("leg_balance", posture={"leg_left_6_joint": 0.0})
+    rob = robot("leg_balance", posture={"leg_left_6_joint": 0.0}, one_leg_posture=False)
     rob.model.armature[:] = 0.0
     h = rob.model.jointPlacements[1].translation[2]
     rng = np.random.default_rng(4)
@@ -243,10 +249,16 @@ def test_balance_reward_failure_and_sensor_failure(balance):
     r = balance.reward(q, v)
     assert r[0].item() == pytest.approx(1.0, abs=1e-12)
     assert ((r >= 0) & (r <= 1)).all()
-    # the ankle turns the whole robot: CoM x = −0.77 m · sin δ; the knee tilts the top body
+    # the ankle turns the whole robot: CoM x ≈ −0.75 m · sin δ (Pinocchio's CoM of the bodies
+    # above the foot, with the foot's own mass); the knee tilts the top body
     assert balance.failure(q, v).tolist() == [False, False, True, True]
     _, com, _ = balance._state_kinematics(q)
-    assert com[2, 0] == pytest.approx(-0.7696 * np.sin(0.15), abs=1e-3)
+    model, data = balance.model, balance.model.createData()
+    moving = pin.centerOfMass(model, data, q[2].numpy())  # the bodies above the welded foot
+    total = data.mass[0] + balance.foot.mass
+    expected = (data.mass[0] * moving + balance.foot.mass * balance.foot.lever) / total
+    np.testing.assert_allclose(com[2], expected, atol=1e-12)
+    assert com[2, 0] == pytest.approx(-0.75 * np.sin(0.15), abs=0.02 * np.sin(0.15))
     s = [[0, 0.9, 0.0, 800], [0, 0.9, 0.11, 800], [0, 0.9, -0.1, 800], [0, 0.9, 0, -1]]
     failed = balance.sensor_failure(torch.tensor(s, dtype=torch.float64))
     assert failed.tolist() == [False, True, False, True]  # ZMP past the toe; the foot lifts
