@@ -30,7 +30,7 @@ test: lint
 reliability-table: $(STAMP)
 	$(BIN)/pytest -q tests/framework/test_reliability.py tests/framework/test_cli.py \
 		tests/framework/test_sweep.py tests/framework/test_starts.py \
-		tests/framework/test_evaluation.py \
+		tests/framework/test_evaluation.py tests/robots/test_underactuated.py \
 		--reliability-table docs/reliability.md
 
 bench: $(STAMP)
