@@ -193,6 +193,14 @@ class Robot:
     """False if the contact-free model (ABA) does not describe the robot, e.g. a stepper with
     contacts: the linearisation, the LQR reference and ``learner=lqr`` are then refused."""
 
+    def linear_surrogate(self) -> tuple[Robot, list[int]] | None:
+        """For a robot that is not :attr:`linearizable`: (a robot whose ABA describes this one
+        near its equilibrium, the indices of this robot's state x [nq + nv] that form the
+        surrogate's state). LQR gains are then designed on the surrogate and act on those
+        entries (e.g. ``leg_stand``: while its foot sticks flat, its leg moves as
+        ``leg_balance``'s). None (the default): there is none."""
+        return None
+
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64):
         """The stepper of B copies of this robot: :class:`framework.dynamics.Dynamics` (ABA and
         the integrators) by default. A robot with contacts returns its own object with the same

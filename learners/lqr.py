@@ -20,7 +20,14 @@ from tensordict import TensorDictBase
 
 from framework.configuration import ConfigurationSpace
 from framework.control.linearize import Linearization, linearize, state_offset
-from framework.control.lqr import RiccatiError, lqr_gain, solve_care, solve_dare
+from framework.control.lqr import (
+    RiccatiError,
+    design_target,
+    embed_gain,
+    lqr_gain,
+    solve_care,
+    solve_dare,
+)
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 
@@ -72,6 +79,7 @@ class LQR(Learner):
         cfg.validate(env.obs_dim)
         self.linear_model: Linearization | None = None
         self.space: ConfigurationSpace | None = None  # the robot's q manifold; set by bind()
+        self.design_index: np.ndarray | None = None  # a contact robot's surrogate entries
         # derived from the model and cfg alone, so not saved in checkpoints
         for name in ("gain", "cost_to_go", "x_eq", "u_eq"):
             self.register_buffer(name, None, persistent=False)
@@ -79,31 +87,42 @@ class LQR(Learner):
     def bind(self, env) -> LQR:
         """Linearise ``env.robot`` at its equilibrium with the zero-order hold of ``env.dt``."""
         robot = env.robot
-        self.space = ConfigurationSpace(robot.model)
+        target, index = design_target(robot)  # a contact robot: its linear surrogate
+        self.space = ConfigurationSpace(target.model)
         try:
-            lin = linearize(robot, dt=env.dt)
+            lin = linearize(target, dt=env.dt)
         except ValueError as exc:  # e.g. an equilibrium the actuated joints cannot hold
             raise ConfigError("learner", "lqr", f"a robot it can linearise: {exc}") from None
         q = torch.as_tensor(lin.q_eq)[None] + 0.1
         v = torch.as_tensor(lin.v_eq)[None] - 0.2
-        if not torch.equal(robot.observation(q, v), torch.cat((q, v), dim=-1)):
+        if not torch.equal(target.observation(q, v), torch.cat((q, v), dim=-1)):
             raise ValueError(
                 f"learner=lqr needs the observation x = (q, v); robot {robot.cfg.name!r} "
                 "observes something else"
             )
-        return self.set_linear_model(lin)
+        if index is None:
+            return self.set_linear_model(lin)
+        return self.set_linear_model(lin, index, robot)
 
-    def set_linear_model(self, lin: Linearization) -> LQR:
-        """Use ``lin`` (A, B, Ad, Bd, x_eq, u_eq) and compute the gain K and cost-to-go P."""
+    def set_linear_model(self, lin: Linearization, index=None, robot=None) -> LQR:
+        """Use ``lin`` (A, B, Ad, Bd, x_eq, u_eq) and compute the gain K and cost-to-go P.
+
+        With ``index`` (a contact robot's surrogate, :func:`~framework.control.lqr.design_target`),
+        ``lin`` is the surrogate's: K and P act on the state entries ``index`` of ``robot``.
+        """
         cfg, info = self.cfg, self.env_info
         nx, nu = lin.B.shape
         n_x = info.obs_dim if self.space is None else 2 * self.space.nv  # tangent states
+        if index is not None:
+            n_x = len(index)
         if (nx, nu) != (n_x, info.action_dim):
             raise ValueError(
                 f"linear model has {nx} states and {nu} inputs; the env: {n_x} and "
                 f"{info.action_dim}"
             )
         weights = np.ones(nx) if cfg.q_weights is None else np.asarray(cfg.q_weights, float)
+        if index is not None and cfg.q_weights is not None:
+            weights = weights[index]
         try:
             k, p = lqr_gain(lin, np.diag(weights), cfg.r_weight * np.eye(nu), cfg.discrete)
         except RiccatiError as exc:
@@ -116,9 +135,17 @@ class LQR(Learner):
                 "the clipped LQR cannot hold it",
                 stacklevel=2,
             )
-        self.linear_model = lin
+        self.linear_model, self.design_index = lin, index
+        x_eq = lin.x_eq
+        if index is not None:  # act on the surrogate's entries of the full state
+            q_eq, v_eq, _ = robot.equilibrium()
+            x_eq = np.concatenate((np.asarray(q_eq, float), np.asarray(v_eq, float)))
+            k, full = embed_gain(k, index, len(x_eq)), np.zeros((len(x_eq), len(x_eq)))
+            full[np.ix_(index, index)] = p
+            p = full
+            self.space = None  # δx = x − x_eq on the full (vector-space) state
         self.gain, self.cost_to_go = torch.from_numpy(k), torch.from_numpy(p)
-        self.x_eq, self.u_eq = torch.from_numpy(lin.x_eq), torch.from_numpy(lin.tau_eq.copy())
+        self.x_eq, self.u_eq = torch.from_numpy(x_eq), torch.from_numpy(lin.tau_eq.copy())
         return self
 
     def closed_loop_eigenvalues(self) -> np.ndarray:
@@ -127,6 +154,8 @@ class LQR(Learner):
         Without a dt, those of the continuous loop A − BK (Re < 0 is stable).
         """
         lin, k = self._model(), self.gain.numpy()
+        if self.design_index is not None:  # the surrogate's loop
+            k = k[:, self.design_index]
         z = np.linalg.eigvals(lin.A - lin.B @ k if lin.Ad is None else lin.Ad - lin.Bd @ k)
         return z[np.argsort(-np.abs(z) if lin.Ad is not None else -z.real, kind="stable")]
 

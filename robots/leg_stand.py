@@ -175,6 +175,13 @@ class LegStand(Robot):
         _, _, u_up = self.welded.equilibrium()
         return self.q_up.copy(), np.zeros(self.model.nv), u_up
 
+    def linear_surrogate(self) -> tuple[Robot, list[int]]:
+        """leg_balance (:attr:`welded`) on the leg's entries (q_leg, v_leg) of x: while the foot
+        sticks flat, the leg moves exactly as the welded leg does (tested), so an LQR designed
+        on it is the welded-foot LQR acting through the real contact."""
+        nb, n = len(BASE), self.model.nq
+        return self.welded, [*range(nb, n), *range(n + nb, 2 * n)]
+
     def start_box(self) -> tuple[list[float], list[float]]:
         """leg_balance's box on the leg; none on the foot (it starts flat, at rest)."""
         low, high = self.welded.start_box()

@@ -104,25 +104,51 @@ def lqr_gain(
     return k, p
 
 
+def design_target(robot) -> tuple[object, np.ndarray | None]:
+    """(the robot an LQR is designed on, the state indices its gain acts on or None): the robot
+    itself, or the :meth:`~framework.robot.Robot.linear_surrogate` of one that is not
+    linearisable (ValueError if it has none)."""
+    if getattr(robot, "linearizable", True):
+        return robot, None
+    surrogate = robot.linear_surrogate()
+    if surrogate is None:
+        return robot, None  # linearize() says why it refuses
+    target, index = surrogate
+    return target, np.asarray(index, dtype=np.int64)
+
+
+def embed_gain(k: np.ndarray, index: np.ndarray, nx: int) -> np.ndarray:
+    """The gain [nu, nx] acting only on the state entries ``index`` (K on them, 0 elsewhere)."""
+    full = np.zeros((k.shape[0], nx))
+    full[:, index] = k
+    return full
+
+
 def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(K, x_eq, u_eq) of the discrete LQR (Q = I, R = I) of ``robot`` at the control period
     ``dt``, for u = u_eq − K(x − x_eq); raises ValueError saying why there is none (the robot
     cannot be linearised, observes something other than x = (q, v), or has no stabilising gain).
+    A robot with a linear surrogate gets the surrogate's gain on the surrogate's entries.
     """
+    target, index = design_target(robot)
     try:
-        lin = linearize(robot, dt=dt)
+        lin = linearize(target, dt=dt)
     except (ValueError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"it cannot be linearised ({exc})") from None
     q = torch.as_tensor(lin.q_eq)[None] + 0.1
     v = torch.as_tensor(lin.v_eq)[None] - 0.2
-    if not torch.equal(robot.observation(q, v), torch.cat((q, v), dim=-1)):
+    if not torch.equal(target.observation(q, v), torch.cat((q, v), dim=-1)):
         raise ValueError("its observation is not x = (q, v), on which the gain acts")
     nx, nu = lin.B.shape
     try:
         k, _ = lqr_gain(lin, np.eye(nx), np.eye(nu), discrete=True)
     except (RiccatiError, np.linalg.LinAlgError) as exc:
         raise ValueError(f"it has no stabilising LQR gain ({exc})") from None
-    return k, lin.x_eq, lin.tau_eq.copy()
+    if index is None:
+        return k, lin.x_eq, lin.tau_eq.copy()
+    q_eq, v_eq, u_eq = robot.equilibrium()
+    x_eq = np.concatenate((np.asarray(q_eq, float), np.asarray(v_eq, float)))
+    return embed_gain(k, index, len(x_eq)), x_eq, np.asarray(u_eq, float).copy()
 
 
 def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:

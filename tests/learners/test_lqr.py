@@ -124,11 +124,11 @@ def test_heavier_angle_weight_gives_a_stiffer_gain():
 
 def test_every_robot_gets_a_stabilising_gain(robot_name):
     env = make_env(robot_name)
-    if not env.robot.linearizable:  # contacts: learner=lqr is refused in one line
+    if not env.robot.linearizable and env.robot.linear_surrogate() is None:
         with pytest.raises(ConfigError, match="learner='lqr' is invalid; allowed: a robot it can"):
-            make_lqr(env)
+            make_lqr(env)  # contacts and no surrogate: refused in one line
         return
-    lqr = make_lqr(env)
+    lqr = make_lqr(env)  # a contact robot with a surrogate: the surrogate's loop
     assert np.abs(lqr.closed_loop_eigenvalues()).max() < 1.0
 
 

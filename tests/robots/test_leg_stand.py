@@ -198,3 +198,28 @@ def test_both_solvers_hold_a_free_box_at_rest_and_let_a_pushed_one_slide(solver)
         _, v1 = dyn.step(q, v, tau, h)
         assert dyn.last_forces[0, :, 2].sum() == pytest.approx(mg, rel=1e-6)
         np.testing.assert_allclose(v1[0].numpy(), [vx, 0, 0, 0, 0, 0], atol=1e-7)
+
+
+def test_the_welded_leg_lqr_acts_through_the_contact_and_tips_the_foot_past_its_reach():
+    """learner=lqr on leg_stand is leg_balance's gain on the leg's entries (its linear
+    surrogate): it holds small leans on the real contact, and from a lean it cannot hold on a
+    foot of this size it tips or unloads the foot, which the welded model cannot show."""
+    from framework.control.rollout import closed_loop
+    from framework.trainer import build
+    from tests.conftest import train_config
+
+    env, lqr = build(train_config("robot=leg_stand", "learner=lqr", "sim_time=1",
+                                  "num_seeds=3", "log.figures=false"))  # fmt: skip
+    welded_env, welded = build(train_config("robot=leg_balance", "learner=lqr", "sim_time=1",
+                                            "log.figures=false"))  # fmt: skip
+    nb = 3
+    gain = lqr.gain.numpy()
+    assert np.abs(gain[:, :nb]).max() == 0 and np.abs(gain[:, 6 : 6 + nb]).max() == 0
+    np.testing.assert_allclose(gain[:, nb:6], welded.gain.numpy()[:, :3], rtol=1e-12)
+    np.testing.assert_allclose(gain[:, 6 + nb :], welded.gain.numpy()[:, 3:], rtol=1e-12)
+    q0 = torch.from_numpy(env.robot.q_up).repeat(3, 1)
+    q0[:, nb] += torch.tensor([0.03, -0.03, -0.1], dtype=torch.float64)  # ankle lean
+    rollout = closed_loop(env, lqr.policy, q0, torch.zeros(3, 6, dtype=torch.float64), 200)
+    first = rollout.first_failure.tolist()
+    assert first[0] < 0 and first[1] < 0  # small leans: held for 2 s on the contact
+    assert 0 <= first[2] < 20  # the CoM 8 cm forward: the foot tips or lifts within 0.2 s
