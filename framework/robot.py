@@ -41,11 +41,14 @@ class RobotLoadError(ValueError):
     """A robot's model files cannot give a usable model; the message names the file or joint."""
 
 
-def load_urdf(path: str | Path, field: str = "robot.urdf") -> pin.Model:
+def load_urdf(
+    path: str | Path, field: str = "robot.urdf", gravity: float | None = None
+) -> pin.Model:
     """``pin.buildModelFromUrdf`` with the mistakes users make turned into one-line errors.
 
     Checks that the file exists and parses, and that every mesh it references exists
-    (``package://`` paths are looked up above the URDF's folder).
+    (``package://`` paths are looked up above the URDF's folder). ``gravity``: g in m/s² along
+    −z instead of Pinocchio's 9.81 (a benchmark's own value).
     """
     path = Path(path)
     if not path.is_file():
@@ -59,9 +62,12 @@ def load_urdf(path: str | Path, field: str = "robot.urdf") -> pin.Model:
         if not _mesh_path(name, path).is_file():
             raise RobotLoadError(f"{field}={str(path)!r}: mesh {name!r} not found")
     try:
-        return pin.buildModelFromUrdf(str(path))
+        model = pin.buildModelFromUrdf(str(path))
     except Exception as exc:  # Pinocchio's parser: ValueError / RuntimeError with its reason
         raise RobotLoadError(f"{field}={str(path)!r}: Pinocchio cannot build it ({exc})") from None
+    if gravity is not None:
+        model.gravity.linear = np.array([0.0, 0.0, -gravity])
+    return model
 
 
 def _mesh_path(name: str, urdf: Path) -> Path:

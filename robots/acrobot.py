@@ -12,7 +12,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 import torch
 
@@ -46,9 +45,7 @@ class Acrobot(Robot):
 
     def build_model(self) -> pin.Model:
         """The shipped URDF, with Spong's g."""
-        model = load_urdf(self.cfg.urdf)
-        model.gravity.linear = np.array([0.0, 0.0, -GRAVITY])
-        return model
+        return load_urdf(self.cfg.urdf, gravity=GRAVITY)
 
     def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(q, v) = reinit_state."""

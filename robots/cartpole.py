@@ -12,7 +12,6 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
 import pinocchio as pin
 import torch
 
@@ -48,9 +47,7 @@ class CartPole(Robot):
 
     def build_model(self) -> pin.Model:
         """The shipped URDF, with the paper's g."""
-        model = load_urdf(self.cfg.urdf)
-        model.gravity.linear = np.array([0.0, 0.0, -GRAVITY])
-        return model
+        return load_urdf(self.cfg.urdf, gravity=GRAVITY)
 
     def initial_state(self) -> tuple[torch.Tensor, torch.Tensor]:
         """(q, v) = reinit_state."""

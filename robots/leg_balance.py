@@ -78,6 +78,15 @@ class LegBalanceConfig(LegChainConfig):
     only child joint (Talos's left leg: leg_left_6_joint)."""
 
 
+def balance_reward(cfg: LegBalanceConfig, cos_tilt: np.ndarray, com_x: np.ndarray) -> torch.Tensor:
+    """r = (1 − w)·r_tilt + w·r_com ∈ [0, 1] [B], each the pendulum's reward on its bound."""
+    cos_f = math.cos(cfg.tilt_bound)
+    r_tilt = np.clip((cos_tilt - cos_f) / (1.0 - cos_f), 0.0, 1.0)
+    r_com = np.clip(1.0 - (com_x / cfg.com_bound) ** 2, 0.0, 1.0)
+    w = cfg.reward_com_weight
+    return torch.from_numpy((1.0 - w) * r_tilt + w * r_com)
+
+
 @ROBOTS.register("leg_balance")
 class LegBalance(Robot):
     """Balance upright on one foot; fails off the foot (ZMP), tilted, CoM off or at a joint limit.
@@ -205,14 +214,8 @@ class LegBalance(Robot):
     # --- task ---------------------------------------------------------------------------------
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = (1 − w)·r_tilt + w·r_com ∈ [0, 1], each the pendulum's reward on its bound."""
-        cfg = self.cfg
         cos_tilt, com, _ = self._state_kinematics(q)
-        com_x = com[:, 0]
-        cos_f = math.cos(cfg.tilt_bound)
-        r_tilt = np.clip((cos_tilt - cos_f) / (1.0 - cos_f), 0.0, 1.0)
-        r_com = np.clip(1.0 - (com_x / cfg.com_bound) ** 2, 0.0, 1.0)
-        w = cfg.reward_com_weight
-        return torch.from_numpy((1.0 - w) * r_tilt + w * r_com)
+        return balance_reward(self.cfg, cos_tilt, com[:, 0])
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """Tilt ≥ tilt_bound, |CoM x| ≥ com_bound, or a source joint limit exceeded."""

@@ -29,7 +29,7 @@ import torch
 from framework.contact import ContactDynamics, contact_points
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot
-from robots.leg_balance import LegBalance, LegBalanceConfig
+from robots.leg_balance import LegBalance, LegBalanceConfig, balance_reward
 from robots.leg_chain import DEFAULT_JOINTS, limit_failure
 
 BASE = ("foot_x", "foot_z", "foot_pitch")
@@ -196,14 +196,8 @@ class LegStand(Robot):
 
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """leg_balance's r = (1 − w)·r_tilt + w·r_com, the CoM x from the foot's origin."""
-        cfg = self.cfg
         cos_tilt, com, _, _ = self._state_kinematics(q)
-        com_x = com[:, 0] - q.numpy()[:, 0]
-        cos_f = math.cos(cfg.tilt_bound)
-        r_tilt = np.clip((cos_tilt - cos_f) / (1.0 - cos_f), 0.0, 1.0)
-        r_com = np.clip(1.0 - (com_x / cfg.com_bound) ** 2, 0.0, 1.0)
-        w = cfg.reward_com_weight
-        return torch.from_numpy((1.0 - w) * r_tilt + w * r_com)
+        return balance_reward(self.cfg, cos_tilt, com[:, 0] - q.numpy()[:, 0])
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """Tilt, CoM (from the foot's origin) or a leg joint limit as leg_balance, or the foot
