@@ -22,6 +22,12 @@ Integrator = Literal["euler", "rk4"]
 INTEGRATORS = ("euler", "rk4")
 
 
+def inverse_mass(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
+    """M(q)⁻¹ [nv, nv], whole (Pinocchio's computeMinverse fills only its upper triangle)."""
+    m_inv = pin.computeMinverse(model, data, q)
+    return np.triu(m_inv) + np.triu(m_inv, 1).T
+
+
 class Dynamics:
     """ẍ = ABA(q, v, τ) for a batch of B copies of one Pinocchio model.
 

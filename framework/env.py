@@ -104,17 +104,20 @@ class PinocchioEnv(EnvBase):
 
     # --- the fast path, shared by _step and the trainer ------------------------------------
     def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
-                   reward: bool = True):  # fmt: skip
+                   reward: bool = True, external: np.ndarray | None = None):  # fmt: skip
         """One control period: (q', v', reward [B], failure [B]); u [B, nu] is clipped to the
         limits and acts as τ = Sᵀu.
 
         ``reward=False`` (a closed loop that learns nothing) returns None for the reward.
+        ``external``: a generalized force [B, nv] added to Sᵀu over the period (a push).
 
         The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
         fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
         """
         tau = self.joint_torques(np.clip(tau.numpy(), self._tau_low, self._tau_high))
         robot = self.robot
+        if external is not None:
+            tau = tau + external
         if self.sensor_names:
             self.last_sensors = robot.sensors(q, v, torch.from_numpy(tau))
         q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)

@@ -24,6 +24,7 @@ import pinocchio as pin
 import torch
 
 from framework.configuration import ConfigurationSpace
+from framework.dynamics import inverse_mass
 from framework.errors import ConfigError
 from framework.seeding import member_generator
 
@@ -234,8 +235,7 @@ class Pushes:
             return v
         v = v.clone()
         for i in hit:
-            minv = pin.computeMinverse(self.model, self._data, q[i].numpy())
-            minv = np.triu(minv) + np.triu(minv, 1).T  # Pinocchio fills the upper triangle
+            minv = inverse_mass(self.model, self._data, q[i].numpy())
             v[i] += torch.from_numpy(minv @ p[i].numpy())
         return v
 

@@ -77,6 +77,8 @@ def closed_loop(
     steps: int,
     reinit: bool = False,
     record: bool = True,
+    push: tuple[int, torch.Tensor] | None = None,
+    after_failure: int | None = None,
 ) -> Rollout:
     """Drive env's N robots from (q0, v0) [N, nq], [N, nv] with ``controller`` for ``steps``.
 
@@ -84,27 +86,49 @@ def closed_loop(
     Without ``record`` (and ``reinit``) only ``first_failure`` is kept, and only the robots
     that have not failed yet are simulated: the controller still sees all N (the failed ones
     at their last state), the physics runs on the live ones, and the loop ends once none is.
+
+    To watch a failure (``pinrl-animate``): ``push`` = (k, p) gives every robot the
+    generalized impulse p [nv] N·m·s over step k, as the force p/dt added to its torque (so a
+    contact takes its share, as it would of a shove); ``after_failure`` = P
+    (with ``reinit`` False) neither holds nor resets a robot that failed: the physics and the
+    controller go on without the failure test (a foot is seen to tip, the robot to fall)
+    until P steps after the first failure, or a non-finite state, ends the loop.
     """
-    if not (record or reinit):
+    if not (record or reinit) and push is None and after_failure is None:
         return _until_failure(env, controller, q0, v0, steps)
     n = env.batch_size[0]
     q, v = q0.clone(), v0.clone()
     first = torch.full((n,), -1, dtype=torch.long)
     qs, vs, us, fs = [q], [v], [], []
+    end = steps
     with torch.no_grad():
         for k in range(steps):
             u = torch.as_tensor(controller(env.robot.observation(q, v)), dtype=torch.float64)
             u = torch.maximum(torch.minimum(u.reshape(n, env.nu), env.tau_max), -env.tau_max)
-            q_next, v_next, _, failed = env.transition(q, v, u)
+            kick = None
+            if push is not None and k == push[0]:
+                kick = np.broadcast_to(push[1].numpy() / env.dt, (n, env.nv))
+            q_next, v_next, _, failed = env.transition(q, v, u, reward=False, external=kick)
             failed = failed | env.diverged(v, u, q_next, v_next)
+            if after_failure is not None:  # only the first failure counts; the physics goes on
+                finite = torch.isfinite(torch.cat((u, q_next, v_next), -1)).all(-1)
+                if not finite.all():
+                    break
+                failed = failed & (first < 0)
+                if failed.any() and (first < 0).all():
+                    end = min(steps, k + 1 + after_failure)
             first = torch.where(failed & (first < 0), k, first)
             if reinit:
                 q, v = env.reinit(q_next, v_next, failed)
+            elif after_failure is not None:
+                q, v = q_next, v_next
             else:  # a robot that failed (now or before) stays where it was
                 stop = (first >= 0)[:, None]
                 q, v = torch.where(stop, q, q_next), torch.where(stop, v, v_next)
             if record:
                 qs.append(q), vs.append(v), us.append(u), fs.append(failed)
+            if k + 1 >= end:
+                break
     if not record:
         return Rollout(env.dt, first)
     return Rollout(env.dt, first, torch.stack(qs), torch.stack(vs), torch.stack(us),

@@ -17,13 +17,13 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
 from framework.control.evaluation import evaluation_env, member_controller
 from framework.control.lqr import lqr_controller
 from framework.control.rollout import Controller, closed_loop
+from framework.dynamics import inverse_mass
 from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
 from framework.starts import equilibrium_state
@@ -40,8 +40,7 @@ def push_velocities(robot, size: float, unit: str) -> torch.Tensor:
     dv = torch.cat([torch.eye(nv, dtype=torch.float64), -torch.eye(nv, dtype=torch.float64)])
     if unit == "impulse":
         q, _ = equilibrium_state(robot)
-        m_inv = pin.computeMinverse(robot.model, robot.model.createData(), q.numpy())
-        m_inv = np.triu(m_inv) + np.triu(m_inv, 1).T  # Pinocchio fills the upper triangle
+        m_inv = inverse_mass(robot.model, robot.model.createData(), q.numpy())
         dv = dv @ torch.from_numpy(m_inv)  # M⁻¹ is symmetric
     return size * dv
 

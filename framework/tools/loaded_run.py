@@ -168,14 +168,25 @@ def member_policy(run: LoadedRun, member: int) -> Controller:
 
 
 def closed_loop(
-    run: LoadedRun, controller: Controller, seconds: float, reinit: bool = True
+    run: LoadedRun,
+    controller: Controller,
+    seconds: float,
+    reinit: bool = True,
+    push: tuple[float, torch.Tensor] | None = None,
+    after_failure: float | None = None,
 ) -> Trajectory:
     """Drive one robot from its initial state with ``controller`` for ``seconds`` (no learning).
 
-    A failure re-initialises the robot, as in training, and is recorded.
+    A failure re-initialises the robot, as in training, and is recorded. ``push`` = (t, p):
+    the generalized impulse p [nv] N·m·s at time t s. ``after_failure`` = s seconds: nothing
+    is reset; the loop goes on s seconds past the first failure, without the failure test,
+    and ends there (see :func:`framework.control.rollout.closed_loop`).
     """
     src = run.env
     env = PinocchioEnv(src.robot, 1, src.dt, src.integrator, src.substeps)
     steps = max(1, round(seconds / env.dt))
-    roll = control_loop(env, controller, env.q_init, env.v_init, steps, reinit=reinit)
+    kick = None if push is None else (round(push[0] / env.dt), push[1])
+    past = None if after_failure is None else round(after_failure / env.dt)
+    roll = control_loop(env, controller, env.q_init, env.v_init, steps,
+                        reinit=reinit and past is None, push=kick, after_failure=past)  # fmt: skip
     return roll.trajectory(0)

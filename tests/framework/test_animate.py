@@ -141,6 +141,19 @@ def test_headless_chromium_shows_the_pendulum_moving(animation, tmp_path):
         (["{run}", "--seconds", "0"], "--seconds=0.0 is invalid; allowed: 0 < seconds ≤ 3600"),
         (["{run}", "--member", "-1"], "--member=-1 is invalid; allowed: 0 (num_seeds=1)"),
         (["{run}", "--seconds", "ten"], "argument --seconds: invalid float value: 'ten'"),
+        (
+            ["{run}", "--push", "hip=1"],
+            "--push='hip=1' names no velocity dof; allowed: pendulum_joint",
+        ),
+        (["{run}", "--push", "pendulum_joint=x"], "has no finite size; allowed: DOF=<N·m·s>"),
+        (
+            ["{run}", "--push", "pendulum_joint=1", "--push-at", "20"],
+            "--push-at=20.0 is invalid; allowed: 0 ≤ push-at < --seconds (10)",
+        ),
+        (
+            ["{run}", "--after-failure", "-1"],
+            "--after-failure=-1.0 is invalid; allowed: 0 ≤ after-failure ≤ --seconds",
+        ),
     ],
 )
 def test_bad_input_is_one_line_exit_2_and_writes_nothing(args, expected, run_dir, tmp_path, capsys):

@@ -92,6 +92,26 @@ def test_unrecorded_rollout_finds_the_same_first_failures_as_the_recorded_one():
             assert torch.equal(t.q[k + 1], t.q[-1])
 
 
+def test_a_push_is_the_impulse_over_one_period_and_after_failure_resets_nothing():
+    """closed_loop(push=(k, p)): p/dt over step k changes v by about M⁻¹p (the pendulum at
+    rest upright, no torque); after_failure=P: the failed robot falls on, P steps, no reset."""
+    from framework.control.evaluation import evaluation_env
+
+    env, _ = pendulum_env(1)
+    big = evaluation_env(env, 1)
+    zero = lambda obs: torch.zeros(len(obs), 1, dtype=torch.float64)  # noqa: E731
+    q0, v0 = torch.zeros(1, 1, dtype=torch.float64), torch.zeros(1, 1, dtype=torch.float64)
+    p = torch.tensor([0.01], dtype=torch.float64)
+    inertia = 1.0  # m l² of the paper's pendulum (1 kg, 1 m)
+    pushed = closed_loop(big, zero, q0, v0, 3, push=(1, p))
+    assert pushed.v[1, 0, 0] == 0 and abs(pushed.v[2, 0, 0] - 0.01 / inertia) < 1e-3
+    fell = closed_loop(big, zero, q0, v0, 2000, push=(1, p), after_failure=30)
+    k = int(fell.first_failure[0])
+    assert k > 1 and len(fell.q) == k + 1 + 30 + 1  # ended 30 steps past its failure
+    assert fell.failed[:, 0].sum() == 1  # only the first failure is recorded
+    assert (fell.q[k + 2 :, 0, 0].abs() > fell.q[k + 1, 0, 0].abs()).all()  # it fell further
+
+
 def test_a_learner_without_a_policy_is_trained_but_not_evaluated():
     from framework.control.evaluation import evaluate_run
     from framework.trainer import train

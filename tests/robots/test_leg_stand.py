@@ -223,3 +223,34 @@ def test_the_welded_leg_lqr_acts_through_the_contact_and_tips_the_foot_past_its_
     first = rollout.first_failure.tolist()
     assert first[0] < 0 and first[1] < 0  # small leans: held for 2 s on the contact
     assert 0 <= first[2] < 20  # the CoM 8 cm forward: the foot tips or lifts within 0.2 s
+
+
+def test_pinrl_animate_shows_the_foot_tip_past_the_failure(tmp_path, capsys):
+    """``pinrl-animate --push foot_pitch=5 --after-failure 0.4``: the shove tips the foot past
+    tip_bound, and the animation goes on past the failure, the foot pivoting on its toe edge
+    (two corners on the ground, two well above it) far beyond the failure's angle."""
+    from framework.outputs import write_run
+    from framework.tools import animate
+    from framework.tools.loaded_run import closed_loop, load_run, member_policy
+
+    run_dir, out = tmp_path / "run", tmp_path / "anim"
+    result = train(train_config("robot=leg_stand", "learner=lqr", "sim_time=0.2",
+                                "log.figures=false"))  # fmt: skip
+    write_run(result, run_dir, {"robot": "leg_stand", "learner": "lqr"})
+    args = ["--seconds", "2", "--push", "foot_pitch=5", "--after-failure", "0.4"]
+    assert animate.main([str(run_dir), *args, "--out", str(out)]) == 0
+    said = capsys.readouterr().out
+    assert "1 failure(s) at t = 1.01 s, then 0.40 s past it" in said, said
+    assert (out / "animation.gif").stat().st_size > 0 and (out / "animation.html").exists()
+    run = load_run(run_dir)
+    p = torch.zeros(6, dtype=torch.float64)
+    p[2] = 5.0
+    shown = closed_loop(run, member_policy(run, 0), 2.0, push=(1.0, p), after_failure=0.4)
+    assert len(shown.q) == 101 + 40 + 1  # ended 0.4 s after the failure at step 100
+    pitch = shown.q[:, 2].abs()
+    assert pitch[:100].max() < 1e-3 and pitch[101] >= run.robot.cfg.tip_bound
+    heights = run.robot.make_dynamics(1).terms(shown.q[1:].numpy(), shown.v[1:].numpy())[3]
+    tipped = int(pitch.argmax())
+    assert pitch[tipped] > 4 * run.robot.cfg.tip_bound
+    low, high = np.sort(heights[tipped - 1])[:2], np.sort(heights[tipped - 1])[2:]
+    assert np.abs(low).max() < 2e-3 and high.min() > 0.03  # on its edge, the other edge up
