@@ -40,21 +40,20 @@ class LQRConfig(LearnerConfig):
 
     name: str = "lqr"
     q_weights: list[float] | None = None
-    """Diagonal of Q, one weight ≥ 0 per state entry (q, then v); null: Q = I."""
+    """Diagonal of Q, one weight ≥ 0 per entry of the state's tangent space (δq [nv], then
+    v [nv]: the entries of (q, v) when nq = nv, 2·nv of them); null: Q = I."""
     r_weight: float = 1.0
     """R = r_weight·I on the torques (> 0)."""
     discrete: bool = True
     """Gain of the discrete Riccati equation on the zero-order hold at the control period
     (exact for the sampled loop); false: of the continuous one, applied every period."""
 
-    def validate(self, obs_dim: int | None = None) -> None:
-        """Refuse weights that do not define a positive (semi-)definite cost."""
+    def validate(self, n_x: int | None = None) -> None:
+        """Refuse weights that do not define a positive (semi-)definite cost on ``n_x`` states."""
         if self.q_weights is not None:
             w = list(self.q_weights)
-            if obs_dim is not None and len(w) != obs_dim:
-                raise ConfigError(
-                    "learner.q_weights", w, f"a list of {obs_dim} numbers ≥ 0, or null"
-                )
+            if n_x is not None and len(w) != n_x:
+                raise ConfigError("learner.q_weights", w, f"a list of {n_x} numbers ≥ 0, or null")
             if not all(math.isfinite(x) and x >= 0 for x in w):
                 raise ConfigError("learner.q_weights", w, "finite numbers ≥ 0, or null")
         if not (math.isfinite(self.r_weight) and self.r_weight > 0):
@@ -76,7 +75,7 @@ class LQR(Learner):
 
     def __init__(self, cfg: LQRConfig, env: EnvInfo):
         super().__init__(cfg, env)
-        cfg.validate(env.obs_dim)
+        cfg.validate()  # the number of weights is checked against the model (bind)
         self.linear_model: Linearization | None = None
         self.space: ConfigurationSpace | None = None  # the robot's q manifold; set by bind()
         self.design_index: np.ndarray | None = None  # a contact robot's surrogate entries
@@ -120,6 +119,8 @@ class LQR(Learner):
                 f"linear model has {nx} states and {nu} inputs; the env: {n_x} and "
                 f"{info.action_dim}"
             )
+        n_full = n_x if index is None else 2 * robot.model.nv
+        cfg.validate(n_full)
         weights = np.ones(nx) if cfg.q_weights is None else np.asarray(cfg.q_weights, float)
         if index is not None and cfg.q_weights is not None:
             weights = weights[index]

@@ -190,3 +190,34 @@ def test_a_free_flyer_is_refused_a_linearisation_about_a_state_it_cannot_hold():
     assert str(exc.value).startswith("the equilibrium needs torque on the passive joint(s) base_")
     assert "allowed: a state the actuated joints alone can hold" in str(exc.value)
     assert lqr_controller(robot, 0.01) is None  # no reference LQR, rather than a wrong one
+
+
+def test_lqr_weights_count_the_tangent_states_not_the_coordinates():
+    """q_weights has 2·nv entries (δq, v): 4 on the continuous double pendulum, whose
+    observation has nq + nv = 6; 6 weights are refused in one line naming the field."""
+    from framework.errors import ConfigError
+    from tests.learners.test_lqr import make_lqr
+
+    env = PinocchioEnv(Upright(UprightConfig()), batch_size=1, dt=0.01)
+    assert env.obs_dim == 6
+    heavy = make_lqr(env, q_weights=[100.0, 100.0, 1.0, 1.0]).gain
+    assert heavy.shape == (2, 4) and heavy.abs().sum() > make_lqr(env).gain.abs().sum()
+    with pytest.raises(ConfigError, match=r"learner\.q_weights=.*a list of 4 numbers ≥ 0"):
+        make_lqr(env, q_weights=[1.0] * 6)
+
+
+def test_a_residual_on_a_manifold_robot_is_refused_export_in_one_line():
+    """The exported residual would need q ⊖ q_eq (pin.difference) in C: refused, naming the
+    field, rather than exported with a wrong δx = q − q_eq."""
+    from framework.errors import ConfigError
+    from learners.mlp import BatchedMLP
+    from learners.mlp_policy import member_policy
+    from learners.residual import LQROffset
+
+    robot = Upright(UprightConfig())
+    prior = LQROffset(robot, 0.01)
+    net = BatchedMLP([0], [6, 8, 2])
+    ones = torch.ones(6, dtype=torch.float64)
+    with pytest.raises(ConfigError, match=r"learner\.action_offset='lqr' is invalid; allowed: "
+                       "none or equilibrium to export"):  # fmt: skip
+        member_policy(net, 0, 2, 0 * ones, ones, torch.zeros(2), 5.0, 5.0, prior=prior)
