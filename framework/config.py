@@ -55,6 +55,12 @@ class LogConfig:
     summary.json then has the matrix's condition number per member (linear critics only)."""
     progress: bool = True
     """Show a progress bar."""
+    backend: str = "csv"
+    """csv: metrics.csv and stats.csv only; tensorboard or wandb: also stream the learning
+    signals, the config, the summary and the figures to TorchRL's logger of that name in the
+    run directory (framework/monitor.py)."""
+    scalars_every: int = 100
+    """With backend tensorboard or wandb: send the scalars every this many control steps."""
 
 
 @dataclass
@@ -151,6 +157,11 @@ class TrainConfig:
             raise ConfigError("log.td_gram_every", self.log.td_gram_every, "an integer ≥ 0")
         if self.log.stats_every < 1:
             raise ConfigError("log.stats_every", self.log.stats_every, "an integer ≥ 1")
+        if self.log.scalars_every < 1:
+            raise ConfigError("log.scalars_every", self.log.scalars_every, "an integer ≥ 1")
+        from framework.monitor import check_backend
+
+        check_backend(self.log.backend)
         self.starts.validate()
         self.pushes.validate()
         self.eval.validate()

@@ -200,10 +200,12 @@ def train(
     cfg: TrainConfig,
     resume: dict | None = None,
     on_checkpoint: Callable[[dict], None] | None = None,
+    monitor=None,
 ) -> RunResult:
     """Run the control steps of ``cfg`` (from a checkpoint if ``resume`` is one); writes nothing.
 
-    Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run.
+    Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run;
+    every ``monitor.every`` steps a :class:`framework.monitor.Monitor` records the signals.
     """
     torch.manual_seed(cfg.seed)
     env, learner = build(cfg)
@@ -215,7 +217,7 @@ def train(
         torch.set_rng_state(resume["torch_rng_state"])
         env.starts.load_state_dict(resume["starts"])
         env.pushes.load_state_dict(resume["pushes"])
-    _loop(cfg, env, learner, state, on_checkpoint)
+    _loop(cfg, env, learner, state, on_checkpoint, monitor)
     window = min(cfg.steps, round(5.0 / env.dt))
     return RunResult(
         cfg=cfg,
@@ -259,7 +261,7 @@ def per_member(x: torch.Tensor, k: int, reduce: str = "sum") -> torch.Tensor:
     return x.sum(1) if reduce == "sum" else x.mean(1)
 
 
-def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
+def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> None:
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
@@ -329,6 +331,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint) -> None:
                 state.failures += per_member(failed.long(), k_envs)
                 for i in failed.nonzero().flatten().tolist():
                     state.failure_steps[i // k_envs].append(k)
+            if monitor is not None and k % monitor.every == 0:
+                monitor.record(k, td, state.failures, state.failure_steps, stats)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
             if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p

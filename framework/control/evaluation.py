@@ -141,11 +141,23 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
     b = learner.env_info.batch_size
     learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
     starts = test_starts(cfg, env.robot)
-    s = len(starts.q)
-    controllers = [(member_controller(learner, s), b)]
+    return _basin(env, [(member_controller(learner, len(starts.q)), b)], starts, cfg, lqr)
+
+
+def evaluate_controllers(env: PinocchioEnv, controllers: list[Controller], cfg,
+                         lqr: bool = True) -> Basin:  # fmt: skip
+    """Basin of B deterministic controllers, one per member (e.g. another library's learned
+    policies, obs [S, d] → u [S, nu]), from the same starts as :func:`evaluate`'s."""
+    starts = test_starts(cfg, env.robot)
+    return _basin(env, [(c, 1) for c in controllers], starts, cfg, lqr)
+
+
+def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: bool) -> Basin:
+    """Run the members' controllers (and the LQR reference) from ``starts`` as one batch."""
+    b, s = sum(c for _, c in controllers), len(starts.q)
     reference = lqr_controller(env.robot, env.dt) if lqr else None
     if reference is not None:
-        controllers.append((reference, 1))
+        controllers = [*controllers, (reference, 1)]
     threads = torch.get_num_threads()
     if b * s < MANY_THREADS_FROM:  # small ops: waking a passive OpenMP team costs more
         torch.set_num_threads(1)
@@ -153,8 +165,9 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
         held = held_from(env, controllers, starts, cfg.seconds)
     finally:
         torch.set_num_threads(threads)
-    held_lqr = held[1][0] if reference is not None else None
-    return Basin(starts, held[0], held_lqr, list(cfg.kicks), float(cfg.seconds))
+    held_lqr = held[-1][0] if reference is not None else None
+    members = torch.cat(held[:-1] if reference is not None else held)
+    return Basin(starts, members, held_lqr, list(cfg.kicks), float(cfg.seconds))
 
 
 def evaluate_run(result, figures: Path | None = None) -> dict:

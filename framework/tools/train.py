@@ -114,7 +114,9 @@ def lqr_trace(result):
 def _run(cfg: DictConfig) -> dict:
     """The Hydra task: one run into Hydra's output directory."""
     from framework.control.evaluation import evaluate_run
+    from framework.monitor import open_monitor
     from framework.outputs import write_run
+    from framework.robot import make_robot
     from framework.trainer import train
 
     try:
@@ -135,9 +137,19 @@ def _run(cfg: DictConfig) -> dict:
                 payload, path = load_checkpoint(Path(tc.resume))
                 same_config(tc, payload, path)
                 print(f"resuming {run_dir} from {path.name} at step {payload['step']}")
-            result = train(tc, resume=payload, on_checkpoint=lambda p: save_checkpoint(run_dir, p))
-            extra = evaluate_run(result, run_dir / "figures" if tc.log.figures else None)
-            summary = write_run(result, run_dir, meta, extra, lqr_trace(result))
+            monitor = open_monitor(tc, run_dir, make_robot(tc.robot).action_names())
+            try:
+                result = train(tc, resume=payload, monitor=monitor,
+                               on_checkpoint=lambda p: save_checkpoint(run_dir, p))  # fmt: skip
+                figures = run_dir / "figures" if tc.log.figures else None
+                extra = evaluate_run(result, figures)
+                summary = write_run(result, run_dir, meta, extra, lqr_trace(result))
+            except BaseException:
+                if monitor is not None:
+                    monitor.close()  # what was sent so far stays readable
+                raise
+            if monitor is not None:
+                monitor.finish(summary, figures)
     except (RunDirError, CheckpointError) as exc:
         _fail(exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
