@@ -87,6 +87,7 @@ def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: 
     t0 = time.perf_counter()
     model.learn(total_timesteps=cfg.steps * cfg.num_envs)
     wall = time.perf_counter() - t0
+    model_path.parent.mkdir(parents=True, exist_ok=True)
     model.save(model_path)
 
     def controller(obs: torch.Tensor) -> torch.Tensor:
@@ -128,7 +129,6 @@ def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | N
 
     seeds = [cfg.seed + i for i in range(cfg.num_seeds)]
     models = out / "models"
-    models.mkdir(parents=True, exist_ok=True)
     runs = [train_seed(algo, cfg, s, extra, models / f"seed_{s}.zip") for s in seeds]
     env = runs[0]["env"]
     extra_fields = {}

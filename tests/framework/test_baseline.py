@@ -1,0 +1,98 @@
+"""pinrl-baseline sb3: SB3's PPO on the pendulum through the batched VecEnv, scored by pinrl."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from stable_baselines3.common.vec_env import DummyVecEnv
+
+import framework.gym  # noqa: F401  (registers the Gymnasium ids)
+from framework.sb3 import PinocchioVecEnv
+
+BASELINE = str(Path(sys.executable).with_name("pinrl-baseline"))
+
+
+def test_the_vec_env_is_sb3s_dummy_vec_env_of_the_gymnasium_env_bit_for_bit():
+    """Same actions: the batched adapter and SB3's own DummyVecEnv over the Gymnasium env
+    (time limit off, normalised actions) agree on obs, rewards, dones and terminal states."""
+    import gymnasium as gym
+    from gymnasium.wrappers import RescaleAction
+
+    n = 3
+    ours = PinocchioVecEnv("pendulum", n)
+    ours.seed(11)
+
+    def make():
+        return RescaleAction(gym.make("pinrl/pendulum-v0", max_episode_steps=10**9), -1.0, 1.0)
+
+    theirs = DummyVecEnv([make] * n)
+    theirs.seed(11)  # env i: seed 11 + i at the next reset
+    np.testing.assert_array_equal(ours.reset(), theirs.reset())
+    rng = np.random.default_rng(0)
+    dones = 0
+    for _ in range(300):
+        a = (np.sign(rng.standard_normal((n, 1))) * 0.5).astype(np.float32)  # u = ±2.5 exactly
+        o1, r1, d1, i1 = ours.step(a)
+        o2, r2, d2, i2 = theirs.step(a)
+        np.testing.assert_array_equal(o1, o2)
+        np.testing.assert_array_equal(d1, d2)
+        np.testing.assert_allclose(r1, r2, rtol=1e-6)
+        for a_info, b_info in zip(i1, i2):
+            if "terminal_observation" in a_info:
+                np.testing.assert_array_equal(a_info["terminal_observation"],
+                                              b_info["terminal_observation"])  # fmt: skip
+        dones += int(d1.sum())
+    assert dones >= 2
+    assert sum(len(s) for s in ours.failure_steps) == dones
+
+
+def test_a_short_sb3_ppo_run_writes_pinrl_s_summary_fields(tmp_path):
+    out = tmp_path / "sb3"
+    args = ["sb3", "--seeds", "2", "--seed", "5", "--out", str(out), "--sb3", "n_steps=256",
+            "experiment=pendulum_ppo", "sim_time=2", "num_envs=4",
+            "eval.grid_points=5"]  # fmt: skip
+    proc = subprocess.run([BASELINE, *args], capture_output=True, text=True, timeout=600,
+                          cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["learner"] == "sb3_ppo" and summary["robot"] == "pendulum"
+    assert summary["seeds"] == [5, 6] and summary["num_envs"] == 4
+    assert summary["steps"] == 256  # one rollout of 256 steps per env covers the 200 asked
+    assert summary["sb3_hyperparameters"]["n_steps"] == 256
+    assert len(summary["failures"]) == 2 and len(summary["basin"]) == 2
+    assert summary["eval_starts"] == 25 and summary["basin_lqr"] > 0.5
+    assert all(0 <= b <= 1 for b in summary["basin"] + summary["basin_vs_lqr"])
+    for key in ("success", "success_rate", "last_failure_time", "wall_time", "success_rule"):
+        assert key in summary
+    assert sorted(p.name for p in (out / "models").iterdir()) == ["seed_5.zip", "seed_6.zip"]
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "models" / "seed_5.zip", device="cpu")
+    action, _ = model.predict(np.zeros((1, 2)), deterministic=True)
+    assert action.shape == (1, 1) and torch.isfinite(torch.as_tensor(action)).all()
+
+
+@pytest.mark.parametrize(
+    "args,message",
+    [
+        (["sb3", "--algo", "dqn"], "argument --algo: invalid choice: 'dqn'"),
+        (["sb3", "pushes.rate=1"], "pushes.rate > 0 is not in the Gymnasium env"),
+        (["sb3", "--sb3", "=3", "sim_time=1"], "--sb3='=3' is invalid; allowed: KEY=VALUE"),
+        (["sb3", "--sb3", "n_stepz=3", "sim_time=1"], "--sb3: "),
+        (["sb3", "robot.effort_limit=x"], "robot.effort_limit"),
+    ],
+)
+def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path):
+    out = tmp_path / "out"
+    proc = subprocess.run([BASELINE, *args, "--out", str(out)], capture_output=True, text=True,
+                          timeout=300, cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.startswith("pinrl-baseline: error: ") and proc.stderr.count("\n") == 1
+    assert message in proc.stderr, proc.stderr
+    assert not (out / "summary.json").exists()
