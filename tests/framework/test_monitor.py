@@ -5,11 +5,13 @@ from __future__ import annotations
 import csv
 import json
 import os
+import shutil
 import struct
 import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
 
@@ -137,3 +139,23 @@ def test_an_unknown_or_missing_backend_is_one_line_and_writes_nothing(tmp_path):
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1, missing.stderr
     assert "allowed: csv, or install it: pip install 'pinrl[tensorboard]'" in missing.stderr
     assert not (tmp_path / "run").exists()
+
+
+def test_headless_chromium_shows_the_run_in_tensorboard_served_on_localhost(tensorboard_run):
+    """tensorboard_shot serves the run's logs on 127.0.0.1 and Chromium renders its scalars
+    dashboard: TensorBoard's orange bar on top and the run's curves (its orange-red line)."""
+    from PIL import Image
+
+    from framework.tools.tensorboard_shot import BROWSERS, main
+
+    if not any(shutil.which(b) for b in BROWSERS):
+        pytest.skip("no headless browser")
+    png = tensorboard_run / "tensorboard.png"
+    assert main([str(tensorboard_run), "--out", str(png), "--tags", "member_0"]) == 0
+    rgb = np.asarray(Image.open(png).convert("RGB")).astype(int)
+
+    def pixels(colour, region, tol):
+        return int((np.abs(region - np.array(colour)).sum(-1) < tol).sum())
+
+    assert pixels((245, 124, 0), rgb[:60], 40) > 0.5 * 60 * rgb.shape[1]  # the header bar
+    assert pixels((255, 112, 67), rgb[200:], 60) > 500  # the curves were drawn
