@@ -7,6 +7,7 @@ Each registered robot and learner contributes its config dataclass as the schema
 from __future__ import annotations
 
 import dataclasses
+import importlib
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -159,8 +160,6 @@ class TrainConfig:
             raise ConfigError("log.stats_every", self.log.stats_every, "an integer ≥ 1")
         if self.log.scalars_every < 1:
             raise ConfigError("log.scalars_every", self.log.scalars_every, "an integer ≥ 1")
-        from framework.monitor import check_backend
-
         check_backend(self.log.backend)
         self.starts.validate()
         self.pushes.validate()
@@ -170,6 +169,24 @@ class TrainConfig:
     def steps(self) -> int:
         """Number of control steps, sim_time / dt."""
         return round(self.sim_time / self.env.dt)
+
+
+BACKENDS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
+"""log.backend → the package it needs (and pinrl's extra of that name; framework/monitor.py)."""
+
+
+def check_backend(backend: str) -> None:
+    """Refuse an unknown backend, or one whose package does not import, in one line."""
+    if backend not in BACKENDS:
+        raise ConfigError("log.backend", backend, ", ".join(BACKENDS))
+    package = BACKENDS[backend]
+    if package is None:
+        return
+    try:
+        importlib.import_module(package)
+    except ImportError:
+        allowed = f"csv, or install it: pip install 'pinrl[{package}]'"
+        raise ConfigError("log.backend", backend, allowed) from None
 
 
 def run_name(experiment: str | None, robot: str, learner: str) -> str:

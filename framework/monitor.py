@@ -18,31 +18,11 @@ The x axis is the control step. W&B works offline with ``WANDB_MODE=offline``.
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 import numpy as np
 import torch
 from omegaconf import OmegaConf
-
-from framework.errors import ConfigError
-
-BACKENDS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
-"""log.backend → the package it needs (and pinrl's extra of that name)."""
-
-
-def check_backend(backend: str) -> None:
-    """Refuse an unknown backend, or one whose package does not import, in one line."""
-    if backend not in BACKENDS:
-        raise ConfigError("log.backend", backend, ", ".join(BACKENDS))
-    package = BACKENDS[backend]
-    if package is None:
-        return
-    try:
-        importlib.import_module(package)
-    except ImportError:
-        allowed = f"csv, or install it: pip install 'pinrl[{package}]'"
-        raise ConfigError("log.backend", backend, allowed) from None
 
 
 def flat_config(cfg) -> dict:

@@ -331,10 +331,10 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
                 state.failures += per_member(failed.long(), k_envs)
                 for i in failed.nonzero().flatten().tolist():
                     state.failure_steps[i // k_envs].append(k)
-            if monitor is not None and k % monitor.every == 0:
-                monitor.record(k, td, state.failures, state.failure_steps, stats)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
+            if monitor is not None and k % monitor.every == 0:
+                monitor.record(k, td, state.failures, state.failure_steps, stats)
             if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p
                 v = pushes.apply(q, v, push)
                 obs = robot.observation(q, v)

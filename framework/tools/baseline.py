@@ -166,6 +166,28 @@ def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | N
     }
 
 
+def report(summary: dict, command: str) -> str:
+    """baseline.md: the dated command and the run's row (success, basin, wall)."""
+    import datetime
+
+    vs = summary.get("basin_vs_lqr") or []
+    median = f"{float(np.median(vs)):.2f}" if vs else "–"
+    n = summary["num_seeds"]
+    return (
+        f"# {summary['learner']} on {summary['experiment'] or summary['robot']}\n\n"
+        f"Measured {datetime.date.today().isoformat()} with SB3 {summary['sb3_version']}:\n\n"
+        f"```bash\n{command}\n```\n\n"
+        "| robot | task (preset) | learner | K robots per seed | simulated s | seeds | success "
+        "| median basin_vs_lqr | wall s (all seeds) |\n| --- | --- | --- | ---: | ---: | --- "
+        "| ---: | ---: | ---: |\n"
+        f"| {summary['robot']} | {summary['experiment']} | {summary['learner']} | "
+        f"{summary['num_envs']} | {summary['sim_time_taken']:g} | {summary['seeds'][0]}–"
+        f"{summary['seeds'][-1]} | {summary['success_rate']:.2f} | {median} | "
+        f"{summary['wall_time']:.0f} |\n\n"
+        f"{n} seeds, one after another; SB3's hyperparameters: {summary['sb3_hyperparameters']}.\n"
+    )
+
+
 def parser() -> CommandParser:
     """The command line of pinrl-baseline."""
     p = CommandParser(prog=PROG, description="Train Stable-Baselines3 on a pinrl task.")
@@ -203,6 +225,8 @@ def _main(argv: list[str] | None) -> int:
     if (out / "summary.json").exists():
         raise UsageError(f"--out={str(out)!r} already holds a summary.json; allowed: a new one")
     summary = run(args.algo, cfg, extra, out, experiment)
+    command = " ".join(["pinrl-baseline", *(argv if argv is not None else sys.argv[1:])])
+    atomic_write(out / "baseline.md", lambda tmp: tmp.write_text(report(summary, command)))
     atomic_write(out / "summary.json",
                  lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))  # fmt: skip
     basin = summary.get("basin_vs_lqr")

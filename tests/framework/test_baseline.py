@@ -71,6 +71,7 @@ def test_a_short_sb3_ppo_run_writes_pinrl_s_summary_fields(tmp_path):
     for key in ("success", "success_rate", "last_failure_time", "wall_time", "success_rule"):
         assert key in summary
     assert sorted(p.name for p in (out / "models").iterdir()) == ["seed_5.zip", "seed_6.zip"]
+    assert "| pendulum | pendulum_ppo | sb3_ppo | 4 |" in (out / "baseline.md").read_text()
     from stable_baselines3 import PPO
 
     model = PPO.load(out / "models" / "seed_5.zip", device="cpu")
