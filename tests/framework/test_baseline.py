@@ -97,3 +97,16 @@ def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path):
     assert proc.stderr.startswith("pinrl-baseline: error: ") and proc.stderr.count("\n") == 1
     assert message in proc.stderr, proc.stderr
     assert not (out / "summary.json").exists()
+
+
+def test_sac_runs_through_the_same_path(tmp_path):
+    out = tmp_path / "sac"
+    args = ["sb3", "--algo", "sac", "--seeds", "1", "--out", str(out), "--sb3",
+            "learning_starts=50", "experiment=pendulum_ppo", "sim_time=1", "num_envs=2",
+            "eval.grid_points=3"]  # fmt: skip
+    proc = subprocess.run([BASELINE, *args], capture_output=True, text=True, timeout=600,
+                          cwd=tmp_path)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["learner"] == "sb3_sac" and summary["steps"] == 100  # SAC: exactly the budget
+    assert summary["sb3_hyperparameters"]["ent_coef"] == "auto" and len(summary["basin"]) == 1
