@@ -5,7 +5,9 @@ adapter gives it pinrl's batched env directly (one physics call per step for all
 Python loop per env, no subprocesses), built from the same ``make`` kwargs as
 :mod:`framework.gym`'s envs, with SB3's semantics:
 
-- actions are normalised, a ∈ [−1, 1]^nu, u = a·u_max (SB3's advice for Box actions);
+- actions are normalised, a ∈ [−1, 1]^nu, u = a·u_max (SB3's advice for Box actions), or
+  u = clip(u₀ + a·r) around a given ``action_offset`` u₀ over ``action_range`` r (e.g. the
+  holding torques, as pinrl's ``learner.action_offset=equilibrium`` with its ``u_max``);
 - an env whose episode ends (the robot's failure, or the time limit) is reset in the same step:
   its ``obs`` is the new start, ``infos[i]["terminal_observation"]`` the state reached, and
   ``infos[i]["TimeLimit.truncated"]`` tells a time limit from a failure;
@@ -32,10 +34,13 @@ class PinocchioVecEnv(VecEnv):
     """``num_envs`` robots of ``robot`` as one SB3 VecEnv (module doc)."""
 
     def __init__(self, robot: str, num_envs: int = 1, max_episode_steps: int | None = None,
+                 action_offset: np.ndarray | None = None, action_range: np.ndarray | None = None,
                  **kwargs):  # fmt: skip
         self.sim, mode = build(robot, num_envs, kwargs)
         self.episodes = Episodes(self.sim, mode)
         self.u_max = self.sim.tau_max.numpy()
+        self.u_offset = np.zeros_like(self.u_max) if action_offset is None else action_offset
+        self.u_range = self.u_max if action_range is None else np.asarray(action_range, float)
         nu = self.sim.nu
         self.render_mode = None  # SB3 asks every env for it
         super().__init__(num_envs, observation_box(self.sim.obs_dim),
@@ -68,7 +73,7 @@ class PinocchioVecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         """Hold the normalised actions [n, nu] for :meth:`step_wait`."""
-        self._actions = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0) * self.u_max
+        self._actions = self.policy_torque(actions).numpy()
 
     def step_wait(self):
         """One period of every env; the ended ones restart in the same call (module doc)."""
@@ -94,9 +99,9 @@ class PinocchioVecEnv(VecEnv):
         return self._obs(), reward, done, infos
 
     def policy_torque(self, actions: np.ndarray) -> torch.Tensor:
-        """u = a·u_max [n, nu] of normalised actions (for evaluating the learned policy)."""
+        """u = clip(u₀ + a·r) [n, nu] of normalised actions a (module doc)."""
         a = np.clip(np.asarray(actions, dtype=np.float64), -1.0, 1.0)
-        return torch.from_numpy(a * self.u_max)
+        return torch.from_numpy(np.clip(self.u_offset + a * self.u_range, -self.u_max, self.u_max))
 
     def close(self) -> None:
         """Nothing to release: the robots live in this process."""

@@ -71,13 +71,26 @@ def hyperparameters(pairs: list[str]) -> dict:
     return out
 
 
-def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: Path) -> dict:
-    """Train SB3's ``algo`` on ``cfg``'s task with ``seed``; its failures, timings and policy."""
+def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: Path,
+               offset: str = "none") -> dict:  # fmt: skip
+    """Train SB3's ``algo`` on ``cfg``'s task with ``seed``; its failures, timings and policy.
+    ``offset``: none (u = a·u_max) or equilibrium (u = u_eq + a·r, u_eq holding the robot's
+    equilibrium and r the preset's ``learner.u_max`` if it has one, else the effort limit: the
+    action parametrisation of pinrl's ``learner.action_offset=equilibrium``)."""
     from stable_baselines3 import PPO, SAC
 
     from framework.sb3 import PinocchioVecEnv
 
-    vec = PinocchioVecEnv(cfg.robot.name, cfg.num_envs, **robot_kwargs(cfg))
+    kwargs = robot_kwargs(cfg)
+    u_eq = span = None
+    if offset == "equilibrium":
+        from framework.control.linearize import equilibrium
+        from framework.robot import make_robot
+
+        u_eq = np.asarray(equilibrium(make_robot(cfg.robot)).tau, dtype=np.float64)
+        span = getattr(cfg.learner, "u_max", None)
+    vec = PinocchioVecEnv(cfg.robot.name, cfg.num_envs, action_offset=u_eq, action_range=span,
+                          **kwargs)  # fmt: skip
     vec.seed(seed)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     try:
@@ -123,13 +136,14 @@ def _hyperparameters(model) -> dict:
     return out
 
 
-def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | None) -> dict:
+def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | None,
+        offset: str = "none") -> dict:  # fmt: skip
     """Every seed of ``cfg``, then the evaluation; returns the summary (written to ``out``)."""
     import stable_baselines3
 
     seeds = [cfg.seed + i for i in range(cfg.num_seeds)]
     models = out / "models"
-    runs = [train_seed(algo, cfg, s, extra, models / f"seed_{s}.zip") for s in seeds]
+    runs = [train_seed(algo, cfg, s, extra, models / f"seed_{s}.zip", offset) for s in seeds]
     env = runs[0]["env"]
     extra_fields = {}
     if cfg.eval.enabled:
@@ -161,6 +175,7 @@ def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | N
         "wall_time": wall,
         "wall_time_per_seed": [r["wall_time"] for r in runs],
         "env_steps_per_second": steps * cfg.num_envs * len(runs) / wall,
+        "action_offset": offset,
         "sb3_version": stable_baselines3.__version__,
         "sb3_hyperparameters": runs[0]["hyperparameters"],
     }
@@ -184,7 +199,9 @@ def report(summary: dict, command: str) -> str:
         f"{summary['num_envs']} | {summary['sim_time_taken']:g} | {summary['seeds'][0]}–"
         f"{summary['seeds'][-1]} | {summary['success_rate']:.2f} | {median} | "
         f"{summary['wall_time']:.0f} |\n\n"
-        f"{n} seeds, one after another; SB3's hyperparameters: {summary['sb3_hyperparameters']}.\n"
+        f"{n} seeds, one after another; actions around "
+        f"{'the holding torques' if summary.get('action_offset') == 'equilibrium' else 'u = 0'}"
+        f"; SB3's hyperparameters: {summary['sb3_hyperparameters']}.\n"
     )
 
 
@@ -196,6 +213,9 @@ def parser() -> CommandParser:
     p.add_argument("--seeds", type=positive_int, default=None, help="seeds (default: config's)")
     p.add_argument("--seed", type=int, default=None, help="first seed (default: config's)")
     p.add_argument("--out", type=Path, default=None, help="output directory")
+    p.add_argument("--action-offset", choices=("none", "equilibrium"), default="none",
+                   help="u = a·u_max (none) or u_eq + a·u_max (equilibrium: the holding "
+                   "torques, as pinrl's learner.action_offset)")  # fmt: skip
     p.add_argument("--sb3", action="append", default=[], metavar="KEY=VALUE",
                    help="an SB3 hyperparameter (repeatable), e.g. gamma=0.98")  # fmt: skip
     p.add_argument("overrides", nargs="*", help="pinrl-train overrides, e.g. experiment=…")
@@ -224,7 +244,7 @@ def _main(argv: list[str] | None) -> int:
     out = args.out or Path("outputs/baseline") / f"sb3_{args.algo}" / (experiment or "run")
     if (out / "summary.json").exists():
         raise UsageError(f"--out={str(out)!r} already holds a summary.json; allowed: a new one")
-    summary = run(args.algo, cfg, extra, out, experiment)
+    summary = run(args.algo, cfg, extra, out, experiment, args.action_offset)
     command = " ".join(["pinrl-baseline", *(argv if argv is not None else sys.argv[1:])])
     atomic_write(out / "baseline.md", lambda tmp: tmp.write_text(report(summary, command)))
     atomic_write(out / "summary.json",

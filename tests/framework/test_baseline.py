@@ -110,3 +110,21 @@ def test_sac_runs_through_the_same_path(tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     assert summary["learner"] == "sb3_sac" and summary["steps"] == 100  # SAC: exactly the budget
     assert summary["sb3_hyperparameters"]["ent_coef"] == "auto" and len(summary["basin"]) == 1
+
+
+def test_an_action_offset_centres_the_actions_on_the_holding_torques():
+    """leg_balance from upright: a = 0 with u = a·u_max lets the leg fall within a few steps;
+    with the offset u = u_eq + a·r it holds (the parametrisation of pinrl's leg presets)."""
+    from framework.control.linearize import equilibrium
+
+    bare = PinocchioVecEnv("leg_balance", 2)
+    u_eq = np.asarray(equilibrium(bare.sim.robot).tau, dtype=np.float64)
+    held = PinocchioVecEnv("leg_balance", 2, action_offset=u_eq, action_range=[50.0, 100, 50])
+    for env in (bare, held):
+        env.seed(0)
+        env.reset()
+    zero = np.zeros((2, 3))
+    for _ in range(50):
+        bare.step(zero), held.step(zero)
+    assert sum(map(len, bare.failure_steps)) >= 2 and sum(map(len, held.failure_steps)) == 0
+    np.testing.assert_array_equal(held.policy_torque(np.ones((1, 3)))[0], u_eq + [50, 100, 50])
