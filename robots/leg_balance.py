@@ -31,6 +31,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.dynamics import MANY_THREADS_FROM, Dynamics
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, RobotLoadError
 from robots.leg_chain import (
@@ -43,6 +44,31 @@ from robots.leg_chain import (
 )
 from robots.one_leg import one_leg_posture
 from robots.reroot import joint_axis, reroot, reroot_geometry
+
+BATCHED_FROM = 2
+"""From this batch size on the sensors make one pin.abaInParallel and one pin.rneaInParallel
+call; below, a per-member loop of pin.aba and pin.rnea."""
+
+
+def free_foot_model(model: pin.Model, foot: pin.Inertia) -> pin.Model:
+    """``model`` (its root welded to the ground) with the root on a free flyer carrying ``foot``.
+
+    At the base's identity pose, with zero base velocity and acceleration, RNEA's first six τ
+    are the wrench (f, n) the ground applies to the foot (Featherstone's RNEA: the root joint
+    transmits the whole tree's momentum rate less its weight, the foot's included), in the world
+    frame, n about the world origin.
+    """
+    free = pin.Model()
+    free.name = f"{model.name}_free_foot"
+    free.gravity = model.gravity
+    base = free.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "foot_free_flyer")
+    free.appendBodyToJoint(base, foot, pin.SE3.Identity())  # the foot's inertia, world frame
+    for j in range(1, model.njoints):  # the chain, its parents shifted onto the base
+        added = free.addJoint(
+            base + model.parents[j], model.joints[j], model.jointPlacements[j], model.names[j]
+        )
+        free.appendBodyToJoint(added, model.inertias[j], pin.SE3.Identity())
+    return free
 
 
 @dataclass
@@ -115,12 +141,19 @@ class LegBalance(Robot):
             )
         m, n = self.model, self.model.nq
         self._data = m.createData()
-        self._chain = []  # per joint: E0 + sin q·E1 + (1 − cos q)·E2 = placement·exp(q [a]×)
-        for x, j, y in zip(m.jointPlacements[1:], m.joints[1:], m.inertias[1:], strict=True):
+        # joint k's placement·exp(q_k [a_k]×) = E0 + sin q_k·E1 + (1 − cos q_k)·E2 (Rodrigues,
+        # E1 = E0 [a]×, E2 = E0 [a]×²); all joints' at once, 4 × 4 blocks flattened side by side:
+        # local0 + [sin q, 1 − cos q] @ trig
+        self._local0, self._trig = np.zeros(16 * n), np.zeros((2 * n, 16 * n))
+        self._levers = []  # m_k (c_k, 1): each body's mass times its homogeneous CoM
+        joints = zip(m.jointPlacements[1:], m.joints[1:], m.inertias[1:], strict=True)
+        for i, (x, j, y) in enumerate(joints):
             k = np.zeros((4, 4))
             k[:3, :3] = pin.skew(joint_axis(j))
-            e0 = x.homogeneous
-            self._chain.append((e0, e0 @ k, e0 @ k @ k, y.mass, np.append(y.lever, 1.0)))
+            e0, block = x.homogeneous, slice(16 * i, 16 * i + 16)
+            self._local0[block], self._trig[i, block] = e0.ravel(), (e0 @ k).ravel()
+            self._trig[n + i, block] = (e0 @ k @ k).ravel()
+            self._levers.append(y.mass * np.append(y.lever, 1.0))
         self._cache: tuple | None = None
         self._masses = np.array([y.mass for y in m.inertias[1:]])
         self._mass = self._masses.sum() + self.foot.mass
@@ -130,7 +163,16 @@ class LegBalance(Robot):
         q0, v0 = self.q_up + off[:n], off[n:]
         check_state(m, "robot.reinit_offset", cfg.reinit_offset, q0, v0, cfg.limit_margin)
         self._reinit = np.concatenate((q0, v0))
-        self._foot_wrench = self.foot * (-m.gravity)  # the ground holds the foot's weight
+        self._free = free_foot_model(m, self.foot)
+        self._free_data = self._free.createData()
+        self._pools: dict[int, tuple[pin.ModelPool, pin.ModelPool]] = {}  # threads → pools
+        self._last_aba: tuple | None = None  # (key(q, v, τ), a) of the last batched sensors
+
+    def make_dynamics(self, batch_size: int, parallel_threshold: int = 64) -> Dynamics:
+        """:class:`Dynamics`; parallel, one whose ABA at the sensors' last (q, v, τ) is theirs."""
+        if batch_size < parallel_threshold:  # per member: nothing to reuse (see _SensedDynamics)
+            return Dynamics(self.model, batch_size, parallel_threshold)
+        return _SensedDynamics(self, batch_size, parallel_threshold)
 
     def build_model(self) -> pin.Model:
         """The stance leg re-rooted at the sole (see :func:`reroot`)."""
@@ -151,13 +193,14 @@ class LegBalance(Robot):
     # --- kinematics, batched ----------------------------------------------------------------
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         """(whole-robot CoM [B, 3], the joints' world placements [B, 4, 4] each) at q [B, n]."""
-        sin, cos = np.sin(q)[:, :, None, None], np.cos(q)[:, :, None, None]
-        weighted = self.foot.mass * self.foot.lever
+        b, n = q.shape
+        trig = np.concatenate((np.sin(q), 1.0 - np.cos(q)), axis=1)
+        local = (self._local0 + trig @ self._trig).reshape(b, n, 4, 4)  # one BLAS call
+        weighted = self.foot.mass * self.foot.lever  # Σ m c over the bodies, the foot's first
         frames = []
-        for k, (e0, e1, e2, mass, lever) in enumerate(self._chain):
-            local = e0 + sin[:, k] * e1 + (1.0 - cos[:, k]) * e2
-            frames.append(local if k == 0 else frames[-1] @ local)
-            weighted = weighted + mass * (frames[-1][:, :3] @ lever)
+        for k, lever in enumerate(self._levers):
+            frames.append(np.ascontiguousarray(local[:, 0]) if k == 0 else frames[-1] @ local[:, k])
+            weighted = weighted + (frames[-1].reshape(4 * b, 4) @ lever).reshape(b, 4)[:, :3]
         return weighted / self._mass, frames
 
     def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray, list]:
@@ -234,35 +277,59 @@ class LegBalance(Robot):
     def sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         """CoM, and the ZMP of the ground's wrench on the foot under τ.
 
-        a = ABA(q, v, τ); RNEA(q, v, a) gives the wrench f₁ the foot passes through joint 1
-        (in joint 1's frame; RNEA does not update ``data.oMi``, so joint 1's placement comes from
-        the batched kinematics); the ground's wrench on the foot is f₁, moved to the world
-        origin, plus the foot's weight held: (f, n). On the plane z = 0 the moment about
-        (p_x, 0, 0) has no y part where n_y + p_x f_z = 0: ZMP x = −n_y / f_z. f₁ is the bodies'
-        momentum rate less their weight; the motor rotors' own momentum (armature / gear ratio)
-        is neglected, and with armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
+        a = ABA(q, v, τ) on the welded chain; RNEA on the same chain on a free-flyer foot at the
+        ground's pose, the base at rest, gives as its first six τ the ground's wrench (f, n) on
+        the foot, in the world, about the origin, the foot's weight included
+        (:func:`free_foot_model`). On the plane z = 0 the moment about (p_x, 0, 0) has no y part
+        where n_y + p_x f_z = 0: ZMP x = −n_y / f_z. The wrench is the bodies' momentum rate
+        less their weight; the motor rotors' own momentum (armature / gear ratio) is neglected,
+        and with armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
         """
-        model, data = self.model, self._data
-        qn, vn, taun = q.numpy(), v.numpy(), tau.numpy()
-        _, com, frames = self._state_kinematics(q)
-        f1 = np.empty((qn.shape[0], 6))  # (force, moment) in joint 1's frame
-        for b in range(qn.shape[0]):
-            a = pin.aba(model, data, qn[b], vn[b], taun[b]).copy()
-            pin.rnea(model, data, qn[b], vn[b], a)
-            f1[b] = data.f[1].vector
-        rot, pos = frames[0][:, :3, :3], frames[0][:, :3, 3]
-        force = rot @ f1[:, :3, None]
-        moment = rot @ f1[:, 3:, None] + np.cross(pos, force[..., 0])[..., None]
-        force_z = force[:, 2, 0] + self._foot_wrench.linear[2]
-        moment_y = moment[:, 1, 0] + self._foot_wrench.angular[1]
+        _, com, _ = self._state_kinematics(q)
+        wrench = self._ground_wrench(q.numpy(), v.numpy(), tau.numpy())
+        force_z, moment_y = wrench[:, 2], wrench[:, 4]
         out = np.stack((com[:, 0], com[:, 2], -moment_y / force_z, force_z), axis=-1)
         return torch.from_numpy(out)
+
+    def _ground_wrench(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """(f, n) [B, 6] of the ground on the foot (world frame, n about the origin) under τ.
+
+        Batched, keeps (key(q, v, τ), a) for the dynamics' next ABA (:class:`_SensedDynamics`).
+        """
+        model, free = self.model, self._free
+        q, v, tau = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, v, tau))
+        b = q.shape[0]
+        a = np.empty((b, model.nv))
+        q_free = np.zeros((b, free.nq))  # the base at the ground's pose: (0, 0, 0; quat 0 0 0 1)
+        q_free[:, 6], q_free[:, 7:] = 1.0, q
+        v_free, a_free = np.zeros((b, free.nv)), np.zeros((b, free.nv))
+        v_free[:, 6:] = v
+        tau_free = np.empty((b, free.nv))
+        batched = b >= BATCHED_FROM
+        if not batched:
+            data, free_data = self._data, self._free_data
+            for i in range(b):
+                a_free[i, 6:] = a[i] = pin.aba(model, data, q[i], v[i], tau[i])
+                tau_free[i] = pin.rnea(free, free_data, q_free[i], v_free[i], a_free[i])
+        else:
+            threads_now = torch.get_num_threads()
+            threads = max(1, threads_now) if b >= MANY_THREADS_FROM else 1  # as Dynamics
+            if threads not in self._pools:
+                self._pools[threads] = (pin.ModelPool(model, threads), pin.ModelPool(free, threads))
+            pool, free_pool = self._pools[threads]
+            # Pinocchio's parallel calls write only into Fortran-ordered (n, B): [B, n] C arrays .T
+            pin.abaInParallel(threads, pool, q.T, v.T, tau.T, a.T)
+            a_free[:, 6:] = a
+            pin.rneaInParallel(threads, free_pool, q_free.T, v_free.T, a_free.T, tau_free.T)
+            torch.set_num_threads(threads_now)  # Pinocchio's OpenMP shares torch's libgomp
+        self._last_aba = (_aba_key(q, v, tau), a) if batched else None  # abaInParallel's only
+        return tau_free[:, :6]
 
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
         """The ZMP off the foot's [heel, toe] or the foot lifting (normal force ≤ 0)."""
         heel, toe = self.cfg.support
-        zmp, normal = sensors[:, 2], sensors[:, 3]
-        return (zmp < heel) | (zmp > toe) | ~(normal > 0)
+        zmp, normal = sensors.numpy()[:, 2], sensors.numpy()[:, 3]  # numpy: a fraction of torch's
+        return torch.from_numpy((zmp < heel) | (zmp > toe) | ~(normal > 0))
 
     def state_names(self) -> list[str]:
         """q_<label> then v_<label>, model order: ankle, knee, hip."""
@@ -272,3 +339,30 @@ class LegBalance(Robot):
     def action_names(self) -> list[str]:
         """u_<label>: the joint torques, ankle first."""
         return [f"u_{x}" for x in self.source.labels[::-1]]
+
+
+def _aba_key(*arrays: np.ndarray) -> tuple:
+    """ABA's inputs bit for bit: each array's shape, dtype and bytes (NaN equals itself)."""
+    return tuple((x.shape, x.dtype.str, x.tobytes()) for x in arrays)
+
+
+class _SensedDynamics(Dynamics):
+    """:class:`Dynamics` of a :class:`LegBalance` whose ABA, asked at exactly the (q, v, τ) of the
+    robot's last sensors call, returns the acceleration those computed: the env reads the sensors
+    at the start of each period under the held τ, and the integrator's first stage is that ABA.
+
+    Only where both ran pin.abaInParallel (batched sensors, a parallel stepper), so the result
+    is the same bit for bit: pin.aba, per member, runs Pinocchio's LOCAL-convention ABA and
+    abaInParallel its WORLD one (equal up to rounding).
+    """
+
+    def __init__(self, robot: LegBalance, batch_size: int, parallel_threshold: int = 64):
+        super().__init__(robot.model, batch_size, parallel_threshold)
+        self._robot = robot
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """ABA ``[B, nv]``; the sensors' result where (q, v, τ) equal theirs (used once)."""
+        memo, self._robot._last_aba = self._robot._last_aba, None
+        if memo is not None and self.parallel and memo[0] == _aba_key(q, v, tau):
+            return memo[1]
+        return super().acceleration(q, v, tau)

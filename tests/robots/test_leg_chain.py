@@ -8,6 +8,7 @@ import pytest
 import torch
 
 from framework.control.linearize import linearize
+from framework.dynamics import Dynamics
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, RobotLoadError, make_robot
 from robots.leg_chain import DEFAULT_JOINTS, load_model
@@ -240,6 +241,61 @@ def test_zmp_under_zero_ankle_torque_is_at_the_ankle_up_to_foot_weight_and_shear
     up[0, 0] = 0.0  # upright, at rest, without the ankle's 0.46 N·m holding the foot's weight
     zmp = rob.sensors(torch.from_numpy(rob.q_up)[None], torch.zeros(1, 3).double(), up)[0, 2]
     assert abs(zmp.item()) < 1e-3  # at the ankle up to the 2.8 kg foot's weight (and shear)
+
+
+def _sensors_per_member(rob, q, v, tau):
+    """The sensors as they were computed before batching (reference): per member, ABA then
+    RNEA, data.f[1] (the foot's wrench on joint 1, in joint 1's frame) moved to the world
+    origin, plus the foot's weight held; the CoM from Pinocchio's, with the foot's mass."""
+    model, data = rob.model, rob.model.createData()
+    foot_wrench = rob.foot * (-model.gravity)
+    out = np.empty((len(q), 4))
+    for b in range(len(q)):
+        a = pin.aba(model, data, q[b], v[b], tau[b]).copy()
+        pin.rnea(model, data, q[b], v[b], a)
+        pin.forwardKinematics(model, data, q[b])
+        wrench = data.oMi[1].act(data.f[1]) + foot_wrench  # at the world origin
+        com = pin.centerOfMass(model, data, q[b])
+        com = (data.mass[0] * com + rob.foot.mass * rob.foot.lever) / rob._mass
+        fz, ny = wrench.linear[2], wrench.angular[1]
+        out[b] = com[0], com[2], -ny / fz, fz
+    return out
+
+
+@pytest.mark.parametrize("batch", [1, 7, 300])
+def test_batched_sensors_equal_the_per_member_aba_and_rnea(balance, batch):
+    """B = 1 takes the per-member path, 7 and 300 the parallel ABA and free-foot RNEA."""
+    model = balance.model
+    rng = np.random.default_rng(10 + batch)
+    q = _random_chain_q(model, rng, batch)
+    v = rng.uniform(-model.upperVelocityLimit, model.upperVelocityLimit, size=(batch, 3))
+    tau = rng.uniform(-model.effortLimit, model.effortLimit, size=(batch, 3))
+    s = balance.sensors(*(torch.from_numpy(x) for x in (q, v, tau))).numpy()
+    # the two sum the same terms in other orders: rounding only (measured ≤ 4e-12 relative)
+    np.testing.assert_allclose(s, _sensors_per_member(balance, q, v, tau), rtol=1e-9, atol=0)
+
+
+@pytest.mark.parametrize("batch", [1, 5, 70])
+def test_leg_balance_dynamics_reuse_the_sensors_aba_bit_for_bit(balance, batch, monkeypatch):
+    """The env reads the sensors, then steps from the same (q, v, τ): RK4's first ABA is the
+    sensors' where both are Pinocchio's parallel ABA (B ≥ 64), else it is recomputed (B = 5:
+    the dynamics' per-member ABA, whose LOCAL convention rounds differently)."""
+    rng = np.random.default_rng(batch)
+    q = torch.from_numpy(balance.q_up + rng.uniform(-0.1, 0.1, size=(batch, 3)))
+    v = torch.from_numpy(rng.normal(size=(batch, 3)))
+    tau = rng.uniform(-50, 50, size=(batch, 3))
+    calls = []
+    aba = Dynamics.acceleration
+    monkeypatch.setattr(Dynamics, "acceleration", lambda *a: calls.append(1) or aba(*a))
+    dynamics, plain = balance.make_dynamics(batch), Dynamics(balance.model, batch)
+    expected = plain.step(q, v, tau, 0.01)
+    for held in (tau, tau + 1.0):  # the torque the sensors read, another one
+        calls.clear()
+        balance.sensors(q, v, torch.from_numpy(held))
+        got = dynamics.step(q, v, tau, 0.01)
+        assert len(calls) == (3 if batch >= 64 and held is tau else 4)
+        assert all(torch.equal(x, y) for x, y in zip(got, expected, strict=True))
+        assert balance._last_aba is None or batch < 64  # the parallel stepper uses it once
 
 
 def test_balance_reward_failure_and_sensor_failure(balance):
