@@ -3,9 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -14,8 +11,7 @@ from stable_baselines3.common.vec_env import DummyVecEnv
 
 import framework.gym  # noqa: F401  (registers the Gymnasium ids)
 from framework.sb3 import PinocchioVecEnv
-
-BASELINE = str(Path(sys.executable).with_name("pinrl-baseline"))
+from framework.tools import baseline
 
 
 def test_the_vec_env_is_sb3s_dummy_vec_env_of_the_gymnasium_env_bit_for_bit():
@@ -57,9 +53,7 @@ def test_a_short_sb3_ppo_run_writes_pinrl_s_summary_fields(tmp_path):
     args = ["sb3", "--seeds", "2", "--seed", "5", "--out", str(out), "--sb3", "n_steps=256",
             "experiment=pendulum_ppo", "sim_time=2", "num_envs=4",
             "eval.grid_points=5"]  # fmt: skip
-    proc = subprocess.run([BASELINE, *args], capture_output=True, text=True, timeout=600,
-                          cwd=tmp_path)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    assert baseline.main(args) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["learner"] == "sb3_ppo" and summary["robot"] == "pendulum"
     assert summary["seeds"] == [5, 6] and summary["num_envs"] == 4
@@ -89,14 +83,13 @@ def test_a_short_sb3_ppo_run_writes_pinrl_s_summary_fields(tmp_path):
         (["sb3", "robot.effort_limit=x"], "robot.effort_limit"),
     ],
 )
-def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path):
+def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path, capsys):
     out = tmp_path / "out"
-    proc = subprocess.run([BASELINE, *args, "--out", str(out)], capture_output=True, text=True,
-                          timeout=300, cwd=tmp_path)  # fmt: skip
-    assert proc.returncode == 2, proc.stderr
-    assert proc.stderr.startswith("pinrl-baseline: error: ") and proc.stderr.count("\n") == 1
-    assert message in proc.stderr, proc.stderr
-    assert not (out / "summary.json").exists()
+    assert baseline.main([*args, "--out", str(out)]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("pinrl-baseline: error: ") and err.count("\n") == 1, err
+    assert message in err, err
+    assert not out.exists()  # nothing written
 
 
 def test_sac_runs_through_the_same_path(tmp_path):
@@ -104,9 +97,7 @@ def test_sac_runs_through_the_same_path(tmp_path):
     args = ["sb3", "--algo", "sac", "--seeds", "1", "--out", str(out), "--sb3",
             "learning_starts=50", "experiment=pendulum_ppo", "sim_time=1", "num_envs=2",
             "eval.grid_points=3"]  # fmt: skip
-    proc = subprocess.run([BASELINE, *args], capture_output=True, text=True, timeout=600,
-                          cwd=tmp_path)  # fmt: skip
-    assert proc.returncode == 0, proc.stderr
+    assert baseline.main(args) == 0
     summary = json.loads((out / "summary.json").read_text())
     assert summary["learner"] == "sb3_sac" and summary["steps"] == 100  # SAC: exactly the budget
     assert summary["sb3_hyperparameters"]["ent_coef"] == "auto" and len(summary["basin"]) == 1

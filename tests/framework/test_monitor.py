@@ -35,7 +35,7 @@ def metrics_column(run: Path, member: int, column: str) -> dict[int, float]:
 @pytest.fixture(scope="module")
 def tensorboard_run(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("tb")
-    proc = train(tmp, "log.backend=tensorboard")
+    proc = train(tmp, "log.backend=tensorboard", "log.lqr_reference=false")
     assert proc.returncode == 0, proc.stderr
     return tmp / "run"
 
@@ -107,7 +107,8 @@ def wandb_records(path: Path):
 
 
 def test_wandb_runs_offline_and_keeps_the_scalars_and_config(tmp_path):
-    proc = train(tmp_path, "log.backend=wandb", "log.figures=false", env={"WANDB_MODE": "offline"})
+    proc = train(tmp_path, "log.backend=wandb", "log.figures=false", "eval.enabled=false",
+                 env={"WANDB_MODE": "offline"})  # fmt: skip
     assert proc.returncode == 0, proc.stderr
     (path,) = (tmp_path / "run" / "wandb").glob("offline-run-*/run-*.wandb")  # for wandb sync
     keys, config, values = set(), {}, []
