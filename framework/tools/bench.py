@@ -1,7 +1,9 @@
 """``pinrl-bench``: one table of speeds from one run, each against a baseline timed in that run.
 
 Rows: the paper run and the LQR reference (B = 1 and a large batch) as loop wall time, with the
-evaluation every run adds after its loop (basin from 121 starts, and the LQR's) as a ratio; env
+evaluation every run adds after its loop (basin from 121 starts, and the LQR's) as a ratio; the
+paper runs against a plain numpy + ``pin.aba`` loop of the same learner timed in the same run
+(:mod:`framework.tools.bench_reference`), and against the LQR run; env
 stepping alone at several batch sizes as µs per env-step, as a ratio to the raw Pinocchio ABA
 calls of the same physics (RK4: four ABA evaluations per step), and against gymnasium's Pendulum-v1.
 Machines are shared and noisy: every timing is the best of ``--repeat`` runs.
@@ -136,6 +138,35 @@ def gymnasium_pendulum(batch: int, steps: int, repeat: int) -> float | None:
     return us
 
 
+TARGETS = {"b1": 2.5, "batch": 40.0, "lqr": 1.5}
+"""The speed issue's targets for the three ratios of :func:`ratio_table`."""
+
+
+def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list[str]:
+    """The learning runs against the plain numpy loop (timed here) and against the LQR run."""
+    from framework.tools.bench_reference import paper_loop, reference_config
+
+    cfg = reference_config(sim_time)
+    numpy_s = best_time(lambda: paper_loop(cfg, 0), repeat)
+    paper, lqr = results["paper"], results["lqr"]
+    rows = [
+        ("one paper run / the numpy loop", paper[1]["wall_s"] / numpy_s, TARGETS["b1"]),
+        (f"{batch} seeds in one batch / one numpy run", paper[batch]["wall_s"] / numpy_s,
+         TARGETS["batch"]),
+        (f"{batch}-seed paper run / {batch}-seed LQR run",
+         paper[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
+    ]  # fmt: skip
+    results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
+    return [
+        f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
+        f" {sim_time:g} s, one seed: {numpy_s:.3f} s",
+        "",
+        "| ratio | measured | target |",
+        "| --- | ---: | ---: |",
+        *(f"| {name} | {value:.2f}× | ≤ {target:g}× |" for name, value, target in rows),
+    ]
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-bench``."""
     return run_command("pinrl-bench", lambda: _main(argv))
@@ -222,6 +253,8 @@ def _main(argv: list[str] | None) -> int | None:
                 f"| {robot} | {b} | {r['pinrl_us']:.3f} | {r['raw_aba_us']:.3f} | "
                 f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
             )
+    if not args.no_runs:
+        lines += ["", *ratio_table(results, args.sim_time, args.batch, args.repeat)]
     h = results["host"]
     print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "
           f"torch {h['torch']}, pinocchio {h['pinocchio']}")  # fmt: skip

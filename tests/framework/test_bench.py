@@ -13,6 +13,10 @@ def test_bench_prints_one_table_with_ratios(capsys):
     out = capsys.readouterr().out
     assert "| paper run, 0.1 s | 1 |" in out and "| paper run, 0.1 s | 4 |" in out
     assert "| LQR reference, 0.1 s | 4 |" in out
+    assert (
+        "| one paper run / the numpy loop |" in out
+        and "| 4-seed paper run / 4-seed LQR run |" in out
+    )
     rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
     assert len(rows) == 2
     for row in rows:
@@ -114,3 +118,21 @@ def test_the_reference_row_is_the_robots_lqr(tmp_path, capsys):
     table = (tmp_path / "disturbance.md").read_text()
     assert "--unit impulse --reference" in table and "(N·m·s)" in table
     assert "| LQR of pendulum (model) | 1/1 | 0.2 | 0.2 |" in table  # it catches the whole grid
+
+
+def test_the_numpy_reference_is_pinrls_paper_run_written_plainly():
+    """Fed member 0's own noise draws (NoiseTable: a generator seeded with the seed, chunks of
+    1024 normal draws), the plain loop fails at exactly pinrl's failure steps."""
+    import torch
+
+    from framework.tools.bench_reference import paper_loop, reference_config
+    from framework.trainer import train
+    from tests.conftest import train_config
+
+    for seed in (2, 3):
+        result = train(train_config(f"seed={seed}", "sim_time=30", "log.members=0"))
+        g = torch.Generator().manual_seed(seed)
+        draws = torch.cat([torch.randn(1024, 1, generator=g, dtype=torch.float64)
+                           for _ in range(3)])[:3000, 0].numpy()  # fmt: skip
+        steps = paper_loop(reference_config(30.0), seed, noise=draws)
+        assert len(steps) > 10 and steps == result.failure_steps[0]
