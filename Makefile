@@ -31,6 +31,7 @@ reliability-table: $(STAMP)
 	$(BIN)/pytest -q tests/framework/test_reliability.py tests/framework/test_cli.py \
 		tests/framework/test_sweep.py tests/framework/test_starts.py \
 		tests/framework/test_evaluation.py tests/robots/test_underactuated.py \
+		tests/framework/test_gym.py tests/framework/test_baseline.py tests/framework/test_monitor.py \
 		--reliability-table docs/reliability.md
 
 bench: $(STAMP)

@@ -83,10 +83,13 @@ def test_a_short_sb3_ppo_run_writes_pinrl_s_summary_fields(tmp_path):
         (["sb3", "robot.effort_limit=x"], "robot.effort_limit"),
     ],
 )
-def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path, capsys):
+def test_bad_input_is_one_line_and_writes_no_summary(args, message, tmp_path, capsys,
+                                                     reliability):  # fmt: skip
     out = tmp_path / "out"
     assert baseline.main([*args, "--out", str(out)]) == 2
     err = capsys.readouterr().err
+    reliability(f"pinrl-baseline {' '.join(args)}", "exit 2, one line naming it, nothing written",
+                err.strip())  # fmt: skip
     assert err.startswith("pinrl-baseline: error: ") and err.count("\n") == 1, err
     assert message in err, err
     assert not out.exists()  # nothing written

@@ -130,17 +130,21 @@ def test_make_kwargs_are_the_robots_fields():
         ({"starts": "random"}, "starts='random' is invalid; allowed: fixed, uniform, gaussian"),
     ],
 )
-def test_a_bad_kwarg_is_one_line_naming_the_field(kwargs, message):
+def test_a_bad_kwarg_is_one_line_naming_the_field(kwargs, message, reliability):
     with pytest.raises(ConfigError) as err:
         gym.make("pinrl/pendulum-v0", **kwargs)
+    reliability(f"gymnasium.make('pinrl/pendulum-v0', {kwargs})", "ConfigError, one line naming "
+                "the field", str(err.value))  # fmt: skip
     assert message in str(err.value) and "\n" not in str(err.value)
 
 
-def test_an_unknown_id_is_gymnasiums_error_naming_it_and_the_pinrl_ids():
+def test_an_unknown_id_is_gymnasiums_error_naming_it_and_the_pinrl_ids(reliability):
     with pytest.raises(gym.error.NameNotFound, match="`nosuch` doesn't exist in namespace pinrl"):
         gym.make("pinrl/nosuch-v0")
     with pytest.raises(gym.error.NameNotFound) as err:
         pg.make("pinrl/nosuch-v0")
+    reliability("framework.gym.make('pinrl/nosuch-v0')", "Gymnasium's NameNotFound naming the "
+                "id, with the pinrl ids", str(err.value))  # fmt: skip
     assert "pinrl ids: pinrl/acrobot-v0, " in str(err.value)
     assert all(ident in str(err.value) for ident in pg.IDS)
     with pytest.raises(gym.error.NameNotFound, match="pinrl ids: "):

@@ -129,8 +129,10 @@ def test_wandb_runs_offline_and_keeps_the_scalars_and_config(tmp_path):
     assert all(v == pytest.approx(csv_values[k], rel=1e-9) for k, v in values)  # csv: %.10g
 
 
-def test_an_unknown_or_missing_backend_is_one_line_and_writes_nothing(tmp_path):
+def test_an_unknown_or_missing_backend_is_one_line_and_writes_nothing(tmp_path, reliability):
     bad = train(tmp_path, "log.backend=mlflow")
+    reliability("pinrl-train log.backend=mlflow", "exit 2, one line, nothing written",
+                bad.stderr.strip())  # fmt: skip
     assert bad.returncode == 2 and bad.stderr.count("\n") == 1, bad.stderr
     assert "log.backend='mlflow' is invalid; allowed: csv, tensorboard, wandb" in bad.stderr
     shadow = tmp_path / "shadow" / "tensorboard"  # a tensorboard that does not import
@@ -139,6 +141,11 @@ def test_an_unknown_or_missing_backend_is_one_line_and_writes_nothing(tmp_path):
     missing = train(tmp_path, "log.backend=tensorboard", env={"PYTHONPATH": str(shadow.parent)})
     assert missing.returncode == 2 and missing.stderr.count("\n") == 1, missing.stderr
     assert "allowed: csv, or install it: pip install 'pinrl[tensorboard]'" in missing.stderr
+    reliability(
+        "pinrl-train log.backend=tensorboard, tensorboard not importable",
+        "exit 2, one line naming the extra, nothing written",
+        missing.stderr.strip(),
+    )
     assert not (tmp_path / "run").exists()
 
 
