@@ -158,7 +158,7 @@ class RBFActorCritic(Learner):
         """φ(obs), reusing φ(x') of the last update for the rows of obs that equal x'.
 
         After a step only the re-initialised members have a new state, so only their
-        rows are recomputed.
+        rows are recomputed, in place (nothing else holds φ(x') once the update used it).
         """
         if self._cached is None:
             return self.features(obs)
@@ -168,7 +168,7 @@ class RBFActorCritic(Learner):
         changed = (obs != prev_obs).any(-1).nonzero().flatten()
         if len(changed) == len(obs):
             return self.features(obs)
-        return prev_phi.index_copy(0, changed, self.features(obs[changed]))
+        return prev_phi.index_copy_(0, changed, self.features(obs[changed]))
 
     @property
     def critic_weight(self) -> torch.Tensor:
