@@ -167,6 +167,22 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
     ]
 
 
+def learner_table(results: dict, repeat: int, steps: int) -> list[str]:
+    """The MLP learners' µs per env-step against plain torch nets (bench_learners.py)."""
+    from framework.tools.bench_learners import learner_rows
+
+    rows = learner_rows(repeat, steps)
+    results["learners"] = rows
+    return [
+        "| learner (preset), B × K | pinrl act + update µs/env-step | plain torch µs | ratio "
+        "| target |",
+        "| --- | ---: | ---: | ---: | ---: |",
+        *(f"| {r['learner']} ({r['preset']}), {r['members']} × {r['robots']} | "
+          f"{r['pinrl_us']:.2f} | {r['plain_us']:.2f} | {r['ratio']:.2f}× | ≤ 2× |"
+          for r in rows),
+    ]  # fmt: skip
+
+
 def main(argv: list[str] | None = None) -> int:
     """Console entry point of ``pinrl-bench``."""
     return run_command("pinrl-bench", lambda: _main(argv))
@@ -191,6 +207,8 @@ def _main(argv: list[str] | None) -> int | None:
         help="robots for env stepping (leg_stand: the foot on Pinocchio's contact solver)",
     )
     p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
+    p.add_argument("--learner-steps", type=positive_int, default=128,
+                   help="control steps per learner timing (PPO updates every 64)")  # fmt: skip
     p.add_argument("--json", help="also write the results to this JSON file")
     p.add_argument("--no-runs", action="store_true", help="only the env-stepping table")
     args = p.parse_args(argv)
@@ -255,6 +273,7 @@ def _main(argv: list[str] | None) -> int | None:
             )
     if not args.no_runs:
         lines += ["", *ratio_table(results, args.sim_time, args.batch, args.repeat)]
+        lines += ["", *learner_table(results, args.repeat, args.learner_steps)]
     h = results["host"]
     print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "
           f"torch {h['torch']}, pinocchio {h['pinocchio']}")  # fmt: skip

@@ -9,7 +9,7 @@ from framework.tools import bench, gamma_study
 
 def test_bench_prints_one_table_with_ratios(capsys):
     bench.main(["--sim-time", "0.1", "--batch", "4", "--env-batches", "1,70",
-                "--env-steps", "4", "--repeat", "1"])  # fmt: skip
+                "--env-steps", "4", "--repeat", "1", "--learner-steps", "4"])  # fmt: skip
     out = capsys.readouterr().out
     assert "| paper run, 0.1 s | 1 |" in out and "| paper run, 0.1 s | 4 |" in out
     assert "| LQR reference, 0.1 s | 4 |" in out
