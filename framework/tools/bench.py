@@ -210,7 +210,8 @@ def _main(argv: list[str] | None) -> int | None:
     p.add_argument("--learner-steps", type=positive_int, default=128,
                    help="control steps per learner timing (PPO updates every 64)")  # fmt: skip
     p.add_argument("--json", help="also write the results to this JSON file")
-    p.add_argument("--no-runs", action="store_true", help="only the env-stepping table")
+    p.add_argument("--no-runs", action="store_true",
+                   help="no learning runs: only the env-stepping and learner tables")  # fmt: skip
     args = p.parse_args(argv)
 
     results: dict = {
@@ -273,7 +274,7 @@ def _main(argv: list[str] | None) -> int | None:
             )
     if not args.no_runs:
         lines += ["", *ratio_table(results, args.sim_time, args.batch, args.repeat)]
-        lines += ["", *learner_table(results, args.repeat, args.learner_steps)]
+    lines += ["", *learner_table(results, args.repeat, args.learner_steps)]
     h = results["host"]
     print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "
           f"torch {h['torch']}, pinocchio {h['pinocchio']}")  # fmt: skip
