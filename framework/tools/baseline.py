@@ -60,37 +60,37 @@ def hyperparameters(pairs: list[str]) -> dict:
     out = {}
     for pair in pairs:
         key, sep, value = pair.partition("=")
+        if not sep or not key.isidentifier():
+            raise UsageError(f"--sb3={pair!r} is invalid; allowed: KEY=VALUE")
         try:
             out[key] = ast.literal_eval(value)
         except (ValueError, SyntaxError):
-            if not sep or not key.isidentifier():
-                raise UsageError(f"--sb3={pair!r} is invalid; allowed: KEY=VALUE") from None
             out[key] = value  # a bare word: a string (e.g. activation names)
-        if not key.isidentifier():
-            raise UsageError(f"--sb3={pair!r} is invalid; allowed: KEY=VALUE")
     return out
 
 
+def action_offset(cfg: TrainConfig, offset: str) -> tuple[np.ndarray | None, list | None]:
+    """(u₀, r) of ``--action-offset``: none, or the equilibrium's holding torques u_eq and the
+    preset's ``learner.u_max`` (else the effort limit): pinrl's ``action_offset=equilibrium``."""
+    if offset == "none":
+        return None, None
+    from framework.control.linearize import equilibrium
+    from framework.robot import make_robot
+
+    u_eq = np.asarray(equilibrium(make_robot(cfg.robot)).tau, dtype=np.float64)
+    return u_eq, getattr(cfg.learner, "u_max", None)
+
+
 def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: Path,
-               offset: str = "none") -> dict:  # fmt: skip
+               offset: tuple = (None, None)) -> dict:  # fmt: skip
     """Train SB3's ``algo`` on ``cfg``'s task with ``seed``; its failures, timings and policy.
-    ``offset``: none (u = a·u_max) or equilibrium (u = u_eq + a·r, u_eq holding the robot's
-    equilibrium and r the preset's ``learner.u_max`` if it has one, else the effort limit: the
-    action parametrisation of pinrl's ``learner.action_offset=equilibrium``)."""
+    ``offset``: (u₀, r) of :func:`action_offset` (u = a·u_max without)."""
     from stable_baselines3 import PPO, SAC
 
     from framework.sb3 import PinocchioVecEnv
 
-    kwargs = robot_kwargs(cfg)
-    u_eq = span = None
-    if offset == "equilibrium":
-        from framework.control.linearize import equilibrium
-        from framework.robot import make_robot
-
-        u_eq = np.asarray(equilibrium(make_robot(cfg.robot)).tau, dtype=np.float64)
-        span = getattr(cfg.learner, "u_max", None)
-    vec = PinocchioVecEnv(cfg.robot.name, cfg.num_envs, action_offset=u_eq, action_range=span,
-                          **kwargs)  # fmt: skip
+    vec = PinocchioVecEnv(cfg.robot.name, cfg.num_envs, action_offset=offset[0],
+                          action_range=offset[1], **robot_kwargs(cfg))  # fmt: skip
     vec.seed(seed)
     cls = {"ppo": PPO, "sac": SAC}[algo]
     try:
@@ -143,7 +143,8 @@ def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | N
 
     seeds = [cfg.seed + i for i in range(cfg.num_seeds)]
     models = out / "models"
-    runs = [train_seed(algo, cfg, s, extra, models / f"seed_{s}.zip", offset) for s in seeds]
+    centre = action_offset(cfg, offset)  # once: building a robot can take a second (Talos)
+    runs = [train_seed(algo, cfg, s, extra, models / f"seed_{s}.zip", centre) for s in seeds]
     env = runs[0]["env"]
     extra_fields = {}
     if cfg.eval.enabled:
