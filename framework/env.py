@@ -114,7 +114,8 @@ class PinocchioEnv(EnvBase):
         The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
         fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
         """
-        tau = self.joint_torques(np.clip(tau.numpy(), self._tau_low, self._tau_high))
+        # the ufuncs np.clip calls, without its ~5 µs of argument checks per call
+        tau = self.joint_torques(np.minimum(np.maximum(tau.numpy(), self._tau_low), self._tau_high))
         robot = self.robot
         if external is not None:
             tau = tau + external
@@ -137,10 +138,12 @@ class PinocchioEnv(EnvBase):
     def diverged(
         self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
     ) -> torch.Tensor:
-        """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound."""
-        finite = torch.isfinite(torch.cat((tau, q_next, v_next), -1)).all(-1)
-        jump = (v_next - v).abs().amax(-1)  # NaN compares False: caught by isfinite
-        return ~finite | (jump > self.max_acceleration * self.dt)
+        """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound.
+
+        numpy on views of the tensors: exact predicates, a fraction of torch's per-op cost."""
+        finite = np.isfinite(np.concatenate((tau.numpy(), q_next.numpy(), v_next.numpy()), -1))
+        jump = np.abs(v_next.numpy() - v.numpy()).max(-1)  # NaN compares False: caught above
+        return torch.from_numpy(~finite.all(-1) | (jump > self.max_acceleration * self.dt))
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""

@@ -276,6 +276,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
     q, v = state.q, state.v
     obs = robot.observation(q, v)
     td = TensorDict({}, batch_size=[n])
+    nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)
+    td.set("next", nxt)
     bar = tqdm(  # counts env-steps: a control step of all n = B·K robots is n of them
         total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5,
         unit=" env-steps", unit_scale=n,
@@ -299,9 +301,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
                 q_next, v_next = env.reinit(q_next, v_next, diverged)
             q, v = q_next, v_next
             obs = robot.observation(q, v)
-            td.set(("next", "observation"), obs)
-            td.set(("next", "reward"), reward)
-            td.set(("next", "terminated"), failed)
+            nxt.set("observation", obs)
+            nxt.set("reward", reward)
+            nxt.set("terminated", failed)
             if env.sensor_names:
                 td.set("sensors", env.last_sensors)
             learner.update(td)

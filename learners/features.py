@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 import torch
 from torch import nn
 
@@ -73,6 +74,8 @@ class RBFFeatures(nn.Module):
             keep = (keep[:, None] * max(n) + (~pad[i]).nonzero().flatten()).flatten()
         self.register_buffer("keep", keep if pad.any() else None)
 
+        self._numpy = _numpy_matches(self)
+
     @property
     def num_features(self) -> int:
         """K, the number of basis functions."""
@@ -80,6 +83,12 @@ class RBFFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """φ(x) [..., K] for x [..., d]."""
+        if self._numpy and x.dim() == 2 and len(x) <= NUMPY_ROWS:
+            return torch.from_numpy(self.numpy_forward(x.numpy()))
+        return self.torch_forward(x)
+
+    def torch_forward(self, x: torch.Tensor) -> torch.Tensor:
+        """φ(x) in torch ops (any batch shape)."""
         z = ((x.unsqueeze(-1) - self.axis_centres) * self.size.unsqueeze(-1)).square_().neg_()
         if self.axis_pad is not None:
             z = z.masked_fill(self.axis_pad, float("-inf"))
@@ -89,3 +98,65 @@ class RBFFeatures(nn.Module):
         for i in range(1, p.shape[-2]):
             phi = (phi.unsqueeze(-1) * p[..., i, :].unsqueeze(-2)).flatten(-2)
         return phi if self.keep is None else phi[..., self.keep]
+
+    def numpy_forward(self, x: np.ndarray) -> np.ndarray:
+        """φ(x) [B, K] for x [B, d] in numpy, the same arithmetic as :meth:`torch_forward` in
+        the same order (the 1-D sums as torch's 4-lane inner sum adds them), so the same bits
+        where :func:`_numpy_matches` found them equal; numpy costs less per call at small B."""
+        c, s = self.axis_centres.numpy(), self.size.numpy()[:, None]
+        z = x[..., None] - c
+        z *= s
+        np.square(z, out=z)
+        np.negative(z, out=z)
+        if self.axis_pad is not None:
+            z[..., self.axis_pad.numpy()] = -np.inf
+        z -= z.max(-1, keepdims=True)
+        p = np.exp(z, out=z)
+        p /= _torch_order_sum(p)[..., None]
+        phi = p[..., 0, :]
+        for i in range(1, p.shape[-2]):
+            phi = (phi[..., :, None] * p[..., i, None, :]).reshape(
+                len(x), phi.shape[-1] * p.shape[-1]
+            )
+        return phi if self.keep is None else phi[..., self.keep.numpy()]
+
+
+NUMPY_ROWS = 64
+"""Batches of up to this many rows take :meth:`RBFFeatures.numpy_forward` (when it matches)."""
+
+
+def _torch_order_sum(p: np.ndarray) -> np.ndarray:
+    """Σ over the last axis (n < 256) in the order of torch's AVX2 inner sum of float64:
+    4 lanes, the vectors of 4 dealt to 4 accumulators (ILP), the leftover scalars first."""
+    n = p.shape[-1]
+    vecs = n // 4
+    acc = [None] * 4
+    for i in range(vecs - vecs % 4):
+        j = i % 4
+        acc[j] = p[..., 4 * i : 4 * i + 4] if acc[j] is None else acc[j] + p[..., 4 * i : 4 * i + 4]
+    for i in range(vecs - vecs % 4, vecs):
+        acc[0] = p[..., 4 * i : 4 * i + 4] if acc[0] is None else acc[0] + p[..., 4 * i : 4 * i + 4]
+    lanes = None
+    for a in acc:
+        if a is not None:
+            lanes = a if lanes is None else lanes + a
+    total = np.zeros(p.shape[:-1])
+    for k in range(4 * vecs, n):
+        total = total + p[..., k]
+    for k in range(4 if lanes is not None else 0):
+        total = total + lanes[..., k]
+    return total
+
+
+def _numpy_matches(features: RBFFeatures) -> bool:
+    """Whether numpy_forward gives torch_forward's bits on a probe batch on this machine
+    (torch's kernels and numpy's exp may round differently elsewhere; then torch is used)."""
+    d, n = features.axis_centres.shape
+    if n < 4 or n >= 256:
+        return False
+    g = torch.Generator().manual_seed(0)
+    lo, hi = features.axis_centres.amin(-1), features.axis_centres.amax(-1)
+    x = lo + (hi - lo) * (3 * torch.rand(NUMPY_ROWS, d, generator=g, dtype=torch.float64) - 1)
+    return torch.equal(
+        features.torch_forward(x), torch.from_numpy(features.numpy_forward(x.numpy()))
+    )

@@ -41,6 +41,13 @@ class ResidualGradientLoss(LossModule):
         out = self.value_network(td.select(*self.value_network.in_keys).copy())
         return out.get(self.tensor_keys.value).reshape(td.batch_size)
 
+    def td_error(self, value: torch.Tensor, next_value: torch.Tensor, reward: torch.Tensor,
+                 terminated: torch.Tensor) -> torch.Tensor:  # fmt: skip
+        """δ = r + γV̂(x')(1 − terminated) − V̂(x), with the gradient through both values: the
+        loss is ``0.5 * δ.square().sum()``. For callers that evaluate the value network
+        themselves (the MLP actor-critic's per-robot gradients); :meth:`forward` uses it."""
+        return reward + self.gamma * next_value * (~terminated) - value
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Write ``loss_critic`` and the (detached) ``td_error``."""
         nxt = tensordict.get("next")
@@ -48,7 +55,7 @@ class ResidualGradientLoss(LossModule):
         next_value = self._value(nxt)  # not detached: the residual gradient flows through V̂(x')
         terminated = nxt.get(self.tensor_keys.terminated).reshape(value.shape)
         reward = nxt.get(self.tensor_keys.reward).reshape(value.shape)
-        delta = reward + self.gamma * next_value * (~terminated) - value
+        delta = self.td_error(value, next_value, reward, terminated)
         return TensorDict(
             {"loss_critic": 0.5 * delta.square().sum(), "td_error": delta.detach()}, batch_size=[]
         )

@@ -77,6 +77,55 @@ class BatchedMLP(nn.Module):
                 h = self._act(h)
         return h.squeeze(-2) if x.dim() == 2 else h.reshape(*x.shape[:-1], h.shape[-1])
 
+    def taped(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
+        """(net(x), each layer's input h_l, each layer's output z_l) for rows x [B, R, in].
+
+        The weights are held fixed: autograd differentiates by the z_l only, which gives every
+        row's own gradient ∂/∂z_l; a row's weight gradient is then h_l ⊗ ∂/∂z_l (see
+        :func:`row_sums`, :func:`row_norms2`), with no copy of the weights per row.
+        """
+        inputs, outputs = [], []
+        h, last = x, len(self.weights) - 1
+        with torch.enable_grad():
+            for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
+                inputs.append(h.detach())
+                z = torch.baddbmm(c.detach(), h, w.detach())
+                if layer == 0:
+                    z.requires_grad_()
+                outputs.append(z)
+                h = self._act(z) if layer < last else z
+        return h, inputs, outputs
+
+
+def row_sums(inputs: list[torch.Tensor], grads: list[torch.Tensor], scale: torch.Tensor):
+    """Σ_i s_i (h_i ⊗ g_i, g_i) over each member's rows i, per layer: the weight and bias
+    gradients [B, in, out], [B, 1, out] of a loss whose rows' gradients ∂/∂z_l are ``grads``
+    (from :meth:`BatchedMLP.taped`), each row weighted by ``scale`` [B, R]; in the order of
+    the net's parameters (weights, then biases)."""
+    weights, biases = [], []
+    for h, g in zip(inputs, grads):
+        gs = g * scale.unsqueeze(-1)
+        weights.append(torch.bmm(h.transpose(1, 2), gs))
+        biases.append(gs.sum(1, keepdim=True))
+    return [*weights, *biases]
+
+
+def row_norms2(inputs: list[torch.Tensor], grads: list[torch.Tensor], group: int) -> torch.Tensor:
+    """‖Σ_{i∈G} (h_i ⊗ g_i, g_i)‖² over all layers [B·R/group]: the squared gradient norm of
+    each group G of ``group`` consecutive rows (a robot's rows), from the rows' Gram matrices,
+    Σ_{i,j∈G} (h_i·h_j + 1)(g_i·g_j), without forming the per-group gradients.
+
+    The layers' terms are added one after the other (as in :func:`member_norm`).
+    """
+    total = None
+    for h, g in zip(inputs, grads):
+        h = h.reshape(-1, group, h.shape[-1])
+        g = g.reshape(-1, group, g.shape[-1])
+        term = torch.bmm(h, h.transpose(1, 2)).add_(1.0) * torch.bmm(g, g.transpose(1, 2))
+        term = term.sum((1, 2))
+        total = term if total is None else total + term
+    return total
+
 
 class ValueNet(nn.Module):
     """V̂(x) [B] = MLP((x − x_c) / obs_scale): the critic, one net per member."""

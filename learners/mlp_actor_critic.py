@@ -7,8 +7,10 @@ to several joints (state 2·nv, torque nv, a torque scale per joint). The critic
 the actor takes the perturbation step of eq. 10 along ∂A/∂w_a, also by autograd.
 
 With ``num_envs`` = K robots per member, each robot's step is computed as if it were alone
-(per-robot gradients through a copy of the member's weights for each of its K robots, per-robot
-normalisation, clip and actor trace), and the member moves by the mean of its K steps.
+(per-robot gradients, normalisation, clip and actor trace), and the member moves by the mean of
+its K steps. A robot's gradient of a layer's weights is the outer product of the layer's input
+and the gradient at its output, both from one batched pass over the member's rows
+(:meth:`learners.mlp.BatchedMLP.taped`), so no copy of the weights is made per robot.
 """
 
 from __future__ import annotations
@@ -19,16 +21,23 @@ from dataclasses import dataclass, field
 from typing import Any
 
 import torch
-from tensordict import TensorDict, TensorDictBase
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
-from torch.func import functional_call
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import noise_std
 from learners.critics import max_value
 from learners.losses import ResidualGradientLoss
-from learners.mlp import ACTIVATIONS, BatchedMLP, ValueNet, member_norm, member_rows
+from learners.mlp import (
+    ACTIVATIONS,
+    BatchedMLP,
+    ValueNet,
+    member_norm,
+    member_rows,
+    row_norms2,
+    row_sums,
+)
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable, OUNoise
 from learners.rbf_actor_critic import FAILURE_VALUES
@@ -287,7 +296,7 @@ class MLPActorCritic(Learner):
         A member whose δ is not finite (a diverged transition) gets a zero gradient (with
         adam its moments still move it); its ``td_error`` is NaN.
         """
-        cfg = self.cfg
+        cfg, b, k = self.cfg, self.actor.batch_size, self.k
         failed = td["next", "terminated"].reshape(-1)
         reward = td["next", "reward"].reshape(-1)
         if cfg.failure_penalty:
@@ -297,98 +306,84 @@ class MLPActorCritic(Learner):
         terminated = failed if cfg.failure_value == "zero" else torch.zeros_like(failed)
         if cfg.failure_value == "reinit":
             next_obs = torch.where(failed[:, None], self.reinit_observation, next_obs)
-        transition = TensorDict(
-            {
-                "observation": td["observation"],
-                ("next", "observation"): next_obs,
-                ("next", "reward"): torch.where(finite, reward, 0.0),
-                ("next", "terminated"): terminated,
-            },
-            batch_size=td.batch_size,
-        )
-        critic_params, actor_params = list(self.critic.parameters()), list(self.actor.parameters())
-        with torch.enable_grad():
-            loss, perturbation, rows = self._robot_losses(transition, td)
-            # one backward pass for both: the two nets share no weights
-            grads = torch.autograd.grad(loss["loss_critic"] + perturbation, rows)
-        critic_grads, actor_grads = grads[: len(critic_params)], grads[len(critic_params) :]
-        delta = loss["td_error"]
-        if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
-            norm2 = member_norm(list(critic_grads)).square().clamp_min(1e-300)
-            critic_grads = [g * member_rows(delta.square() / norm2, g) for g in critic_grads]
-        actor_dirs = actor_grads
-        if cfg.actor_trace:  # z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a
-            actor_dirs = self.actor_traces
-            for z, g in zip(actor_dirs, actor_grads):
-                z.mul_(cfg.gamma * cfg.actor_trace).add_(g)
-        # the actor step is step_b · actor_dirs[b]; the clip only rescales step_b
-        step = torch.where(finite, delta, 0.0)
-        critic_scale = self._clip_scale(critic_grads, finite)
-        if critic_scale is not None:
-            critic_grads = [g * member_rows(critic_scale, g) for g in critic_grads]
-        actor_scale = self._clip_scale(actor_dirs, finite, step.abs())
-        if actor_scale is not None:
-            step = step * actor_scale
-        self._critic_step(critic_params, [self._mean_over_robots(g) for g in critic_grads])
-        for p, z in zip(actor_params, actor_dirs):  # w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10)
-            if self.k == 1:
-                p.data.addcmul_(z, member_rows(step, z), value=cfg.actor_lr)
-            else:  # the mean of the member's K robot steps
-                p.data.add_(self._mean_over_robots(z * member_rows(step, z)), alpha=cfg.actor_lr)
+        x = self._scaled(td["observation"])
+        pairs = torch.stack((x, self._scaled(next_obs)), 1).view(b, 2 * k, -1)  # x_j, x'_j, …
+        with torch.enable_grad():  # one backward pass for both: the two nets share no weights
+            values, critic_in, critic_out = self.critic.taped(pairs)
+            v = values.view(-1, 2)
+            r = torch.where(finite, reward, 0.0)
+            delta = self.critic_loss.td_error(v[:, 0], v[:, 1], r, terminated)
+            a, actor_in, actor_out = self.actor.taped(x.view(b, k, -1))
+            perturbation = (td["noise"].view(a.shape) * a).sum()  # Σ_j n_j ∂A_j/∂w_a (eq. 10)
+            grads = torch.autograd.grad(0.5 * delta.square().sum() + perturbation,
+                                        [*critic_out, *actor_out])  # fmt: skip
+        critic_grads, actor_grads = grads[: len(critic_out)], grads[len(critic_out) :]
+        delta = delta.detach()
+        self._critic_step(delta, finite, critic_in, critic_grads)
+        self._actor_step(torch.where(finite, delta, 0.0), finite, actor_in, actor_grads)
         if cfg.actor_trace and failed.any():  # a failure ends the trajectory z belongs to
-            for z in actor_dirs:
+            for z in self.actor_traces:
                 z[failed] = 0.0
         td.set("td_error", torch.where(finite, delta, torch.nan))
         return td
 
-    def _robot_losses(self, transition: TensorDict, td: TensorDictBase):
-        """(critic loss, Σ n·A, the leaves to differentiate): each robot through its own copy.
+    def _scaled(self, obs: torch.Tensor) -> torch.Tensor:
+        """(x − x_c)/obs_scale, what both nets read."""
+        return (obs - self.obs_center) / self.obs_scale
 
-        With K = 1 the leaves are the nets' weights. With K > 1 they are each weight repeated
-        for the member's K robots [B·K, …], so the gradient with respect to them is every
-        robot's own gradient, as if it were a member alone.
+    def _critic_step(self, delta, finite, inputs, grads) -> None:
+        """One optimizer step along the mean of the member's K robot residual gradients
+        ∂½δ²/∂w (eq. 9 for sgd), each normalised and clipped as if the robot were alone.
+
+        A robot's gradient is the sum of its two rows' (V̂(x), V̂(x')) outer products; only
+        its norm and the member's scaled sum over robots are formed (:func:`row_norms2`,
+        :func:`row_sums`), not the per-robot gradients.
         """
-        nets = {"critic": self.critic, "actor": self.actor}
-        leaves = {n: dict(net.named_parameters()) for n, net in nets.items()}
-        if self.k > 1:
-            leaves = {n: {k: p.detach().repeat_interleave(self.k, 0).requires_grad_()
-                          for k, p in ps.items()} for n, ps in leaves.items()}  # fmt: skip
-        prefix = "value_network.module.mlp."
-        critic = {prefix + k: p for k, p in leaves["critic"].items()}
-        # ½δ² through V̂(x) and V̂(x') (eq. 7)
-        loss = functional_call(self.critic_loss, critic, (transition,), tie_weights=False)
-        x = (td["observation"] - self.obs_center) / self.obs_scale
-        a = functional_call(self.actor, leaves["actor"], (x,))
-        perturbation = (td["noise"] * a).sum()  # its gradient: Σ_j n_j ∂A_j/∂w_a (eq. 10)
-        return loss, perturbation, [*leaves["critic"].values(), *leaves["actor"].values()]
-
-    def _mean_over_robots(self, per_robot: torch.Tensor) -> torch.Tensor:
-        """[B·K, …] → [B, …]: the mean over each member's K robots (K = 1: unchanged)."""
-        if self.k == 1:
-            return per_robot
-        return per_robot.view(-1, self.k, *per_robot.shape[1:]).mean(1)
-
-    def _clip_scale(self, grads, keep: torch.Tensor, factor: torch.Tensor | None = None):
-        """[B] scale that bounds each member's ‖factor_b · grads[b]‖ by grad_clip and zeroes the
-        members not in ``keep``; None when it would be 1 for every member."""
-        clip = self.cfg.grad_clip
-        if not clip and bool(keep.all()):
-            return None
-        scale = keep.to(torch.float64)
-        if clip:
-            norm = member_norm(list(grads))
-            if factor is not None:
-                norm = norm * factor
-            scale = scale * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
-        return scale
-
-    def _critic_step(self, params, grads) -> None:
-        """One optimizer step along the residual gradient ∂½δ²/∂w (eq. 9 for sgd)."""
-        for p, g in zip(params, grads):
-            p.grad = g
+        cfg = self.cfg
+        scale = finite.to(torch.float64)  # [B·K]
+        if cfg.critic_lr_normalized or cfg.grad_clip:
+            norm2 = row_norms2(inputs, grads, 2)  # ‖∂½δ²/∂w‖² per robot
+        if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
+            scale = scale * (delta.square() / norm2.clamp_min(1e-300))
+        if cfg.grad_clip:  # the norm of the (normalized) robot step
+            norm = norm2.sqrt() * (scale if cfg.critic_lr_normalized else 1.0)
+            scale = scale * (cfg.grad_clip / norm.clamp_min(1e-300)).clamp(max=1.0)
+        rows = scale[:, None].expand(-1, 2).reshape(self.actor.batch_size, -1)
+        params = list(self.critic.parameters())
+        for p, g in zip(params, row_sums(inputs, grads, rows)):
+            p.grad = g if self.k == 1 else g.div_(self.k)  # the mean over the member's robots
         self.critic_optimizer.step()
         for p in params:
             p.grad = None
+
+    def _actor_step(self, step, finite, inputs, grads) -> None:
+        """w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10; δ·z with a trace), the mean of the
+        member's K robot steps, each clipped as if the robot were alone."""
+        cfg, b, k = self.cfg, self.actor.batch_size, self.k
+        clip = cfg.grad_clip
+        params = list(self.actor.parameters())
+        if not cfg.actor_trace:  # robot j's direction: (h_j ⊗ g_j, g_j) per layer
+            if clip:
+                norm = row_norms2(inputs, grads, 1).sqrt() * step.abs()
+                step = step * finite * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
+            for p, g in zip(params, row_sums(inputs, grads, step.view(b, k))):
+                p.data.add_(g, alpha=cfg.actor_lr / k)
+            return
+        decay, traces = cfg.gamma * cfg.actor_trace, self.actor_traces
+        n = len(inputs)
+        for z, h, g in zip(traces[:n], inputs, grads):  # z ← γλ_A z + h ⊗ g
+            z.baddbmm_(h.reshape(b * k, -1, 1), g.reshape(b * k, 1, -1), beta=decay)
+        for z, g in zip(traces[n:], grads):
+            z.mul_(decay).add_(g.reshape(z.shape))
+        if clip:
+            norm = member_norm(traces) * step.abs()
+            step = step * finite * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
+        for p, z in zip(params, traces):
+            if k == 1:
+                p.data.addcmul_(z, member_rows(step, z), value=cfg.actor_lr)
+            else:  # Σ_j step_j z_j over the member's K robots, then the mean
+                total = torch.bmm(step.view(b, 1, k), z.view(b, k, -1)).view(p.shape)
+                p.data.add_(total, alpha=cfg.actor_lr / k)
 
     def get_extra_state(self) -> dict:
         """The critic optimizer's state (adam's moments and step count; empty for sgd)."""

@@ -19,12 +19,15 @@ class NoiseTable(nn.Module):
         self.seeds, self.dim, self.hold_steps, self.chunk = list(seeds), dim, hold_steps, chunk
         self.generators = [torch.Generator().manual_seed(int(s)) for s in self.seeds]
         self.step = 0
-        self._table = torch.empty(len(self.seeds), chunk, dim, dtype=torch.float64)
+        self._table = torch.empty(chunk, len(self.seeds), dim, dtype=torch.float64)
+        """Step-major [chunk, B, dim]: step j's draws are one contiguous block."""
+        self._rows: list[torch.Tensor] = []  # the table's steps as views (a list index per step)
         self._pos = chunk  # next draw refills
 
     def _refill(self) -> None:
         for i, g in enumerate(self.generators):
-            self._table[i] = torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64)
+            self._table[:, i] = torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64)
+        self._rows = list(self._table.unbind(0))
         self._pos = 0
 
     def next(self) -> torch.Tensor:
@@ -34,7 +37,7 @@ class NoiseTable(nn.Module):
                 self._refill()
             self._pos += 1
         self.step += 1
-        return self._table[:, self._pos - 1]
+        return self._rows[self._pos - 1]
 
     def get_extra_state(self) -> dict:
         """Generator states and position, so a resumed run draws the same numbers."""
@@ -42,7 +45,7 @@ class NoiseTable(nn.Module):
             "generators": [g.get_state() for g in self.generators],
             "step": self.step,
             "pos": self._pos,
-            "table": self._table.clone(),
+            "table": self._table.transpose(0, 1).clone(),  # [B, chunk, dim], as it always was
         }
 
     def set_extra_state(self, state: dict) -> None:
@@ -50,7 +53,8 @@ class NoiseTable(nn.Module):
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
         self.step, self._pos = state["step"], state["pos"]
-        self._table.copy_(state["table"])
+        self._table.copy_(state["table"].transpose(0, 1))
+        self._rows = list(self._table.unbind(0))
 
 
 class OUNoise(NoiseTable):

@@ -114,9 +114,9 @@ class RBFActorCriticConfig(LearnerConfig):
 class RBFActorCritic(Learner):
     """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; weights 0 at start.
 
-    One buffer ``weight`` [B, K, 1 + nu] holds both: ``critic_weight`` = w [B, K] is its
-    column 0 and ``actor_weight`` = w_a [B, K, nu] the rest, so V̂(x) and A(x) come from one
-    batched product φᵀ[w, w_a]. Updates are the analytic eq. 9 and eq. 10 (no autograd).
+    Buffers ``critic_weight`` = w [B, K] and ``actor_weight`` = w_a [B, K, nu], each
+    contiguous, so every full-size update streams through memory once. Updates are the
+    analytic eq. 9 and eq. 10 (no autograd).
     """
 
     config_class = RBFActorCriticConfig
@@ -128,7 +128,8 @@ class RBFActorCritic(Learner):
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
         self.num_envs = n_env = env.num_envs
-        self.register_buffer("weight", torch.zeros(b, k, 1 + nu, dtype=torch.float64))
+        self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
+        self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
         # member b's generator draws the noise of its K robots: [B, K·nu] per step
         if cfg.noise_time_constant:
             decay = math.exp(-env.dt / cfg.noise_time_constant)
@@ -170,15 +171,13 @@ class RBFActorCritic(Learner):
             return self.features(obs)
         return prev_phi.index_copy_(0, changed, self.features(obs[changed]))
 
-    @property
-    def critic_weight(self) -> torch.Tensor:
-        """w [B, K] of V̂ = φᵀw (a view into ``weight``)."""
-        return self.weight[..., 0]
-
-    @property
-    def actor_weight(self) -> torch.Tensor:
-        """w_a [B, K, nu] of A = φᵀw_a (a view into ``weight``)."""
-        return self.weight[..., 1:]
+    def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
+        """Also reads checkpoints written before the split: one ``weight`` [B, K, 1 + nu]."""
+        joint = state_dict.pop(prefix + "weight", None)
+        if joint is not None:
+            state_dict[prefix + "critic_weight"] = joint[..., 0].contiguous()
+            state_dict[prefix + "actor_weight"] = joint[..., 1:].contiguous()
+        super()._load_from_state_dict(state_dict, prefix, *args, **kwargs)
 
     def value(self, obs: torch.Tensor) -> torch.Tensor:
         """V̂(x) [B] with the current weights."""
@@ -207,19 +206,21 @@ class RBFActorCritic(Learner):
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
         cfg = self.cfg
         phi = self._features(td["observation"])
-        b, k = self.weight.shape[0], self.num_envs  # phi [B·K, F]: member b's K robots
-        out = torch.bmm(phi.view(b, k, -1), self.weight).view(b * k, -1)  # [V̂, A] (eq. 2)
-        value = out[:, 0]
+        w, w_a = self.critic_weight, self.actor_weight
+        b, k = w.shape[0], self.num_envs  # phi [B·K, F]: member b's K robots
+        rows = phi.view(b, k, -1)
+        value = torch.bmm(rows, w.unsqueeze(-1)).view(b * k)  # V̂ = φᵀw (eq. 2)
+        pre = torch.bmm(rows, w_a).view(b * k, -1)  # A = φᵀw_a
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)
         n = self.noise.next().reshape(b * k, -1)
-        u = perturbed_action(out[:, 1:], cfg.u_max, sigma, n)
+        u = perturbed_action(pre, cfg.u_max, sigma, n)
         if cfg.clip_action:
             u = u.clamp(-cfg.u_max, cfg.u_max)
         if self.prior is not None:  # the learned part is added to the LQR's torque
             u = u + self.prior(td["observation"])
-        td.update(
-            {"features": phi, "state_value": value, "noise_std": sigma, "noise": n, "action": u}
-        )
+        for key, x in (("features", phi), ("state_value", value), ("noise_std", sigma),
+                       ("noise", n), ("action", u)):  # fmt: skip
+            td.set(key, x)  # (one set each costs less than one td.update)
         return td
 
     def update(self, td: TensorDictBase) -> TensorDictBase:

@@ -24,6 +24,11 @@ def transition(learner, obs, next_obs, reward):
     return td
 
 
+def joint(learner):
+    """[w, w_a] [B, F, 1 + nu] of an RBF learner."""
+    return torch.cat((learner.critic_weight.unsqueeze(-1), learner.actor_weight), -1)
+
+
 @pytest.mark.parametrize("switches", [(), ROBUST], ids=["paper", "robust"])
 def test_a_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps(switches):
     g = torch.Generator().manual_seed(1)
@@ -31,19 +36,21 @@ def test_a_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps(swit
     nxt = obs + 0.01
     reward = torch.tensor([0.7, 0.2], dtype=torch.float64)
     _, pooled = build(train_config("num_envs=2", *switches))
-    pooled.weight.normal_(generator=g)
-    w0 = pooled.weight.clone()
+    pooled.critic_weight.normal_(generator=g)
+    pooled.actor_weight.normal_(generator=g)
+    w0 = joint(pooled)
     td = transition(pooled, obs, nxt, reward)
     n = td["noise"]
     steps = []
     for j in range(2):  # robot j alone, with the noise it drew and the member's weights
         _, one = build(train_config(*switches))
-        one.weight.copy_(w0)
+        one.critic_weight.copy_(w0[..., 0])
+        one.actor_weight.copy_(w0[..., 1:])
         one.noise.next = lambda j=j: n[j : j + 1]
         transition(one, obs[j : j + 1], nxt[j : j + 1], reward[j : j + 1])
-        steps.append(one.weight - w0)
+        steps.append(joint(one) - w0)
     expected = w0 + 0.5 * (steps[0] + steps[1])  # hand rule: the mean of the two steps
-    assert torch.allclose(pooled.weight, expected, rtol=0, atol=1e-15)
+    assert torch.allclose(joint(pooled), expected, rtol=0, atol=1e-15)
     assert not torch.allclose(steps[0], steps[1])
 
 
@@ -51,7 +58,8 @@ def test_members_of_k_robots_do_not_depend_on_the_batch():
     opts = ("sim_time=2", "num_envs=3", "starts.mode=uniform", *ROBUST)
     batch = train(train_config(*opts, "seed=5", "num_seeds=2", "log.members=2"))
     alone = train(train_config(*opts, "seed=6"))
-    assert torch.equal(batch.learner.weight[1], alone.learner.weight[0])
+    assert torch.equal(batch.learner.critic_weight[1], alone.learner.critic_weight[0])
+    assert torch.equal(batch.learner.actor_weight[1], alone.learner.actor_weight[0])
     assert torch.equal(batch.log[:, 1], alone.log[:, 0])
     assert batch.failures[1] == alone.failures[0] == len(alone.failure_steps[0])
 

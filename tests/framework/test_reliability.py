@@ -86,7 +86,8 @@ def test_nan_or_inf_ends_the_members_episode_flagged_and_never_reaches_the_weigh
     assert r.log[40, 1, cols.index("diverged")] == 1 and r.log[40, 1, cols.index("failure")] == 1
     assert 39 in r.failure_steps[1] or 40 in r.failure_steps[1]
     assert r.log[41, 1, 0].item() == 0.011  # episode ended: re-initialised, not carried on
-    assert torch.isfinite(r.learner.weight).all()
+    assert torch.isfinite(r.learner.critic_weight).all()
+    assert torch.isfinite(r.learner.actor_weight).all()
     assert torch.isfinite(r.log[:, :, cols.index("value")]).all()
     reliability(
         f"NaN/inf in {'an action' if where == 'action' else 'a state'} (injected)",
@@ -101,7 +102,8 @@ def test_acceleration_beyond_the_bound_is_a_diverged_transition(reliability):
     cols = log_columns(r.env)
     flagged = int(r.log[:, 0, cols.index("diverged")].sum())
     assert r.diverged[0] == flagged > 0 and r.failures[0] >= flagged
-    assert torch.isfinite(r.learner.weight).all()
+    assert torch.isfinite(r.learner.critic_weight).all()
+    assert torch.isfinite(r.learner.actor_weight).all()
     reliability(
         "acceleration beyond `env.max_acceleration` (bound set to 3 rad/s²)",
         "transition flagged `diverged`, episode ends, not learnt from",

@@ -119,3 +119,14 @@ def test_feature_cache_recomputes_only_changed_rows():
     moved[1] = torch.tensor([0.011, 0.001], dtype=torch.float64)
     torch.testing.assert_close(learner._features(moved), learner.features(moved), rtol=0, atol=0)
     assert learner._features(x) is learner._cached[1]
+
+
+def test_a_checkpoint_with_the_joint_weight_buffer_still_loads():
+    # checkpoints written before w and w_a became two buffers hold one "weight" [B, K, 1 + nu]
+    learner = RBFActorCritic(RBFActorCriticConfig(), env_info(b=2))
+    joint = torch.randn(2, learner.features.num_features, 2, dtype=torch.float64)
+    old = {k: v for k, v in learner.state_dict().items() if not k.endswith("_weight")}
+    learner.load_state_dict({**old, "weight": joint})
+    assert torch.equal(learner.critic_weight, joint[..., 0])
+    assert torch.equal(learner.actor_weight, joint[..., 1:])
+    assert learner.critic_weight.is_contiguous() and learner.actor_weight.is_contiguous()

@@ -161,7 +161,8 @@ def test_robust_batch_member_equals_a_run_of_its_seed_alone():
         alone = train(train_config(*over, f"seed={3 + i}"))
         assert alone.failure_steps[0] == batch.failure_steps[i]
         assert torch.equal(alone.log[:, 0], batch.log[:, i])
-        assert torch.equal(alone.learner.weight[0], batch.learner.weight[i])
+        assert torch.equal(alone.learner.critic_weight[0], batch.learner.critic_weight[i])
+        assert torch.equal(alone.learner.actor_weight[0], batch.learner.actor_weight[i])
 
 
 def test_robust_run_resumes_bit_for_bit():
@@ -171,5 +172,6 @@ def test_robust_run_resumes_bit_for_bit():
     full = train(train_config(*over), on_checkpoint=lambda c: checkpoints.append(deepcopy(c)))
     resumed = train(train_config(*over), resume=checkpoints[0])
     assert full.failure_steps == resumed.failure_steps
-    assert torch.equal(full.learner.weight, resumed.learner.weight)
+    assert torch.equal(full.learner.critic_weight, resumed.learner.critic_weight)
+    assert torch.equal(full.learner.actor_weight, resumed.learner.actor_weight)
     assert torch.equal(full.learner.actor_trace, resumed.learner.actor_trace)
