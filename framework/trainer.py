@@ -22,6 +22,7 @@ from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
 from framework.robot import make_robot
+from framework.stages import StageTimer
 from framework.starts import Pushes, StartDistribution, test_starts
 
 
@@ -201,8 +202,11 @@ def train(
     resume: dict | None = None,
     on_checkpoint: Callable[[dict], None] | None = None,
     monitor=None,
+    timer: StageTimer | None = None,
 ) -> RunResult:
     """Run the control steps of ``cfg`` (from a checkpoint if ``resume`` is one); writes nothing.
+
+    ``timer`` (optional) gets the loop's wall time per stage (:data:`framework.stages.STAGES`).
 
     Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run;
     every ``monitor.every`` steps a :class:`framework.monitor.Monitor` records the signals.
@@ -217,7 +221,7 @@ def train(
         torch.set_rng_state(resume["torch_rng_state"])
         env.starts.load_state_dict(resume["starts"])
         env.pushes.load_state_dict(resume["pushes"])
-    _loop(cfg, env, learner, state, on_checkpoint, monitor)
+    _loop(cfg, env, learner, state, on_checkpoint, monitor, timer)
     window = min(cfg.steps, round(5.0 / env.dt))
     return RunResult(
         cfg=cfg,
@@ -261,7 +265,7 @@ def per_member(x: torch.Tensor, k: int, reduce: str = "sum") -> torch.Tensor:
     return x.sum(1) if reduce == "sum" else x.mean(1)
 
 
-def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> None:
+def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, timer=None) -> None:
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
@@ -282,7 +286,10 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
         total=steps, initial=state.step, disable=not cfg.log.progress, mininterval=0.5,
         unit=" env-steps", unit_scale=n,
     )  # fmt: skip
+    lap = None if timer is None else timer.lap
     t0 = time.perf_counter()
+    if timer is not None:
+        timer.start()
     with torch.no_grad():
         for k in range(state.step, steps):
             td.set("observation", obs)
@@ -290,6 +297,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
                 td.set("q", q)
             learner.act(td)
             action = td["action"]
+            if lap:
+                lap("learner")
             if pushes.active:
                 push = pushes.next()  # applied after this step's update (logged in its row)
             q_next, v_next, reward, failed = env.transition(q, v, action)
@@ -306,7 +315,11 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
             nxt.set("terminated", failed)
             if env.sensor_names:
                 td.set("sensors", env.last_sensors)
+            if lap:
+                lap("physics")
             learner.update(td)
+            if lap:
+                lap("learner")
 
             value = td["state_value"]
             if m:
@@ -329,18 +342,24 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None) -> N
                     state.task_error_sum += per_member(robot.task_error(q, v), k_envs, "mean")
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
+            if lap:
+                lap("logging")
             if failed.any():
                 state.failures += per_member(failed.long(), k_envs)
                 for i in failed.nonzero().flatten().tolist():
                     state.failure_steps[i // k_envs].append(k)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
+            if lap:
+                lap("physics")
             if monitor is not None and k % monitor.every == 0:
                 monitor.record(k, td, state.failures, state.failure_steps, stats)
             if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p
                 v = pushes.apply(q, v, push)
                 obs = robot.observation(q, v)
             bar.update()
+            if lap:
+                lap("loop")
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
                 state.step, state.q, state.v = k + 1, q, v
                 state.wall_time += time.perf_counter() - t0

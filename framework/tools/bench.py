@@ -273,7 +273,10 @@ def _main(argv: list[str] | None) -> int | None:
                 f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
             )
     if not args.no_runs:
+        from framework.tools.bench_stages import stage_table
+
         lines += ["", *ratio_table(results, args.sim_time, args.batch, args.repeat)]
+        lines += ["", *stage_table(results, args.batch, min(args.sim_time, 20.0))]
     lines += ["", *learner_table(results, args.repeat, args.learner_steps)]
     h = results["host"]
     print(f"pinrl-bench on {h['machine']} ({h['processor']}), {h['cpus']} torch threads, "

@@ -17,6 +17,13 @@ def test_bench_prints_one_table_with_ratios(capsys):
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out
     )
+    for b in (1, 4):  # the stage table: every stage measured, summing to the loop's time
+        (row,) = [line for line in out.splitlines() if line.startswith(f"| {b} | ")]
+        loop, physics, learner, features, logging, rest, _ = map(
+            float, row.strip("|").split("|")[1:]
+        )
+        assert min(physics, learner, features, logging, rest) > 0
+        assert abs(physics + learner + logging + rest - loop) < 0.01 * loop + 0.2
     rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
     assert len(rows) == 2
     for row in rows:

@@ -7,6 +7,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from framework.stages import STAGES, StageTimer
 from framework.trainer import log_columns, train
 from tests.conftest import train_config
 
@@ -68,3 +69,11 @@ def test_short_training_run_every_robot(robot_name):
     assert (r.diverged == 0).all()
     u = r.log[:, :, r.env.obs_dim : r.env.obs_dim + r.env.nu]
     assert (u.abs() <= r.env.tau_max + 1e-12).all()
+
+
+def test_the_stage_timer_accounts_for_the_loops_wall_time():
+    timer = StageTimer()
+    r = train(train_config("sim_time=2", "num_seeds=3"), timer=timer)
+    assert set(timer.seconds) == set(STAGES) and min(timer.seconds.values()) > 0
+    spent = sum(timer.seconds.values())
+    assert 0.9 * r.wall_time <= spent <= r.wall_time

@@ -1,0 +1,66 @@
+"""The bench's stage table: where a paper run's loop time goes, per control step.
+
+A shorter run of the same config with a :class:`framework.stages.StageTimer` in the loop
+(its laps cost ~1 µs a step, so the headline rows are timed without it). The features row is
+one φ(x) of the run's whole batch, timed alone: the part of the learner's time the basis takes
+(the update computes φ(x') once a step; φ(x) is reused from it). Evaluation is the basin and
+LQR evaluation every run adds after its loop, from the headline runs.
+"""
+
+from __future__ import annotations
+
+import time
+
+from framework.config import compose_train_config
+from framework.stages import STAGES, StageTimer
+from framework.trainer import train
+
+
+def stage_us(batch: int, sim_time: float) -> dict[str, float]:
+    """µs per control step of each stage of a paper run of ``batch`` seeds, and its features."""
+    cfg = compose_train_config(
+        [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1"]
+    )
+    timer = StageTimer()
+    result = train(cfg, timer=timer)
+    per_step = {s: timer.seconds[s] / cfg.steps * 1e6 for s in STAGES}
+    learner, env = result.learner, result.env
+    features = getattr(learner, "features", None)
+    if features is not None:
+        obs = env.robot.observation(result.q, result.v)
+        features(obs)
+        reps = max(20, 20000 // batch)
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            features(obs)
+        per_step["features"] = (time.perf_counter() - t0) / reps * 1e6
+    per_step["total"] = sum(per_step[s] for s in STAGES)
+    return per_step
+
+
+def stage_table(results: dict, batch: int, sim_time: float = 20.0) -> list[str]:
+    """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``."""
+    rows = []
+    results["stages"] = {}
+    for b in (1, batch):
+        s = stage_us(b, sim_time)
+        results["stages"][b] = s
+        paper = results.get("paper", {}).get(b)  # the headline run of this batch, if timed
+        eval_us = float("nan")
+        if paper:
+            steps = paper["env_steps_per_s"] * paper["wall_s"] / b
+            eval_us = paper["eval_s"] / steps * 1e6
+        feats = s.get("features", float("nan"))
+        rows.append(
+            f"| {b} | {s['total']:.1f} | {s['physics']:.1f} | {s['learner']:.1f} | {feats:.1f} "
+            f"| {s['logging']:.1f} | {s['loop']:.1f} | {eval_us:.1f} |"
+        )
+    return [
+        f"where a paper run's loop time goes ({sim_time:g} s runs with a stage timer; µs per "
+        "control step of all B robots; evaluation: after the loop, spread over its steps)",
+        "",
+        "| batch | loop | physics | learner | of which features | logging | rest of loop "
+        "| evaluation |",
+        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        *rows,
+    ]
