@@ -12,6 +12,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from omegaconf import OmegaConf
 from tensordict import TensorDict
@@ -270,7 +271,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
     m = state.log.shape[1]
-    logged = None if k_envs == 1 else torch.arange(m) * k_envs  # robot 0 of members 0 … m − 1
+    rows = np.arange(m) * k_envs if k_envs > 1 or m < b else slice(None)  # robot 0 of 0 … m − 1
+    log = state.log.numpy()
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
@@ -322,16 +324,12 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 lap("learner")
 
             value = td["state_value"]
-            if m:
-                row = (td["observation"], action, value[:, None], td["td_error"][:, None],
-                       td["noise_std"][:, None], env.last_sensors,
-                       *((push,) if pushes.active else ()), failed[:, None],
-                       diverged[:, None])  # fmt: skip
-                if logged is not None:
-                    row = [x[logged] for x in row]
-                elif m < b:
-                    row = [x[:m] for x in row]
-                torch.cat(row, dim=1, out=state.log[k])
+            if m:  # one numpy concatenate into the row: a fraction of torch.cat's cost at small B
+                row = [x.numpy() for x in (td["observation"], action, value, td["td_error"],
+                       td["noise_std"], env.last_sensors, *((push,) if pushes.active else ()),
+                       failed, diverged)]  # fmt: skip
+                row = [x[rows] if x.ndim == 2 else x[rows, None] for x in row]
+                np.concatenate(row, axis=1, out=log[k])
             if gram_every and gamma and k % gram_every == 0 and "td_direction" in td.keys():
                 phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
                 state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])

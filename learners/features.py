@@ -74,6 +74,7 @@ class RBFFeatures(nn.Module):
             keep = (keep[:, None] * max(n) + (~pad[i]).nonzero().flatten()).flatten()
         self.register_buffer("keep", keep if pad.any() else None)
 
+        self._arrays: tuple = ()
         self._numpy = _numpy_matches(self)
 
     @property
@@ -83,7 +84,8 @@ class RBFFeatures(nn.Module):
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """φ(x) [..., K] for x [..., d]."""
-        if self._numpy and x.dim() == 2 and len(x) <= NUMPY_ROWS:
+        small = x.dim() == 2 and len(x) <= NUMPY_ROWS
+        if self._numpy and small and x.dtype == torch.float64 and not x.requires_grad:
             return torch.from_numpy(self.numpy_forward(x.numpy()))
         return self.torch_forward(x)
 
@@ -99,53 +101,40 @@ class RBFFeatures(nn.Module):
             phi = (phi.unsqueeze(-1) * p[..., i, :].unsqueeze(-2)).flatten(-2)
         return phi if self.keep is None else phi[..., self.keep]
 
+    def _numpy_buffers(self) -> tuple:
+        """numpy views of the buffers, made again only if a buffer was replaced (``.to()``)."""
+        b = self._buffers
+        if not self._arrays or self._arrays[-1] is not b["axis_centres"]:
+            pad, keep = b["axis_pad"], b["keep"]
+            self._arrays = (b["axis_centres"].numpy(), b["size"].numpy()[:, None],
+                            None if pad is None else pad.numpy(),
+                            None if keep is None else keep.numpy(), b["axis_centres"])  # fmt: skip
+        return self._arrays[:4]
+
     def numpy_forward(self, x: np.ndarray) -> np.ndarray:
-        """φ(x) [B, K] for x [B, d] in numpy, the same arithmetic as :meth:`torch_forward` in
-        the same order (the 1-D sums as torch's 4-lane inner sum adds them), so the same bits
+        """φ(x) [B, K] for x [B, d] in numpy, the same arithmetic as :meth:`torch_forward`
+        (its sums by torch, whose order of addition numpy's does not follow), so the same bits
         where :func:`_numpy_matches` found them equal; numpy costs less per call at small B."""
-        c, s = self.axis_centres.numpy(), self.size.numpy()[:, None]
+        c, s, pad, keep = self._numpy_buffers()
         z = x[..., None] - c
         z *= s
         np.square(z, out=z)
         np.negative(z, out=z)
-        if self.axis_pad is not None:
-            z[..., self.axis_pad.numpy()] = -np.inf
+        if pad is not None:
+            z[..., pad] = -np.inf
         z -= z.max(-1, keepdims=True)
         p = np.exp(z, out=z)
-        p /= _torch_order_sum(p)[..., None]
+        p /= torch.from_numpy(p).sum(-1, keepdim=True).numpy()  # torch's summation order
         phi = p[..., 0, :]
         for i in range(1, p.shape[-2]):
             phi = (phi[..., :, None] * p[..., i, None, :]).reshape(
                 len(x), phi.shape[-1] * p.shape[-1]
             )
-        return phi if self.keep is None else phi[..., self.keep.numpy()]
+        return phi if keep is None else phi[..., keep]
 
 
 NUMPY_ROWS = 64
 """Batches of up to this many rows take :meth:`RBFFeatures.numpy_forward` (when it matches)."""
-
-
-def _torch_order_sum(p: np.ndarray) -> np.ndarray:
-    """Σ over the last axis (n < 256) in the order of torch's AVX2 inner sum of float64:
-    4 lanes, the vectors of 4 dealt to 4 accumulators (ILP), the leftover scalars first."""
-    n = p.shape[-1]
-    vecs = n // 4
-    acc = [None] * 4
-    for i in range(vecs - vecs % 4):
-        j = i % 4
-        acc[j] = p[..., 4 * i : 4 * i + 4] if acc[j] is None else acc[j] + p[..., 4 * i : 4 * i + 4]
-    for i in range(vecs - vecs % 4, vecs):
-        acc[0] = p[..., 4 * i : 4 * i + 4] if acc[0] is None else acc[0] + p[..., 4 * i : 4 * i + 4]
-    lanes = None
-    for a in acc:
-        if a is not None:
-            lanes = a if lanes is None else lanes + a
-    total = np.zeros(p.shape[:-1])
-    for k in range(4 * vecs, n):
-        total = total + p[..., k]
-    for k in range(4 if lanes is not None else 0):
-        total = total + lanes[..., k]
-    return total
 
 
 def _numpy_matches(features: RBFFeatures) -> bool:
