@@ -141,9 +141,12 @@ class PinocchioEnv(EnvBase):
         """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound.
 
         numpy on views of the tensors: exact predicates, a fraction of torch's per-op cost."""
-        finite = np.isfinite(np.concatenate((tau.numpy(), q_next.numpy(), v_next.numpy()), -1))
-        jump = np.abs(v_next.numpy() - v.numpy()).max(-1)  # NaN compares False: caught above
-        return torch.from_numpy(~finite.all(-1) | (jump > self.max_acceleration * self.dt))
+        tau, q_next = tau.numpy(), q_next.numpy()
+        jump = np.abs(v_next.numpy() - v.numpy()).max(-1)
+        bad = ~(jump <= self.max_acceleration * self.dt)  # also NaN or inf in v'
+        if not (np.isfinite(tau).all() and np.isfinite(q_next).all()):  # rare: find the rows
+            bad |= ~(np.isfinite(tau).all(-1) & np.isfinite(q_next).all(-1))
+        return torch.from_numpy(bad)
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""

@@ -305,7 +305,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 push = pushes.next()  # applied after this step's update (logged in its row)
             q_next, v_next, reward, failed = env.transition(q, v, action)
             diverged = env.diverged(v, action, q_next, v_next)
-            if diverged.any():  # end the member's episode; its transition is not learnt from
+            if diverged.numpy().any():  # end the episode; its transition is not learnt from
                 state.diverged += per_member(diverged.long(), k_envs)
                 failed = failed | diverged
                 reward = torch.where(diverged, nan, reward)
@@ -342,7 +342,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if lap:
                 lap("logging")
-            if failed.any():
+            if failed.numpy().any():
                 state.failures += per_member(failed.long(), k_envs)
                 for i in failed.nonzero().flatten().tolist():
                     state.failure_steps[i // k_envs].append(k)

@@ -111,10 +111,11 @@ class RBFFeatures(nn.Module):
                             None if keep is None else keep.numpy(), b["axis_centres"])  # fmt: skip
         return self._arrays[:4]
 
-    def numpy_forward(self, x: np.ndarray) -> np.ndarray:
+    def numpy_forward(self, x: np.ndarray, torch_sums: bool = True) -> np.ndarray:
         """φ(x) [B, K] for x [B, d] in numpy, the same arithmetic as :meth:`torch_forward`
-        (its sums by torch, whose order of addition numpy's does not follow), so the same bits
-        where :func:`_numpy_matches` found them equal; numpy costs less per call at small B."""
+        (its sums by torch, whose order of addition numpy's does not follow, unless
+        ``torch_sums`` is false), so the same bits where :func:`_numpy_matches` found them
+        equal; numpy costs less per call at small B."""
         c, s, pad, keep = self._numpy_buffers()
         z = x[..., None] - c
         z *= s
@@ -124,7 +125,10 @@ class RBFFeatures(nn.Module):
             z[..., pad] = -np.inf
         z -= z.max(-1, keepdims=True)
         p = np.exp(z, out=z)
-        p /= torch.from_numpy(p).sum(-1, keepdim=True).numpy()  # torch's summation order
+        if torch_sums:  # torch's order of addition, for torch's bits
+            p /= torch.from_numpy(p).sum(-1, keepdim=True).numpy()
+        else:
+            p /= p.sum(-1, keepdims=True)
         phi = p[..., 0, :]
         for i in range(1, p.shape[-2]):
             phi = (phi[..., :, None] * p[..., i, None, :]).reshape(

@@ -18,33 +18,40 @@ class NoiseTable(nn.Module):
         super().__init__()
         self.seeds, self.dim, self.hold_steps, self.chunk = list(seeds), dim, hold_steps, chunk
         self.generators = [torch.Generator().manual_seed(int(s)) for s in self.seeds]
-        self.step = 0
+        self._at = [0, chunk]
+        """[step, position in the table] (a list: nn.Module's __setattr__ costs µs a call);
+        position = chunk: the next draw refills."""
         self._table = torch.empty(chunk, len(self.seeds), dim, dtype=torch.float64)
         """Step-major [chunk, B, dim]: step j's draws are one contiguous block."""
         self._rows: list[torch.Tensor] = []  # the table's steps as views (a list index per step)
-        self._pos = chunk  # next draw refills
+
+    @property
+    def step(self) -> int:
+        """Control steps drawn so far."""
+        return self._at[0]
 
     def _refill(self) -> None:
         for i, g in enumerate(self.generators):
             self._table[:, i] = torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64)
         self._rows = list(self._table.unbind(0))
-        self._pos = 0
+        self._at[1] = 0
 
     def next(self) -> torch.Tensor:
         """The noise for this control step, [B, dim]."""
-        if self.step % self.hold_steps == 0:
-            if self._pos == self.chunk:
+        at = self._at
+        if at[0] % self.hold_steps == 0:
+            if at[1] == self.chunk:
                 self._refill()
-            self._pos += 1
-        self.step += 1
-        return self._rows[self._pos - 1]
+            at[1] += 1
+        at[0] += 1
+        return self._rows[at[1] - 1]
 
     def get_extra_state(self) -> dict:
         """Generator states and position, so a resumed run draws the same numbers."""
         return {
             "generators": [g.get_state() for g in self.generators],
-            "step": self.step,
-            "pos": self._pos,
+            "step": self._at[0],
+            "pos": self._at[1],
             "table": self._table.transpose(0, 1).clone(),  # [B, chunk, dim], as it always was
         }
 
@@ -52,7 +59,7 @@ class NoiseTable(nn.Module):
         """Inverse of :meth:`get_extra_state`."""
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
-        self.step, self._pos = state["step"], state["pos"]
+        self._at = [state["step"], state["pos"]]
         self._table.copy_(state["table"].transpose(0, 1))
         self._rows = list(self._table.unbind(0))
 

@@ -11,6 +11,7 @@ from tensordict import TensorDictBase
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from learners import rbf_numpy
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
     linear_value,
@@ -26,6 +27,7 @@ from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
 ACTION_OFFSETS = ("none", "lqr")
+KERNELS = ("torch", "numpy")
 
 
 @dataclass
@@ -69,6 +71,9 @@ class RBFActorCriticConfig(LearnerConfig):
     action_offset: str = "none"
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
+    kernel: str = "torch"
+    """torch, or numpy: the same step in numpy (learners/rbf_numpy.py), ~3× cheaper per step
+    at B = 1 but not bit-identical to torch's; for the plain eq. 9–11 with one robot each."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -97,6 +102,12 @@ class RBFActorCriticConfig(LearnerConfig):
         self.rbf.validate(f"{p}.rbf", obs_dim)
         if self.action_offset not in ACTION_OFFSETS:
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(ACTION_OFFSETS))
+        if self.kernel not in KERNELS:
+            raise ConfigError(f"{p}.kernel", self.kernel, ", ".join(KERNELS))
+        switches = ("critic_trace", "actor_trace", "critic_lr_normalized", "actor_tanh_gradient")
+        if self.kernel == "numpy" and any(getattr(self, s) for s in switches):
+            on = next(s for s in switches if getattr(self, s))
+            raise ConfigError(f"{p}.kernel", self.kernel, f"torch when {p}.{on} is set")
         if self.critic_lr_normalized:
             if self.critic_lr >= 2.0:
                 raise ConfigError(f"{p}.critic_lr", self.critic_lr, "< 2 when critic_lr_normalized")
@@ -128,6 +139,8 @@ class RBFActorCritic(Learner):
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
         self.num_envs = n_env = env.num_envs
+        if cfg.kernel == "numpy" and n_env > 1:
+            raise ConfigError("learner.kernel", cfg.kernel, "torch when num_envs > 1")
         self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
         self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
         # member b's generator draws the noise of its K robots: [B, K·nu] per step
@@ -205,6 +218,9 @@ class RBFActorCritic(Learner):
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
         cfg = self.cfg
+        if cfg.kernel == "numpy":
+            rbf_numpy.act(self, td)
+            return td
         phi = self._features(td["observation"])
         w, w_a = self.critic_weight, self.actor_weight
         b, k = w.shape[0], self.num_envs  # phi [B·K, F]: member b's K robots
@@ -229,6 +245,9 @@ class RBFActorCritic(Learner):
         Also writes ``td_direction`` = φ(x) − γφ(x'), for the conditioning diagnostic.
         """
         cfg = self.cfg
+        if cfg.kernel == "numpy":
+            rbf_numpy.update(self, td)
+            return td
         phi = td["features"]
         failed = td["next", "terminated"].reshape(-1)
         reward = td["next", "reward"].reshape(-1)

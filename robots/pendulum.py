@@ -6,6 +6,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import pinocchio as pin
 import torch
 
@@ -54,8 +55,8 @@ class Pendulum(Robot):
         return (torch.cos(q[:, 0]) - cos_f) / (1.0 - cos_f)
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-        """|x| ≥ x_f."""
-        return q[:, 0].abs() >= self.cfg.failure_angle
+        """|x| ≥ x_f (numpy on a view: an exact predicate at a fraction of torch's cost)."""
+        return torch.from_numpy(np.abs(q.numpy()[:, 0]) >= self.cfg.failure_angle)
 
     def state_names(self) -> list[str]:
         """The paper's names: angle x and velocity ẋ."""
