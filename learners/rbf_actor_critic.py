@@ -228,7 +228,9 @@ class RBFActorCritic(Learner):
         value = torch.bmm(rows, w.unsqueeze(-1)).view(b * k)  # V̂ = φᵀw (eq. 2)
         pre = torch.bmm(rows, w_a).view(b * k, -1)  # A = φᵀw_a
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)
-        n = self.noise.next().reshape(b * k, -1)
+        n = self.noise.next()  # [B, K·nu]
+        if k > 1:
+            n = n.reshape(b * k, -1)
         u = perturbed_action(pre, cfg.u_max, sigma, n)
         if cfg.clip_action:
             u = u.clamp(-cfg.u_max, cfg.u_max)
@@ -248,12 +250,12 @@ class RBFActorCritic(Learner):
         if cfg.kernel == "numpy":
             rbf_numpy.update(self, td)
             return td
-        phi = td["features"]
-        failed = td["next", "terminated"].reshape(-1)
-        reward = td["next", "reward"].reshape(-1)
+        phi, nxt = td["features"], td["next"]
+        failed, reward = (x if x.dim() == 1 else x.reshape(-1)  # [B, 1] from an env's step
+                          for x in (nxt["terminated"], nxt["reward"]))  # fmt: skip
         if cfg.failure_penalty:
             reward = reward - cfg.failure_penalty * failed
-        next_obs = td["next", "observation"]
+        next_obs = nxt["observation"]
         next_phi = self.features(next_obs)
         self.__dict__["_cached"] = (next_obs, next_phi)  # plain attribute, not a module one
         terminal = None
