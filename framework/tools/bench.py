@@ -151,6 +151,8 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
     paper, lqr = results["paper"], results["lqr"]
     rows = [
         ("one paper run / the numpy loop", paper[1]["wall_s"] / numpy_s, TARGETS["b1"]),
+        ("one paper run, learner.kernel=numpy (opt-in) / the numpy loop",
+         results["paper_numpy"][1]["wall_s"] / numpy_s, TARGETS["b1"]),
         (f"{batch} seeds in one batch / one numpy run", paper[batch]["wall_s"] / numpy_s,
          TARGETS["batch"]),
         (f"{batch}-seed paper run / {batch}-seed LQR run",
@@ -229,12 +231,14 @@ def _main(argv: list[str] | None) -> int | None:
         "| evaluation (s) | evaluation / wall |",
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
-    runs = [("paper run", "paper", []), ("LQR reference", "lqr", ["experiment=lqr_pendulum"])]
+    runs = [("paper run", "paper", [], (1, args.batch)),
+            ("paper run, learner.kernel=numpy", "paper_numpy", ["learner.kernel=numpy"], (1,)),
+            ("LQR reference", "lqr", ["experiment=lqr_pendulum"], (1, args.batch))]  # fmt: skip
     if args.no_runs:
         runs, lines = [], []
-    for label, key, overrides in runs:
+    for label, key, overrides, batches in runs:
         results[key] = {}
-        for b in (1, args.batch):
+        for b in batches:
             r = paper_run(b, args.sim_time, overrides)
             results[key][b] = r
             lines.append(

@@ -13,6 +13,8 @@ def test_bench_prints_one_table_with_ratios(capsys):
     out = capsys.readouterr().out
     assert "| paper run, 0.1 s | 1 |" in out and "| paper run, 0.1 s | 4 |" in out
     assert "| LQR reference, 0.1 s | 4 |" in out
+    assert "| paper run, learner.kernel=numpy, 0.1 s | 1 |" in out
+    assert "| one paper run, learner.kernel=numpy (opt-in) / the numpy loop |" in out
     assert (
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out
