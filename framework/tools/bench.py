@@ -38,13 +38,14 @@ def best_time(fn: Callable[[], None], repeat: int) -> float:
     return min(times)
 
 
-def paper_run(batch: int, sim_time: float, robot_overrides: list[str]) -> dict:
-    """Loop wall time of the paper's learner (imports and set-up excluded)."""
+def paper_run(batch: int, sim_time: float, robot_overrides: list[str], repeat: int = 1) -> dict:
+    """Loop wall time of the paper's learner (imports and set-up excluded), the best of
+    ``repeat`` runs (the same seeds, so the same results)."""
     cfg = compose_train_config(
         [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1",
          *robot_overrides]
     )  # fmt: skip
-    result = train(cfg)
+    result = min((train(cfg) for _ in range(repeat)), key=lambda r: r.wall_time)
     t0 = time.perf_counter()
     evaluate_run(result)  # what every pinrl-train run adds after its loop (figures aside)
     eval_s = time.perf_counter() - t0
@@ -239,7 +240,8 @@ def _main(argv: list[str] | None) -> int | None:
     for label, key, overrides, batches in runs:
         results[key] = {}
         for b in batches:
-            r = paper_run(b, args.sim_time, overrides)
+            # one seed: the best of --repeat runs, as the numpy loop it is compared with
+            r = paper_run(b, args.sim_time, overrides, args.repeat if b == 1 else 1)
             results[key][b] = r
             lines.append(
                 f"| {label}, {args.sim_time:g} s | {b} | {r['wall_s']:.2f} | "
