@@ -48,6 +48,11 @@ class ResidualGradientLoss(LossModule):
         themselves (the MLP actor-critic's per-robot gradients); :meth:`forward` uses it."""
         return reward + self.gamma * next_value * (~terminated) - value
 
+    def value_grads(self, delta: torch.Tensor, terminated: torch.Tensor):
+        """(∂½δ²/∂V̂(x), ∂½δ²/∂V̂(x')) = (−δ, γδ(1 − terminated)): the residual gradient at
+        both values, for callers that backpropagate it through the value network themselves."""
+        return -delta, (self.gamma * delta) * (~terminated)
+
     def forward(self, tensordict: TensorDictBase) -> TensorDict:
         """Write ``loss_critic`` and the (detached) ``td_error``."""
         nxt = tensordict.get("next")

@@ -25,6 +25,14 @@ ACTIVATIONS: dict[str, Callable[[torch.Tensor], torch.Tensor]] = {
     "softplus": F.softplus,
 }
 """Hidden-layer activation by config name."""
+ACTIVATION_GRADS: dict[str, Callable[..., torch.Tensor]] = {
+    "tanh": lambda g, z, h: torch.ops.aten.tanh_backward(g, h),
+    "relu": lambda g, z, h: torch.ops.aten.threshold_backward(g, h, 0),
+    "elu": lambda g, z, h: torch.ops.aten.elu_backward(g, 1.0, 1, 1, False, z),
+    "silu": lambda g, z, h: torch.ops.aten.silu_backward(g, z),
+    "softplus": lambda g, z, h: torch.ops.aten.softplus_backward(g, z, 1, 20),
+}
+"""(∂L/∂h, z, h = act(z)) → ∂L/∂z for each activation: the kernels its autograd uses."""
 
 
 class BatchedMLP(nn.Module):
@@ -67,47 +75,59 @@ class BatchedMLP(nn.Module):
         """B, the number of members."""
         return self.weights[0].shape[0]
 
+    def layers(self) -> list[tuple[nn.Parameter, nn.Parameter]]:
+        """[(W_l, c_l)] for every layer, read off the ParameterLists' own dicts (their
+        item-by-item indexing costs more than a layer's product at a few rows)."""
+        return list(zip(self.weights._parameters.values(), self.biases._parameters.values()))
+
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """[B, in] → [B, out] (or [B, …, in] → [B, …, out]); member b's rows through its net."""
         h = x.unsqueeze(-2) if x.dim() == 2 else x.reshape(x.shape[0], -1, x.shape[-1])
-        last = len(self.weights) - 1
-        for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
-            h = torch.baddbmm(c, h, w)
-            if layer < last:
-                h = self._act(h)
+        h = self.taped(h)[0]
         return h.squeeze(-2) if x.dim() == 2 else h.reshape(*x.shape[:-1], h.shape[-1])
 
     def taped(self, x: torch.Tensor) -> tuple[torch.Tensor, list[torch.Tensor], list[torch.Tensor]]:
-        """(net(x), each layer's input h_l, each layer's output z_l) for rows x [B, R, in].
-
-        The weights are held fixed: autograd differentiates by the z_l only, which gives every
-        row's own gradient ∂/∂z_l; a row's weight gradient is then h_l ⊗ ∂/∂z_l (see
-        :func:`row_sums`, :func:`row_norms2`), with no copy of the weights per row.
-        """
+        """(net(x), each layer's input h_l, each layer's output z_l) for rows x [B, R, in]:
+        what :meth:`row_grads` differentiates through (it needs no autograd record)."""
         inputs, outputs = [], []
-        h, last = x, len(self.weights) - 1
-        with torch.enable_grad():
-            for layer, (w, c) in enumerate(zip(self.weights, self.biases)):
-                inputs.append(h.detach())
-                z = torch.baddbmm(c.detach(), h, w.detach())
-                if layer == 0:
-                    z.requires_grad_()
-                outputs.append(z)
-                h = self._act(z) if layer < last else z
+        h, layers = x, self.layers()
+        for w, c in layers:
+            inputs.append(h)
+            h = torch.baddbmm(c, h, w)
+            outputs.append(h)
+            if len(outputs) < len(layers):
+                h = self._act(h)
         return h, inputs, outputs
 
+    def row_grads(self, inputs, outputs, grad: torch.Tensor) -> list[torch.Tensor]:
+        """Every row's own ∂L/∂z_l [B, R, out_l] for each layer, given ∂L/∂net(x) [B, R, out]
+        (L a sum of per-row terms), by backpropagation through :meth:`taped`'s record with
+        autograd's derivative kernels (the derivatives ``torch.autograd.grad`` takes).
 
-def row_sums(inputs: list[torch.Tensor], grads: list[torch.Tensor], scale: torch.Tensor):
+        A row's gradient of layer l's weights is then h_l ⊗ ∂L/∂z_l (see :func:`row_sums`,
+        :func:`row_norms2`): no copy of the weights per row.
+        """
+        act_grad, grads = ACTIVATION_GRADS[self.activation], [grad]
+        for layer, (w, _) in reversed(list(enumerate(self.layers()))[1:]):
+            g = torch.bmm(grads[0], w.mT)  # ∂L/∂h_layer
+            grads.insert(0, act_grad(g, outputs[layer - 1], inputs[layer]))
+        return grads
+
+
+def row_sums(inputs, grads, scale: torch.Tensor, into=None, alpha: float = 1.0):
     """Σ_i s_i (h_i ⊗ g_i, g_i) over each member's rows i, per layer: the weight and bias
     gradients [B, in, out], [B, 1, out] of a loss whose rows' gradients ∂/∂z_l are ``grads``
-    (from :meth:`BatchedMLP.taped`), each row weighted by ``scale`` [B, R]; in the order of
-    the net's parameters (weights, then biases)."""
-    weights, biases = [], []
-    for h, g in zip(inputs, grads):
-        gs = g * scale.unsqueeze(-1)
-        weights.append(torch.bmm(h.transpose(1, 2), gs))
-        biases.append(gs.sum(1, keepdim=True))
-    return [*weights, *biases]
+    (from :meth:`BatchedMLP.row_grads`), each row weighted by ``scale`` [B, R]; in the order
+    of the net's parameters (weights, then biases). With ``into`` (tensors of those shapes,
+    the parameters) ``alpha`` times the sums is added to them in place instead."""
+    rows, cols, sums = scale.unsqueeze(-1), scale.unsqueeze(1), []
+    for layer, (h, g) in enumerate(zip(inputs, grads)):
+        if into is None:
+            sums.append((torch.bmm(h.mT, g * rows), torch.bmm(cols, g)))
+        else:
+            into[layer].baddbmm_(h.mT, g * rows, alpha=alpha)
+            into[len(inputs) + layer].baddbmm_(cols, g, alpha=alpha)
+    return [w for w, _ in sums] + [c for _, c in sums]
 
 
 def row_norms2(inputs: list[torch.Tensor], grads: list[torch.Tensor], group: int) -> torch.Tensor:
@@ -115,16 +135,17 @@ def row_norms2(inputs: list[torch.Tensor], grads: list[torch.Tensor], group: int
     each group G of ``group`` consecutive rows (a robot's rows), from the rows' Gram matrices,
     Σ_{i,j∈G} (h_i·h_j + 1)(g_i·g_j), without forming the per-group gradients.
 
-    The layers' terms are added one after the other (as in :func:`member_norm`).
+    The layers' [group, group] terms are added one after the other, then summed (as in
+    :func:`member_norm`, no sum over a dim whose size depends on B).
     """
     total = None
     for h, g in zip(inputs, grads):
         h = h.reshape(-1, group, h.shape[-1])
         g = g.reshape(-1, group, g.shape[-1])
-        term = torch.bmm(h, h.transpose(1, 2)).add_(1.0) * torch.bmm(g, g.transpose(1, 2))
-        term = term.sum((1, 2))
-        total = term if total is None else total + term
-    return total
+        gg = torch.bmm(g, g.mT)
+        term = torch.addcmul(gg, gg, torch.bmm(h, h.mT))  # (h_i·h_j + 1)(g_i·g_j)
+        total = term if total is None else total.add_(term)
+    return total.sum((1, 2))
 
 
 class ValueNet(nn.Module):

@@ -3,14 +3,14 @@
 Same algorithm as :mod:`learners.rbf_actor_critic`, with V̂(x) and A(x) each a
 :class:`learners.mlp.BatchedMLP` (one net per batch member) instead of φ(x)ᵀw, so it scales
 to several joints (state 2·nv, torque nv, a torque scale per joint). The critic minimises
-½δ² through both V̂(x) and V̂(x') by autograd (:class:`learners.losses.ResidualGradientLoss`);
-the actor takes the perturbation step of eq. 10 along ∂A/∂w_a, also by autograd.
+½δ² through both V̂(x) and V̂(x') (δ and ∂½δ²/∂V̂ from :class:`learners.losses.ResidualGradientLoss`);
+the actor takes the perturbation step of eq. 10 along ∂A/∂w_a. Both gradients are backpropagated
+through the nets with autograd's derivative kernels (:meth:`learners.mlp.BatchedMLP.row_grads`).
 
 With ``num_envs`` = K robots per member, each robot's step is computed as if it were alone
 (per-robot gradients, normalisation, clip and actor trace), and the member moves by the mean of
 its K steps. A robot's gradient of a layer's weights is the outer product of the layer's input
-and the gradient at its output, both from one batched pass over the member's rows
-(:meth:`learners.mlp.BatchedMLP.taped`), so no copy of the weights is made per robot.
+and the gradient at its output, from one batched pass over the rows: no weights copied per robot.
 """
 
 from __future__ import annotations
@@ -29,15 +29,7 @@ from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from learners.actors import noise_std
 from learners.critics import max_value
 from learners.losses import ResidualGradientLoss
-from learners.mlp import (
-    ACTIVATIONS,
-    BatchedMLP,
-    ValueNet,
-    member_norm,
-    member_rows,
-    row_norms2,
-    row_sums,
-)
+from learners.mlp import ACTIVATIONS, BatchedMLP, ValueNet, member_norm, row_norms2, row_sums
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable, OUNoise
 from learners.rbf_actor_critic import FAILURE_VALUES
@@ -175,7 +167,7 @@ class MLPActorCritic(Learner):
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim, env.action_dim)
         f64, nu = torch.float64, env.action_dim
-        self.k = env.num_envs
+        self.b, self.k = env.batch_size, env.num_envs  # B members, K robots each
         scale = torch.ones(env.obs_dim) if cfg.obs_scale is None else torch.tensor(cfg.obs_scale)
         self.obs_scale = scale.to(f64)
         self.obs_center = torch.zeros(env.obs_dim, dtype=f64)  # x_c; set by bind()
@@ -200,19 +192,21 @@ class MLPActorCritic(Learner):
         )
         self.critic_loss = ResidualGradientLoss(value_net, cfg.gamma)
         optim = torch.optim.Adam if cfg.critic_optimizer == "adam" else torch.optim.SGD
-        self.critic_optimizer = optim(self.critic.parameters(), lr=cfg.critic_lr)
+        # foreach, not fused (its rounding depends on B); sgd's step is written in _critic_step
+        self.critic_optimizer = optim(self.critic.parameters(), lr=cfg.critic_lr, foreach=True)
         if cfg.noise_time_constant:  # member b's draws for its K robots
             decay = math.exp(-env.dt / cfg.noise_time_constant)
             self.noise = OUNoise(env.seeds, nu * self.k, decay)
         else:
             self.noise = NoiseTable(env.seeds, nu * self.k)
-        if cfg.actor_trace:  # one trace per robot: [B·K, …]
-            for i, p in enumerate(self.actor.parameters()):
-                z = torch.zeros_like(p).repeat_interleave(self.k, 0)
-                self.register_buffer(f"actor_trace_{i}", z)
+        self._trace_names = []
+        for i, p in enumerate(self.actor.parameters() if cfg.actor_trace else []):
+            self._trace_names.append(name := f"actor_trace_{i}")  # one per robot: [B·K, …]
+            self.register_buffer(name, torch.zeros_like(p).repeat_interleave(self.k, 0))
         self.gamma = cfg.gamma
         self.v_max = max_value(cfg.gamma)  # rewards in [0, 1]
         self.reinit_observation = torch.as_tensor(env.reinit_observation, dtype=f64)
+        self._tape = None  # act's actor pass, for the update that follows (see _actor_tape)
 
     def bind(self, env) -> MLPActorCritic:
         """Read the robot's equilibrium if ``obs_center`` or ``action_offset`` asks for it, or
@@ -236,8 +230,7 @@ class MLPActorCritic(Learner):
     @property
     def actor_traces(self) -> list[torch.Tensor]:
         """z per actor weight tensor (empty without ``actor_trace``)."""
-        n = len(self.actor.weights) * 2 if self.cfg.actor_trace else 0
-        return [getattr(self, f"actor_trace_{i}") for i in range(n)]
+        return [self._buffers[name] for name in self._trace_names]
 
     @property
     def critic(self) -> BatchedMLP:
@@ -280,23 +273,40 @@ class MLPActorCritic(Learner):
         """
         cfg = self.cfg
         obs = td["observation"]
-        value = self.value(obs)
+        x = self._scaled(obs).view(self.b, self.k, -1)
+        value = self.critic.taped(x)[0].reshape(-1)
         sigma = noise_std(value, cfg.sigma0, self.v_max, cfg.sigma_floor)  # fraction of u_max
         n = self.noise.next().reshape(-1, self.u_max.shape[0])
-        u = self.u_max * torch.addcmul(torch.tanh(self.preactivation(obs)), sigma[:, None], n)
+        a = self._actor_tape(obs, x)[0].reshape(n.shape)
+        u = self.u_max * torch.addcmul(torch.tanh(a), sigma[:, None], n)
         if cfg.clip_action:
-            u = torch.minimum(torch.maximum(u, -self.u_max), self.u_max)
+            u = torch.clamp(u, -self.u_max, self.u_max)
         u = u + self.offset(obs)
         td.update({"state_value": value, "noise_std": sigma, "noise": n, "action": u})
         return td
 
+    def _actor_tape(self, obs: torch.Tensor, x: torch.Tensor | None = None):
+        """The actor's ``taped`` pass at x [B·K, d] (``x``: scaled, [B, K, d]): act's, kept for
+        the update while x and the actor's weights are unchanged (their version counters)."""
+        key = (obs._version, [p._version for layer in self.actor.layers() for p in layer])
+        if self._tape is not None and self._tape[0] is obs and self._tape[1:3] == key:
+            return self._tape[3]
+        tape = self.actor.taped(self._scaled(obs).view(self.b, self.k, -1) if x is None else x)
+        self._tape = (obs, *key, tape)
+        return tape
+
+    def _scaled(self, obs: torch.Tensor) -> torch.Tensor:
+        """(x − x_c)/obs_scale, what both nets read."""
+        return (obs - self.obs_center) / self.obs_scale
+
+    @torch.no_grad()
     def update(self, td: TensorDictBase) -> TensorDictBase:
         """δ (eq. 6) by the residual-gradient loss, then the critic and actor steps.
 
         A member whose δ is not finite (a diverged transition) gets a zero gradient (with
         adam its moments still move it); its ``td_error`` is NaN.
         """
-        cfg, b, k = self.cfg, self.actor.batch_size, self.k
+        cfg, b, k = self.cfg, self.b, self.k
         failed = td["next", "terminated"].reshape(-1)
         reward = td["next", "reward"].reshape(-1)
         if cfg.failure_penalty:
@@ -306,50 +316,49 @@ class MLPActorCritic(Learner):
         terminated = failed if cfg.failure_value == "zero" else torch.zeros_like(failed)
         if cfg.failure_value == "reinit":
             next_obs = torch.where(failed[:, None], self.reinit_observation, next_obs)
-        x = self._scaled(td["observation"])
-        pairs = torch.stack((x, self._scaled(next_obs)), 1).view(b, 2 * k, -1)  # x_j, x'_j, …
-        with torch.enable_grad():  # one backward pass for both: the two nets share no weights
-            values, critic_in, critic_out = self.critic.taped(pairs)
-            v = values.view(-1, 2)
-            r = torch.where(finite, reward, 0.0)
-            delta = self.critic_loss.td_error(v[:, 0], v[:, 1], r, terminated)
-            a, actor_in, actor_out = self.actor.taped(x.view(b, k, -1))
-            perturbation = (td["noise"].view(a.shape) * a).sum()  # Σ_j n_j ∂A_j/∂w_a (eq. 10)
-            grads = torch.autograd.grad(0.5 * delta.square().sum() + perturbation,
-                                        [*critic_out, *actor_out])  # fmt: skip
-        critic_grads, actor_grads = grads[: len(critic_out)], grads[len(critic_out) :]
-        delta = delta.detach()
+        obs = td["observation"]
+        actor = self._actor_tape(obs)
+        self._tape = None  # the weights move below
+        pairs = torch.stack((obs, next_obs), 1).view(b, 2 * k, -1)  # rows x_1, x'_1, x_2, …
+        values, critic_in, critic_out = self.critic.taped(self._scaled(pairs))
+        v, v_next = values.view(-1, 2).unbind(1)
+        r = torch.where(finite, reward, 0.0)
+        delta = self.critic_loss.td_error(v, v_next, r, terminated)
+        # ∂½δ²/∂V̂ at both rows, backpropagated row by row (eq. 7)
+        grad = torch.stack(self.critic_loss.value_grads(delta, terminated), 1).view_as(values)
+        critic_grads = self.critic.row_grads(critic_in, critic_out, grad)
+        # ∂(Σ_j n_j A_j)/∂A = n: its backpropagation gives Σ_j n_j ∂A_j/∂w_a (eq. 10)
+        actor_grads = self.actor.row_grads(actor[1], actor[2], td["noise"].view(b, k, -1))
         self._critic_step(delta, finite, critic_in, critic_grads)
-        self._actor_step(torch.where(finite, delta, 0.0), finite, actor_in, actor_grads)
-        if cfg.actor_trace and failed.any():  # a failure ends the trajectory z belongs to
-            for z in self.actor_traces:
-                z[failed] = 0.0
+        self._actor_step(torch.where(finite, delta, 0.0), finite, actor[1], actor_grads)
+        if cfg.actor_trace:  # a failure ends the trajectory z belongs to
+            rows = failed.nonzero().view(-1)
+            if len(rows):
+                for z in self.actor_traces:
+                    z.index_fill_(0, rows, 0.0)
         td.set("td_error", torch.where(finite, delta, torch.nan))
         return td
 
-    def _scaled(self, obs: torch.Tensor) -> torch.Tensor:
-        """(x − x_c)/obs_scale, what both nets read."""
-        return (obs - self.obs_center) / self.obs_scale
-
     def _critic_step(self, delta, finite, inputs, grads) -> None:
         """One optimizer step along the mean of the member's K robot residual gradients
-        ∂½δ²/∂w (eq. 9 for sgd), each normalised and clipped as if the robot were alone.
-
-        A robot's gradient is the sum of its two rows' (V̂(x), V̂(x')) outer products; only
-        its norm and the member's scaled sum over robots are formed (:func:`row_norms2`,
-        :func:`row_sums`), not the per-robot gradients.
-        """
+        ∂½δ²/∂w (eq. 9 for sgd), each normalised and clipped as if the robot were alone: only
+        their norms and scaled sum are formed (:func:`row_norms2`, :func:`row_sums`)."""
         cfg = self.cfg
-        scale = finite.to(torch.float64)  # [B·K]
         if cfg.critic_lr_normalized or cfg.grad_clip:
             norm2 = row_norms2(inputs, grads, 2)  # ‖∂½δ²/∂w‖² per robot
         if cfg.critic_lr_normalized:  # ∂½δ²/∂w = δ ∂δ/∂w: scale by δ²/‖∂½δ²/∂w‖²
-            scale = scale * (delta.square() / norm2.clamp_min(1e-300))
+            scale = torch.where(finite, delta.square() / norm2.clamp_min(1e-300), 0.0)
+        else:
+            scale = finite.to(torch.float64)  # [B·K]
         if cfg.grad_clip:  # the norm of the (normalized) robot step
             norm = norm2.sqrt() * (scale if cfg.critic_lr_normalized else 1.0)
             scale = scale * (cfg.grad_clip / norm.clamp_min(1e-300)).clamp(max=1.0)
-        rows = scale[:, None].expand(-1, 2).reshape(self.actor.batch_size, -1)
-        params = list(self.critic.parameters())
+        rows = scale.repeat_interleave(2).view(self.b, -1)  # x_j's and x'_j's
+        params = [p for part in zip(*self.critic.layers()) for p in part]
+        if cfg.critic_optimizer == "sgd":  # torch.optim.SGD's w ← w − η g, written in place
+            lr = self.critic_optimizer.param_groups[0]["lr"]
+            row_sums(inputs, grads, rows, into=params, alpha=-lr / self.k)  # the robots' mean
+            return
         for p, g in zip(params, row_sums(inputs, grads, rows)):
             p.grad = g if self.k == 1 else g.div_(self.k)  # the mean over the member's robots
         self.critic_optimizer.step()
@@ -359,31 +368,29 @@ class MLPActorCritic(Learner):
     def _actor_step(self, step, finite, inputs, grads) -> None:
         """w_a ← w_a + η_A δ Σ_j n_j ∂A_j/∂w_a (eq. 10; δ·z with a trace), the mean of the
         member's K robot steps, each clipped as if the robot were alone."""
-        cfg, b, k = self.cfg, self.actor.batch_size, self.k
-        clip = cfg.grad_clip
-        params = list(self.actor.parameters())
+        cfg, b, k = self.cfg, self.b, self.k
+        clip, lr = cfg.grad_clip, cfg.actor_lr / k
+        params = [p for part in zip(*self.actor.layers()) for p in part]
         if not cfg.actor_trace:  # robot j's direction: (h_j ⊗ g_j, g_j) per layer
             if clip:
                 norm = row_norms2(inputs, grads, 1).sqrt() * step.abs()
                 step = step * finite * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
-            for p, g in zip(params, row_sums(inputs, grads, step.view(b, k))):
-                p.data.add_(g, alpha=cfg.actor_lr / k)
+            row_sums(inputs, grads, step.view(b, k), into=params, alpha=lr)
             return
         decay, traces = cfg.gamma * cfg.actor_trace, self.actor_traces
         n = len(inputs)
         for z, h, g in zip(traces[:n], inputs, grads):  # z ← γλ_A z + h ⊗ g
-            z.baddbmm_(h.reshape(b * k, -1, 1), g.reshape(b * k, 1, -1), beta=decay)
+            z.baddbmm_(h.view(b * k, -1, 1), g.view(b * k, 1, -1), beta=decay)
         for z, g in zip(traces[n:], grads):
-            z.mul_(decay).add_(g.reshape(z.shape))
+            torch.add(g.view(z.shape), z, alpha=decay, out=z)
         if clip:
             norm = member_norm(traces) * step.abs()
             step = step * finite * (clip / norm.clamp_min(1e-300)).clamp(max=1.0)
-        for p, z in zip(params, traces):
+        for p, z in zip(params, traces):  # Σ_j step_j z_j over the member's K robots
             if k == 1:
-                p.data.addcmul_(z, member_rows(step, z), value=cfg.actor_lr)
-            else:  # Σ_j step_j z_j over the member's K robots, then the mean
-                total = torch.bmm(step.view(b, 1, k), z.view(b, k, -1)).view(p.shape)
-                p.data.add_(total, alpha=cfg.actor_lr / k)
+                p.addcmul_(z, step.view(-1, 1, 1), value=lr)
+            else:
+                p.view(b, 1, -1).baddbmm_(step.view(b, 1, k), z.view(b, k, -1), alpha=lr)
 
     def get_extra_state(self) -> dict:
         """The critic optimizer's state (adam's moments and step count; empty for sgd)."""

@@ -74,7 +74,8 @@ def test_smoke_run_writes_metrics_figures_checkpoint_and_hydra_dir(smoke):
         assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n", name
     ckpt = torch.load(smoke / "checkpoint.pt", weights_only=True)
     assert set(ckpt) >= {"learner", "config", "torch_rng_state", "step", "state"}
-    assert ckpt["learner"]["weight"].shape == (1, 100, 2)  # [w, w_a] per basis function
+    assert ckpt["learner"]["critic_weight"].shape == (1, 100)  # w per basis function
+    assert ckpt["learner"]["actor_weight"].shape == (1, 100, 1)  # w_a per basis function
     assert "sim_time: 2.0" in ckpt["config"]
     assert (smoke / ".hydra" / "config.yaml").exists()
     assert not list(smoke.glob(".*.tmp"))

@@ -350,3 +350,58 @@ def test_the_actor_can_have_its_own_widths_and_bad_widths_are_refused():
     with pytest.raises(ConfigError) as exc:
         build(train_config("experiment=pendulum_mlp", "learner.actor_hidden=[0]"))
     assert exc.value.field == "learner.actor_hidden"
+
+
+@pytest.mark.parametrize("activation", ["tanh", "relu", "elu", "silu", "softplus"])
+def test_row_gradients_norms_and_sums_are_autograds_row_by_row(activation):
+    """row_grads' h ⊗ g per row is the row's own autograd gradient; row_norms2 and row_sums
+    are the norms of, and the weighted sums of, the groups' summed gradients."""
+    from learners.mlp import row_norms2, row_sums
+
+    net = BatchedMLP([3, 4], [2, 5, 4, 2], activation=activation, stream=1)
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(2, 6, 2, generator=g, dtype=F64)
+    seed = torch.randn(2, 6, 2, generator=g, dtype=F64)  # ∂L/∂net(x) per row
+    scale = torch.randn(2, 6, generator=g, dtype=F64)
+    out, inputs, outputs = net.taped(x)
+    torch.testing.assert_close(out, net(x), rtol=0, atol=0)
+    grads = net.row_grads(inputs, outputs, seed)
+    params = list(net.parameters())
+    rows = []  # per row, every parameter's gradient of seed · net(x) for that row alone
+    for b in range(2):
+        for i in range(6):
+            with torch.enable_grad():
+                d = torch.autograd.grad((net(x)[b, i] * seed[b, i]).sum(), params)
+            rows.append([t[b] for t in d])
+    n = len(inputs)
+    for b in range(2):
+        for i in range(6):
+            mine = [torch.outer(h[b, i], gr[b, i]) for h, gr in zip(inputs, grads)]
+            mine += [gr[b, i][None] for gr in grads]
+            for a, e in zip(mine, rows[b * 6 + i]):
+                torch.testing.assert_close(a, e, rtol=1e-12, atol=1e-14)
+    pairs = [[sum(rows[b * 6 + i][p] for i in (2 * j, 2 * j + 1)) for p in range(2 * n)]
+             for b in range(2) for j in range(3)]  # fmt: skip
+    norms = torch.stack([flat(pair).square().sum() for pair in pairs])
+    torch.testing.assert_close(row_norms2(inputs, grads, 2), norms, rtol=1e-12, atol=1e-14)
+    sums = row_sums(inputs, grads, scale)
+    for p in range(2 * n):
+        for b in range(2):
+            expected = sum(scale[b, i] * rows[b * 6 + i][p] for i in range(6))
+            torch.testing.assert_close(sums[p][b], expected, rtol=1e-12, atol=1e-14)
+    into = [p.detach().clone() for p in params]
+    row_sums(inputs, grads, scale, into=into, alpha=-0.5)
+    for q, p, s in zip(into, params, sums):
+        torch.testing.assert_close(q, p - 0.5 * s, rtol=1e-12, atol=1e-14)
+
+
+def test_act_keeps_its_actor_pass_only_for_the_same_observation_and_weights():
+    learner = leg_learner(seeds=[0, 1], zero_output=False)
+    obs = torch.randn(2, 6, dtype=F64)
+    tape = learner._actor_tape(obs)
+    assert learner._actor_tape(obs) is tape  # act's pass, reused by the update
+    assert learner._actor_tape(obs.clone()) is not tape  # another observation
+    tape = learner._actor_tape(obs)
+    with torch.no_grad():
+        learner.actor.weights[0].add_(1.0)  # the weights moved
+    assert learner._actor_tape(obs) is not tape

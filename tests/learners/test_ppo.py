@@ -149,3 +149,40 @@ def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path, offset):
     c = load_c_policy(out)(states)
     ref = member_policy(load_run(tmp_path / "run"), 0)(states)
     assert (c.double() - ref).abs().max() <= 1e-9 and ref.abs().max() > 0
+
+
+def test_the_rollouts_log_probs_and_values_are_the_actor_and_critic_s():
+    """act stores loc, scale and V̂; update V̂(x'): the learnt log π_old(a|x) and GAE's values
+    are the actor's and the critic's on the stored rollout."""
+    from torchrl.modules import TanhNormal
+
+    r = train(train_config(*PPO, "sim_time=0.1", "eval.enabled=false"))  # 10 of 16 steps
+    ppo = r.learner
+    data = ppo.buffer[:, :, : ppo.t]
+    obs = data.select("observation").copy()
+    log_prob = TanhNormal(data["loc"], data["scale"], **ppo.dist_kwargs).log_prob(data["action"])
+    with torch.no_grad():
+        by_actor = ppo.actor.get_dist(obs).log_prob(data["action"])
+        value = ppo.critic(obs)["state_value"]
+        nxt = ppo.critic(data["next"].select("observation").copy())["state_value"]
+    torch.testing.assert_close(log_prob, by_actor, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(data["state_value"], value, rtol=1e-12, atol=1e-12)
+    torch.testing.assert_close(data["next", "state_value"], nxt, rtol=1e-12, atol=1e-12)
+
+
+def test_a_checkpoint_whose_rollout_lacks_loc_scale_and_values_resumes():
+    """An older pinrl's buffer (log-probabilities, no loc, scale or values): the nets fill
+    them in, and the run goes on as the uninterrupted one, to rounding."""
+    cfg = train_config(*PPO, "sim_time=0.6", "checkpoint_every=25")  # mid-rollout
+    saved = []
+    full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
+    old = saved[0]
+    buffer = old["learner"]["_extra_state"]["buffer"]
+    for key in ("loc", "scale", "state_value"):
+        del buffer[key]
+    del buffer["next"]["state_value"]
+    buffer["action_log_prob"] = torch.zeros(buffer["action"].shape[:-1], dtype=torch.float64)
+    resumed = train(cfg, resume=old)
+    assert torch.allclose(full.log, resumed.log, rtol=0, atol=1e-9, equal_nan=True)
+    for a, b in zip(full.learner.params, resumed.learner.params):
+        assert torch.allclose(a, b, rtol=0, atol=1e-9)
