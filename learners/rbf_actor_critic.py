@@ -72,8 +72,9 @@ class RBFActorCriticConfig(LearnerConfig):
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
     kernel: str = "torch"
-    """torch, or numpy: the same step in numpy (learners/rbf_numpy.py), ~3× cheaper per step
-    at B = 1 but not bit-identical to torch's; for the plain eq. 9–11 with one robot each."""
+    """torch, or numpy: the same step in numpy (learners/rbf_numpy.py), the learner's part of a
+    step ~2× cheaper at B = 1 but not bit-identical to torch's (docs/results/speed.md); for
+    the plain eq. 9–11 with one robot per member."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
