@@ -61,6 +61,9 @@ class Learner(nn.Module):
     config_class: type[LearnerConfig] = LearnerConfig
     pools_envs: bool = False
     """True if act/update handle K > 1 robots per member (``num_envs``); others refuse it."""
+    without_autograd: bool = False
+    """True if act/update never differentiate: the trainer then runs its loop under
+    ``torch.inference_mode`` (~20 % less per-op cost at B = 1 than ``no_grad``)."""
 
     def __init__(self, cfg: LearnerConfig, env: EnvInfo):
         super().__init__()

@@ -137,6 +137,13 @@ def check_efforts(model: pin.Model, dofs: np.ndarray) -> None:
             )  # fmt: skip
 
 
+def state_version(q: torch.Tensor) -> int | None:
+    """q's in-place version counter, for caches keyed on a state tensor; None for an inference
+    tensor (the trainer's loop under ``torch.inference_mode``), which has none: there the key
+    is q's identity alone (the loop never writes a state in place, it makes a new one)."""
+    return None if q.is_inference() else q._version
+
+
 class Robot:
     """Base class of robot plugins. Subclasses set ``config_class`` and implement the task."""
 

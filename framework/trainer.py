@@ -292,7 +292,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     t0 = time.perf_counter()
     if timer is not None:
         timer.start()
-    with torch.no_grad():
+    with torch.inference_mode() if learner.without_autograd else torch.no_grad():
         for k in range(state.step, steps):
             td.set("observation", obs)
             if stats is not None:

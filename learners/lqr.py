@@ -72,6 +72,7 @@ class LQR(Learner):
 
     config_class = LQRConfig
     pools_envs = True  # one gain for every robot
+    without_autograd = True  # learns nothing
 
     def __init__(self, cfg: LQRConfig, env: EnvInfo):
         super().__init__(cfg, env)

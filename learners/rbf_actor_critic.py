@@ -133,6 +133,7 @@ class RBFActorCritic(Learner):
 
     config_class = RBFActorCriticConfig
     pools_envs = True
+    without_autograd = True  # analytic updates
 
     def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
         super().__init__(cfg, env)
@@ -180,6 +181,8 @@ class RBFActorCritic(Learner):
         prev_obs, prev_phi = self._cached
         if obs is prev_obs:
             return prev_phi
+        if prev_phi.is_inference() and not torch.is_inference_mode_enabled():
+            return self.features(obs)  # made in the trainer's inference mode: not writable here
         changed = (obs != prev_obs).any(-1).nonzero().flatten()
         if len(changed) == len(obs):
             return self.features(obs)

@@ -33,7 +33,7 @@ import torch
 
 from framework.dynamics import MANY_THREADS_FROM, Dynamics
 from framework.errors import ConfigError
-from framework.robot import ROBOTS, Robot, RobotLoadError
+from framework.robot import ROBOTS, Robot, RobotLoadError, state_version
 from robots.leg_chain import (
     LegChainConfig,
     check_state,
@@ -208,12 +208,12 @@ class LegBalance(Robot):
 
         The env asks failure, reward and (next period) sensors about the same q.
         """
-        if self._cache is not None and self._cache[0] is q and self._cache[1] == q._version:
+        if self._cache is not None and self._cache[0] is q and self._cache[1] == state_version(q):
             return self._cache[2]
         com, frames = self._kinematics(q.numpy())
         rot = frames[-1][:, :3, :3]
         cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, rot) - 1.0) / 2.0, -1.0, 1.0)
-        self._cache = (q, q._version, (cos_tilt, com, frames))
+        self._cache = (q, state_version(q), (cos_tilt, com, frames))
         return cos_tilt, com, frames
 
     def _upright(self) -> np.ndarray:

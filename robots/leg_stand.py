@@ -28,7 +28,7 @@ import torch
 
 from framework.contact import ContactDynamics, contact_points
 from framework.errors import ConfigError
-from framework.robot import ROBOTS, Robot
+from framework.robot import ROBOTS, Robot, state_version
 from robots.leg_balance import LegBalance, LegBalanceConfig, balance_reward
 from robots.leg_chain import DEFAULT_JOINTS, limit_failure
 
@@ -149,7 +149,7 @@ class LegStand(Robot):
     def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, ...]:
         """(cos tilt [B], CoM [B, 3], contact x [B, n], contact z [B, n]) in the world, from
         leg_balance's batched kinematics moved by the foot's pose; cached for the same q."""
-        if self._cache is not None and self._cache[0] is q and self._cache[1] == q._version:
+        if self._cache is not None and self._cache[0] is q and self._cache[1] == state_version(q):
             return self._cache[2]
         qn = q.numpy()
         b, nb = len(qn), len(BASE)
@@ -165,7 +165,7 @@ class LegStand(Robot):
         px, pz = self._points[:, 0], self._points[:, 2]
         xs = qn[:, :1] + cos[:, None] * px + sin[:, None] * pz
         zs = qn[:, 1:2] - sin[:, None] * px + cos[:, None] * pz
-        self._cache = (q, q._version, (cos_tilt, com, xs, zs))
+        self._cache = (q, state_version(q), (cos_tilt, com, xs, zs))
         return cos_tilt, com, xs, zs
 
     # --- task ---------------------------------------------------------------------------------

@@ -130,3 +130,16 @@ def test_a_checkpoint_with_the_joint_weight_buffer_still_loads():
     assert torch.equal(learner.critic_weight, joint[..., 0])
     assert torch.equal(learner.actor_weight, joint[..., 1:])
     assert learner.critic_weight.is_contiguous() and learner.actor_weight.is_contiguous()
+
+
+def test_the_learner_acts_after_a_run_in_inference_mode():
+    # the trainer's loop runs under torch.inference_mode for this learner; φ(x') cached there
+    # is not writable outside it, so an act after the run recomputes instead of writing it
+    from framework.trainer import train
+    from tests.conftest import train_config
+
+    r = train(train_config("sim_time=0.5", "num_seeds=2"))
+    last = r.env.robot.observation(r.q, r.v)  # equal to the cached x' unless a member failed
+    obs = torch.cat((last[:1], torch.tensor([[0.02, 0.1]], dtype=torch.float64)))
+    td = r.learner.act(TensorDict({"observation": obs}, batch_size=[2]))
+    torch.testing.assert_close(td["features"], r.learner.features(obs), rtol=0, atol=0)
