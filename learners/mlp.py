@@ -160,11 +160,6 @@ class ValueNet(nn.Module):
         return self.mlp((observation - self.obs_center) / self.obs_scale).squeeze(-1)
 
 
-def member_rows(per_member: torch.Tensor, like: torch.Tensor) -> torch.Tensor:
-    """[B] viewed as [B, 1, …] to broadcast against ``like``."""
-    return per_member.view(-1, *([1] * (like.dim() - 1)))
-
-
 def member_norm(tensors: list[torch.Tensor]) -> torch.Tensor:
     """‖(t_1[b], t_2[b], …)‖ [B]: each member's norm over all its tensors.
 

@@ -170,23 +170,25 @@ class RBFActorCritic(Learner):
             self.prior = LQROffset(env.robot, env.dt)
         return self
 
-    def _features(self, obs: torch.Tensor) -> torch.Tensor:
+    def _features(self, obs: torch.Tensor, phi_of=None) -> torch.Tensor:
         """φ(obs), reusing φ(x') of the last update for the rows of obs that equal x'.
 
         After a step only the re-initialised members have a new state, so only their
-        rows are recomputed, in place (nothing else holds φ(x') once the update used it).
+        rows are recomputed (by ``phi_of``, default :attr:`features`), in place (nothing else
+        holds φ(x') once the update used it).
         """
+        phi_of = phi_of or self.features
         if self._cached is None:
-            return self.features(obs)
+            return phi_of(obs)
         prev_obs, prev_phi = self._cached
         if obs is prev_obs:
             return prev_phi
         if prev_phi.is_inference() and not torch.is_inference_mode_enabled():
-            return self.features(obs)  # made in the trainer's inference mode: not writable here
+            return phi_of(obs)  # made in the trainer's inference mode: not writable here
         changed = (obs != prev_obs).any(-1).nonzero().flatten()
         if len(changed) == len(obs):
-            return self.features(obs)
-        return prev_phi.index_copy_(0, changed, self.features(obs[changed]))
+            return phi_of(obs)
+        return prev_phi.index_copy_(0, changed, phi_of(obs[changed]))
 
     def _load_from_state_dict(self, state_dict, prefix, *args, **kwargs):
         """Also reads checkpoints written before the split: one ``weight`` [B, K, 1 + nu]."""

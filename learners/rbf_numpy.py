@@ -23,7 +23,8 @@ def act(learner, td: TensorDictBase) -> None:
     """u = u_max·tanh(A(x)) + σ·n (eq. 11) with σ from V̂(x) (sec. I-C), in numpy."""
     cfg = learner.cfg
     obs = td["observation"]
-    phi = _features(learner, obs)
+    features = learner._features(obs, lambda x: _phi(learner, x))
+    phi = features.numpy()
     w, w_a = _weights(learner)
     value = (phi * w).sum(-1)  # V̂ = φᵀw (eq. 2)
     pre = (phi[:, :, None] * w_a).sum(1)  # A = φᵀw_a
@@ -35,7 +36,7 @@ def act(learner, td: TensorDictBase) -> None:
     u = torch.from_numpy(u)
     if learner.prior is not None:  # the learned part is added to the LQR's torque
         u = u + learner.prior(obs)
-    td.set("features", torch.from_numpy(phi))
+    td.set("features", features)
     td.set("state_value", torch.from_numpy(value))
     td.set("noise_std", torch.from_numpy(sigma))
     td.set("noise", n)
@@ -52,8 +53,9 @@ def update(learner, td: TensorDictBase) -> None:
     if cfg.failure_penalty:
         reward = reward - cfg.failure_penalty * failed
     next_obs = nxt["observation"]
-    next_phi = learner.features.numpy_forward(next_obs.numpy(), torch_sums=False)
-    learner.__dict__["_cached"] = (next_obs, next_phi)
+    cached = _phi(learner, next_obs)
+    learner.__dict__["_cached"] = (next_obs, cached)  # φ(x'), reused by the next act
+    next_phi = cached.numpy()
     if cfg.failure_value == "zero":  # V̂(x') = 0 at a failure
         next_phi = np.where(failed[:, None], 0.0, next_phi)
     elif cfg.failure_value == "reinit":
@@ -82,15 +84,6 @@ def _weights(learner) -> tuple[np.ndarray, np.ndarray]:
     return cached[2], cached[3]
 
 
-def _features(learner, obs: torch.Tensor) -> np.ndarray:
-    """φ(obs) [B, K], reusing φ(x') of the last update for the rows of obs that equal x'."""
-    cached = learner._cached
-    if cached is not None and cached[0] is obs:
-        return cached[1]
-    x = obs.numpy()
-    if cached is None:
-        return learner.features.numpy_forward(x, torch_sums=False)
-    prev_obs, prev_phi = cached
-    changed = (x != prev_obs.numpy()).any(-1)
-    prev_phi[changed] = learner.features.numpy_forward(x[changed], torch_sums=False)
-    return prev_phi
+def _phi(learner, x: torch.Tensor) -> torch.Tensor:
+    """φ(x) by the numpy kernel (numpy's own sums), as a tensor sharing its memory."""
+    return torch.from_numpy(learner.features.numpy_forward(x.numpy(), torch_sums=False))
