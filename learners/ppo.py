@@ -41,9 +41,6 @@ CURVES = ("step", "reward", "return", "scale", "loss_objective", "loss_critic")
 """Recorded per rollout: its last control step; per member its mean reward and mean GAE return
 (value target), σ, and its clipped objective and value losses on the rollout after the epochs."""
 OFFSETS = ("none", "equilibrium", "lqr")
-NEXT_OBS = ("next", "observation")
-LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
-"""What ClipPPOLoss reads of a minibatch (the advantage given, it runs no value estimator)."""
 
 
 @dataclass
@@ -151,13 +148,15 @@ class PPO(Learner):
             extractor = NormalParamExtractor(scale_mapping=mapping)
         else:
             extractor = MemberScale(b, nu, mapping)
-        loc_scale = nn.Sequential(actor_net, extractor)
-        params = TensorDictModule(loc_scale, in_keys=["observation_norm"],
-                                  out_keys=["loc", "scale"])  # fmt: skip
-        self.dist_kwargs = {"low": -self.u_max, "high": self.u_max}
+        params = TensorDictModule(
+            nn.Sequential(actor_net, extractor),
+            in_keys=["observation_norm"],
+            out_keys=["loc", "scale"],
+        )
         self.actor = ProbabilisticActor(
             TensorDictSequential(self.norm, params), in_keys=["loc", "scale"],
-            distribution_class=TanhNormal, distribution_kwargs=self.dist_kwargs,
+            distribution_class=TanhNormal,
+            distribution_kwargs={"low": -self.u_max, "high": self.u_max},
             return_log_prob=True,
         )  # fmt: skip
         self.critic = TensorDictSequential(
@@ -166,16 +165,12 @@ class PPO(Learner):
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon,
                                 entropy_bonus=cfg.entropy_coef > 0,
                                 entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
-                                loss_critic_type="l2", normalize_advantage=False,
-                                log_explained_variance=False)  # fmt: skip
-        # GAE reads V̂(x), V̂(x') from the buffer (act's, update's: weights move only in _learn)
-        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None,
+                                loss_critic_type="l2", normalize_advantage=False)  # fmt: skip
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic,
                        average_gae=False, time_dim=2)  # fmt: skip
         self.actor_net = actor_net  # the export reads its loc outputs
-        self._nets = (loc_scale, critic_net)  # the online loop's plain calls (see _normalized)
-        self._stale_rollout = False  # resumed from a checkpoint whose buffer lacks loc, scale
         self.params = [*actor_net.parameters(), *extractor.parameters(), *critic_net.parameters()]
-        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, fused=True)
+        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
         self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
         self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
         self.buffer = self._empty_buffer(d)
@@ -194,9 +189,8 @@ class PPO(Learner):
         b, k, t, nu, f64 = self.b, self.k, self.cfg.rollout_steps, self.nu, torch.float64
         z = lambda *s, dtype=f64: torch.zeros(b, k, t, *s, dtype=dtype)  # noqa: E731
         return TensorDict({
-            "observation": z(d), "action": z(nu), "loc": z(nu), "scale": z(nu),
-            "state_value": z(1), ("next", "observation"): z(d), ("next", "state_value"): z(1),
-            ("next", "reward"): z(1),
+            "observation": z(d), "action": z(nu), "action_log_prob": z(),
+            ("next", "observation"): z(d), ("next", "reward"): z(1),
             ("next", "terminated"): z(1, dtype=torch.bool),
             ("next", "done"): z(1, dtype=torch.bool),
         }, batch_size=[b, k, t])  # fmt: skip
@@ -239,30 +233,24 @@ class PPO(Learner):
         return member_policy(self.actor_net, member, self.nu, self.norm.loc, self.norm.scale,
                              self.tau_eq, self.u_max, limit, self.prior)  # fmt: skip
 
-    def _normalized(self, obs: torch.Tensor) -> torch.Tensor:
-        """``self.norm``'s map (x − loc)/scale (it writes (x·1 − loc)/scale + 0), without its
-        TensorDicts: what the actor and the critic see, for calls of the nets themselves."""
-        return (obs - self.norm.loc) / self.norm.scale
-
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise;
-        the mean action once exploration has ended (``explore_until``). The actor's and the
-        critic's nets are called without TensorDicts; ``ppo_loc``, ``ppo_scale`` give the
-        rollout's log-probabilities at once in :meth:`_learn` (the same numbers as step by step).
-        """
+        the mean action once exploration has ended (``explore_until``)."""
         obs = td["observation"]
-        x = self._normalized(obs.view(self.b, self.k, -1))
-        loc_scale, critic_net = self._nets
-        loc, scale = loc_scale(x)
+        x = obs.view(self.b, self.k, -1)
+        dist, tdx = self._dist(x)
         n = self.noise.next().view(self.b, self.k, self.nu)
-        n = n if self.exploring else torch.zeros_like(n)
-        bound = self.u_max * (1 - 1e-6)
-        a = torch.clamp(self.u_max * torch.tanh(loc + scale * n), -bound, bound)
+        if not self.exploring:
+            n = torch.zeros_like(n)
+        loc, scale = tdx["loc"], tdx["scale"]
+        a = self.u_max * torch.tanh(loc + scale * n)
+        a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
+        value = self.critic(TensorDict({"observation": x}, batch_size=x.shape[:-1]))
         td.update({
             "action": (a.reshape(-1, self.nu) + self._offset(obs)),
             "ppo_action": a.reshape(-1, self.nu),
-            "ppo_loc": loc.reshape(-1, self.nu), "ppo_scale": scale.reshape(-1, self.nu),
-            "state_value": critic_net(x).reshape(-1),
+            "action_log_prob": dist.log_prob(a).reshape(-1),
+            "state_value": value["state_value"].reshape(-1),
             "noise": n.reshape(-1, self.nu),
             "noise_std": scale.mean(-1).reshape(-1) * self.exploring,
         })  # fmt: skip
@@ -280,21 +268,25 @@ class PPO(Learner):
         finite = torch.isfinite(reward)
         failed = td["next", "terminated"].reshape(-1)
         nxt = td["next", "observation"]
+        x_next = nxt.view(b, k, -1)
         with torch.no_grad():
-            v_next = self._nets[1](self._normalized(nxt.view(b, k, -1))).reshape(-1)
-        value = td["state_value"]
-        delta = reward + self.cfg.gamma * v_next * (~failed) - value
+            v_next = self.critic(TensorDict({"observation": x_next}, batch_size=[b, k]))
+        v_next = v_next["state_value"].reshape(-1)
+        delta = reward + self.cfg.gamma * v_next * (~failed) - td["state_value"]
         td.set("td_error", torch.where(finite, delta, torch.nan))
         if not self.exploring:  # deployed: the mean action, nothing more to learn
             return td
         self.steps += 1
-        for key, v in (("observation", td["observation"]), ("action", td["ppo_action"]),
-                       ("loc", td["ppo_loc"]), ("scale", td["ppo_scale"]), ("state_value", value),
-                       (NEXT_OBS, nxt), (("next", "state_value"), v_next),
-                       (("next", "reward"), torch.where(finite, reward, 0.0)),
-                       (("next", "terminated"), failed), (("next", "done"), failed)):  # fmt: skip
-            column = self.buffer.get(key)  # [B, K, T, …]: step t of each robot
-            column[:, :, t] = v.view(b, k, *column.shape[3:])
+        row = self.buffer[:, :, t]
+        shape = (b, k)
+        row["observation"] = td["observation"].view(*shape, -1)
+        row["action"] = td["ppo_action"].view(*shape, -1)
+        row["action_log_prob"] = td["action_log_prob"].view(shape)
+        row["next", "observation"] = nxt.view(*shape, -1)
+        row["next", "reward"] = torch.where(finite, reward, 0.0).view(*shape, 1)
+        row["next", "terminated"] = failed.view(*shape, 1)
+        row["next", "done"] = failed.view(*shape, 1)
+        self.buffer[:, :, t] = row
         self.t += 1
         if self.t == self.cfg.rollout_steps:
             self._learn()
@@ -311,13 +303,6 @@ class PPO(Learner):
         self.rollouts += 1
         data = self.buffer.clone()
         with torch.no_grad():
-            if self._stale_rollout:  # an older pinrl's checkpoint lacks them: from the nets
-                (loc_scale, critic), x = self._nets, self._normalized(data["observation"])
-                data["loc"], data["scale"], data["state_value"] = *loc_scale(x), critic(x)
-                data["next", "state_value"] = critic(self._normalized(data.get(NEXT_OBS)))
-                self._stale_rollout = False
-            dist = TanhNormal(data["loc"], data["scale"], **self.dist_kwargs)
-            data["action_log_prob"] = dist.log_prob(data["action"])  # log π_old(a|x)
             self.gae(data)
         adv = data["advantage"].view(b, -1)
         adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
@@ -330,8 +315,10 @@ class PPO(Learner):
             for start in range(0, n - mb + 1, mb):
                 idx = order[:, start : start + mb]
                 rows = torch.arange(b)[:, None]
-                batch = TensorDict({key: flat.get(key)[rows, idx] for key in LOSS_KEYS},
-                                   batch_size=[b, mb])  # fmt: skip
+                batch = TensorDict(
+                    {key: flat.get(key)[rows, idx] for key in flat.keys(True, True)},
+                    batch_size=[b, mb],
+                )
                 with torch.enable_grad():  # the online loop runs under no_grad
                     losses = self.loss(batch)
                     total = sum(v for key, v in losses.items() if key.startswith("loss_"))
@@ -349,13 +336,12 @@ class PPO(Learner):
         """[2, B]: each member's clipped objective and value loss on its rollout ``batch``
         [B, K·T], with the weights after the epochs (for the curves; no gradient)."""
         with torch.no_grad():
-            loc_scale, critic_net = self._nets
-            x = self._normalized(batch["observation"])
-            dist = TanhNormal(*loc_scale(x), **self.dist_kwargs)  # self.actor's, as in act
+            dist = self.actor.get_dist(batch.select("observation").copy())
             log_ratio = dist.log_prob(batch["action"]) - batch["action_log_prob"]
             ratio, adv, eps = log_ratio.exp(), batch["advantage"].squeeze(-1), self.cfg.clip_epsilon
             gain = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
-            err = (critic_net(x).squeeze(-1) - batch["value_target"].squeeze(-1)).square()
+            value = self.critic(batch.select("observation").copy())["state_value"].squeeze(-1)
+            err = (value - batch["value_target"].squeeze(-1)).square()
         return torch.stack((-gain.mean(1), self.cfg.critic_coef * err.mean(1)))
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
@@ -399,7 +385,6 @@ class PPO(Learner):
         """Inverse of :meth:`get_extra_state`."""
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.update(TensorDict(state["buffer"], batch_size=self.buffer.batch_size))
-        self._stale_rollout = "loc" not in state["buffer"]
         self.t = state["t"]
         self.rollouts = state.get("rollouts", 0)
         self.steps = state.get("steps", 0)
