@@ -61,6 +61,8 @@ class Dynamics:
             pin.abaInParallel(self.num_threads, self.pool, q.T, v.T, tau.T, a.T)
             torch.set_num_threads(threads)  # Pinocchio's OpenMP shares torch's libgomp
             return a
+        if len(q) == 1:  # one robot: pin.aba's own new array, no copy
+            return pin.aba(self.model, self.datas[0], q[0], v[0], tau[0])[None]
         a = np.empty_like(v)
         for i in range(len(q)):  # up to B rows (a closed loop may step only its live robots)
             a[i] = pin.aba(self.model, self.datas[i], q[i], v[i], tau[i])

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -144,7 +146,9 @@ class PinocchioEnv(EnvBase):
         tau, q_next = tau.numpy(), q_next.numpy()
         jump = np.abs(v_next.numpy() - v.numpy()).max(-1)
         bad = ~(jump <= self.max_acceleration * self.dt)  # also NaN or inf in v'
-        if not (np.isfinite(tau).all() and np.isfinite(q_next).all()):  # rare: find the rows
+        # a NaN or inf anywhere makes the sum non-finite (so may an overflow: then the exact
+        # test below finds no row); rare: find the rows
+        if not math.isfinite(tau.sum() + q_next.sum()):
             bad |= ~(np.isfinite(tau).all(-1) & np.isfinite(q_next).all(-1))
         return torch.from_numpy(bad)
 

@@ -82,6 +82,10 @@ class Learner(nn.Module):
     and a learner that writes ``features`` and ``td_direction`` (ψ = φ(x) − γφ(x')), the trainer
     records E[ψψᵀ] (:mod:`framework.diagnostics`)."""
 
+    wants_td_direction: bool = True
+    """Whether the trainer reads ``td_direction``; it sets this from ``log.td_gram_every``
+    before its loop, and a learner may skip writing the key when it is False."""
+
     def bind(self, env) -> Learner:
         """Called once with the built env before the loop: read what the learner needs from the
         robot (its equilibrium, its LQR law, its start box). Default: nothing."""

@@ -272,11 +272,13 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
     m = state.log.shape[1]
     rows = slice(0, m * k_envs, k_envs)  # robot 0 of members 0 … m − 1
-    log = state.log.numpy()
+    every_row = m == n  # the log holds every robot (one robot per member, all logged)
+    log, failures = state.log.numpy(), state.failures.numpy()  # views: written in place
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
     gram_every, gamma = cfg.log.td_gram_every, learner.gamma
+    learner.wants_td_direction = bool(gram_every and gamma)
     ckpt_every = cfg.checkpoint_every
     nan = torch.tensor(float("nan"), dtype=torch.float64)
     q, v = state.q, state.v
@@ -328,7 +330,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 row = [x.numpy() for x in (td["observation"], action, value, td["td_error"],
                        td["noise_std"], env.last_sensors, *((push,) if pushes.active else ()),
                        failed, diverged)]  # fmt: skip
-                row = [x[rows] if x.ndim == 2 else x[rows, None] for x in row]
+                if not every_row:  # robot 0 of members 0 … m − 1
+                    row = [x[rows] for x in row]
+                row = [x if x.ndim == 2 else x[:, None] for x in row]
                 np.concatenate(row, axis=1, out=log[k])
             if gram_every and gamma and k % gram_every == 0 and "td_direction" in td.keys():
                 phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
@@ -342,10 +346,11 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
             if lap:
                 lap("logging")
-            if failed.numpy().any():
-                state.failures += per_member(failed.long(), k_envs)
-                for i in failed.nonzero().flatten().tolist():
-                    state.failure_steps[i // k_envs].append(k)
+            if failed.numpy().any():  # numpy on views: a fraction of torch's per-op cost
+                members = np.flatnonzero(failed.numpy()) // k_envs
+                np.add.at(failures, members, 1)
+                for i in members.tolist():
+                    state.failure_steps[i].append(k)
                 q, v = env.reinit(q, v, failed)
                 obs = robot.observation(q, v)
             if lap:

@@ -11,7 +11,7 @@ from tensordict import TensorDictBase
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
-from learners import rbf_numpy
+from learners import rbf_fused, rbf_numpy
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
     linear_value,
@@ -27,7 +27,7 @@ from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
 ACTION_OFFSETS = ("none", "lqr")
-KERNELS = ("torch", "numpy")
+KERNELS = ("torch", "numpy", "fused")
 
 
 @dataclass
@@ -72,9 +72,10 @@ class RBFActorCriticConfig(LearnerConfig):
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
     kernel: str = "torch"
-    """torch, or numpy: the same step in numpy (learners/rbf_numpy.py), the learner's part of a
-    step ~2× cheaper at B = 1 but not bit-identical to torch's (docs/results/speed.md); for
-    the plain eq. 9–11 with one robot per member."""
+    """torch; numpy: the same step in numpy (learners/rbf_numpy.py), the learner's part of a
+    step ~2× cheaper at B = 1; or fused: one compiled pass per member (learners/rbf_fused.py,
+    needs numba), the cheapest at every B. numpy and fused are not bit-identical to torch
+    (docs/results/speed.md) and run the plain eq. 9–11 with one robot per member."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -106,7 +107,7 @@ class RBFActorCriticConfig(LearnerConfig):
         if self.kernel not in KERNELS:
             raise ConfigError(f"{p}.kernel", self.kernel, ", ".join(KERNELS))
         switches = ("critic_trace", "actor_trace", "critic_lr_normalized", "actor_tanh_gradient")
-        if self.kernel == "numpy" and any(getattr(self, s) for s in switches):
+        if self.kernel != "torch" and any(getattr(self, s) for s in switches):
             on = next(s for s in switches if getattr(self, s))
             raise ConfigError(f"{p}.kernel", self.kernel, f"torch when {p}.{on} is set")
         if self.critic_lr_normalized:
@@ -141,8 +142,11 @@ class RBFActorCritic(Learner):
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
         self.num_envs = n_env = env.num_envs
-        if cfg.kernel == "numpy" and n_env > 1:
+        if cfg.kernel != "torch" and n_env > 1:
             raise ConfigError("learner.kernel", cfg.kernel, "torch when num_envs > 1")
+        if cfg.kernel == "fused" and not rbf_fused.available():
+            allowed = "torch or numpy (fused needs numba: pip install 'pinrl[fast]')"
+            raise ConfigError("learner.kernel", cfg.kernel, allowed)
         self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
         self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
         # member b's generator draws the noise of its K robots: [B, K·nu] per step
@@ -163,6 +167,7 @@ class RBFActorCritic(Learner):
             None  # (x', φ(x')) of the last update
         )
         self.prior: LQROffset | None = None  # u_LQR(x) with action_offset: lqr; set by bind()
+        self._fused = rbf_fused.FusedKernel(self) if cfg.kernel == "fused" else None
 
     def bind(self, env) -> RBFActorCritic:
         """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""
@@ -227,6 +232,9 @@ class RBFActorCritic(Learner):
         if cfg.kernel == "numpy":
             rbf_numpy.act(self, td)
             return td
+        if self._fused is not None:
+            self._fused.act(self, td)
+            return td
         phi = self._features(td["observation"])
         w, w_a = self.critic_weight, self.actor_weight
         b, k = w.shape[0], self.num_envs  # phi [B·K, F]: member b's K robots
@@ -255,6 +263,9 @@ class RBFActorCritic(Learner):
         cfg = self.cfg
         if cfg.kernel == "numpy":
             rbf_numpy.update(self, td)
+            return td
+        if self._fused is not None:
+            self._fused.update(self, td)
             return td
         phi, nxt = td["features"], td["next"]
         failed, reward = (x if x.dim() == 1 else x.reshape(-1)  # [B, 1] from an env's step

@@ -25,6 +25,7 @@ from framework.control.evaluation import evaluate_run
 from framework.robot import ROBOTS
 from framework.tools.cli import CommandParser, UsageError, positive_int, positive_ints, run_command
 from framework.trainer import build, train
+from learners import rbf_fused
 
 
 def best_time(fn: Callable[[], None], repeat: int) -> float:
@@ -149,16 +150,20 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
 
     cfg = reference_config(sim_time)
     numpy_s = best_time(lambda: paper_loop(cfg, 0), repeat)
-    paper, lqr = results["paper"], results["lqr"]
-    rows = [
-        ("one paper run / the numpy loop", paper[1]["wall_s"] / numpy_s, TARGETS["b1"]),
-        ("one paper run, learner.kernel=numpy (opt-in) / the numpy loop",
-         results["paper_numpy"][1]["wall_s"] / numpy_s, TARGETS["b1"]),
-        (f"{batch} seeds in one batch / one numpy run", paper[batch]["wall_s"] / numpy_s,
-         TARGETS["batch"]),
-        (f"{batch}-seed paper run / {batch}-seed LQR run",
-         paper[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
-    ]  # fmt: skip
+    lqr, rows = results["lqr"], []
+    for key, label in (("paper", ""), ("paper_numpy", ", learner.kernel=numpy (opt-in)"),
+                       ("paper_fused", ", learner.kernel=fused (opt-in)")):  # fmt: skip
+        run = results.get(key, {})
+        if 1 in run:
+            rows.append((f"one paper run{label} / the numpy loop", run[1]["wall_s"] / numpy_s,
+                         TARGETS["b1"]))  # fmt: skip
+        if batch in run and batch != 1:
+            rows += [
+                (f"{batch} seeds in one batch{label} / one numpy run",
+                 run[batch]["wall_s"] / numpy_s, TARGETS["batch"]),
+                (f"{batch}-seed paper run{label} / {batch}-seed LQR run",
+                 run[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
+            ]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
     return [
         f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
@@ -235,6 +240,9 @@ def _main(argv: list[str] | None) -> int | None:
     runs = [("paper run", "paper", [], (1, args.batch)),
             ("paper run, learner.kernel=numpy", "paper_numpy", ["learner.kernel=numpy"], (1,)),
             ("LQR reference", "lqr", ["experiment=lqr_pendulum"], (1, args.batch))]  # fmt: skip
+    if rbf_fused.available():  # numba installed (pinrl[fast])
+        runs.insert(2, ("paper run, learner.kernel=fused", "paper_fused",
+                        ["learner.kernel=fused"], (1, args.batch)))  # fmt: skip
     if args.no_runs:
         runs, lines = [], []
     for label, key, overrides, batches in runs:

@@ -14,19 +14,22 @@ import time
 from framework.config import compose_train_config
 from framework.stages import STAGES, StageTimer
 from framework.trainer import train
+from learners import rbf_fused
 
 
-def stage_us(batch: int, sim_time: float) -> dict[str, float]:
-    """µs per control step of each stage of a paper run of ``batch`` seeds, and its features."""
+def stage_us(batch: int, sim_time: float, kernel: str = "torch") -> dict[str, float]:
+    """µs per control step of each stage of a paper run of ``batch`` seeds with
+    ``learner.kernel``, and of its features."""
     cfg = compose_train_config(
-        [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1"]
-    )
+        [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1",
+         f"learner.kernel={kernel}"]
+    )  # fmt: skip
     timer = StageTimer()
     result = train(cfg, timer=timer)
     per_step = {s: timer.seconds[s] / cfg.steps * 1e6 for s in STAGES}
     learner, env = result.learner, result.env
     features = getattr(learner, "features", None)
-    if features is not None:
+    if features is not None and kernel == "torch":  # the other kernels compute φ inside
         obs = env.robot.observation(result.q, result.v)
         features(obs)
         reps = max(20, 20000 // batch)
@@ -39,28 +42,32 @@ def stage_us(batch: int, sim_time: float) -> dict[str, float]:
 
 
 def stage_table(results: dict, batch: int, sim_time: float = 20.0) -> list[str]:
-    """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``."""
+    """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``, for the
+    default kernel and (with numba) ``learner.kernel=fused``."""
     rows = []
     results["stages"] = {}
-    for b in (1, batch):
-        s = stage_us(b, sim_time)
-        results["stages"][b] = s
-        paper = results.get("paper", {}).get(b)  # the headline run of this batch, if timed
-        eval_us = float("nan")
-        if paper:
-            steps = paper["env_steps_per_s"] * paper["wall_s"] / b
-            eval_us = paper["eval_s"] / steps * 1e6
-        feats = s.get("features", float("nan"))
-        rows.append(
-            f"| {b} | {s['total']:.1f} | {s['physics']:.1f} | {s['learner']:.1f} | {feats:.1f} "
-            f"| {s['logging']:.1f} | {s['loop']:.1f} | {eval_us:.1f} |"
-        )
+    kernels = ("torch", "fused") if rbf_fused.available() else ("torch",)
+    for kernel in kernels:
+        key = "paper" if kernel == "torch" else f"paper_{kernel}"
+        for b in (1, batch):
+            s = stage_us(b, sim_time, kernel)
+            results["stages"][f"{kernel} {b}"] = s
+            paper = results.get(key, {}).get(b)  # the headline run of this batch, if timed
+            eval_us = float("nan")
+            if paper:
+                steps = paper["env_steps_per_s"] * paper["wall_s"] / b
+                eval_us = paper["eval_s"] / steps * 1e6
+            feats = s.get("features", float("nan"))
+            rows.append(
+                f"| {kernel} | {b} | {s['total']:.1f} | {s['physics']:.1f} | {s['learner']:.1f} "
+                f"| {feats:.1f} | {s['logging']:.1f} | {s['loop']:.1f} | {eval_us:.1f} |"
+            )
     return [
         f"where a paper run's loop time goes ({sim_time:g} s runs with a stage timer; µs per "
         "control step of all B robots; evaluation: after the loop, spread over its steps)",
         "",
-        "| batch | loop | physics | learner | of which features | logging | rest of loop "
-        "| evaluation |",
-        "| ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        "| learner.kernel | batch | loop | physics | learner | of which features | logging "
+        "| rest of loop | evaluation |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
         *rows,
     ]

@@ -15,16 +15,20 @@ def test_bench_prints_one_table_with_ratios(capsys):
     assert "| LQR reference, 0.1 s | 4 |" in out
     assert "| paper run, learner.kernel=numpy, 0.1 s | 1 |" in out
     assert "| one paper run, learner.kernel=numpy (opt-in) / the numpy loop |" in out
+    assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
+    assert "| 4-seed paper run, learner.kernel=fused (opt-in) / 4-seed LQR run |" in out
     assert (
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out
     )
-    for b in (1, 4):  # the stage table: every stage measured, summing to the loop's time
-        (row,) = [line for line in out.splitlines() if line.startswith(f"| {b} | ")]
+    for kernel, b in ((k, b) for k in ("torch", "fused") for b in (1, 4)):
+        # the stage table: every stage measured, summing to the loop's time
+        (row,) = [line for line in out.splitlines() if line.startswith(f"| {kernel} | {b} | ")]
         loop, physics, learner, features, logging, rest, _ = map(
-            float, row.strip("|").split("|")[1:]
+            float, row.strip("|").split("|")[2:]
         )
-        assert min(physics, learner, features, logging, rest) > 0
+        assert min(physics, learner, logging, rest) > 0
+        assert features > 0 if kernel == "torch" else features != features  # fused: NaN
         assert abs(physics + learner + logging + rest - loop) < 0.01 * loop + 0.2
     rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
     assert len(rows) == 2

@@ -1,0 +1,118 @@
+"""learner.kernel=fused: the paper's step as one compiled pass, against the torch kernel."""
+
+from __future__ import annotations
+
+from copy import deepcopy
+
+import numpy as np
+import pytest
+import torch
+from tensordict import TensorDict
+
+from framework.errors import ConfigError
+from framework.learner import EnvInfo
+from framework.trainer import build, train
+from learners import rbf_fused
+from learners.features import RBFConfig, RBFFeatures
+from learners.rbf_actor_critic import RBFActorCritic, RBFActorCriticConfig
+from tests.conftest import train_config
+
+pytestmark = pytest.mark.skipif(not rbf_fused.available(), reason="numba is not installed")
+
+
+@pytest.mark.parametrize(
+    "overrides",
+    [(), ("learner.failure_value=reinit", "learner.failure_penalty=0.5"),
+     ("learner.failure_value=next", "learner.clip_action=false"), ("learner.action_offset=lqr",),
+     ("starts.mode=uniform", "pushes.rate=1.0", "pushes.size=[0.3]", "log.td_gram_every=5")],
+    ids=["paper", "reinit", "next", "residual", "starts-pushes-gram"],
+)  # fmt: skip
+def test_the_fused_kernel_learns_what_the_torch_kernel_learns(overrides):
+    # the same equations: the same failures, and weights, log and TD moments equal up to
+    # rounding (the sums run in another order), over 3 members × 20 s
+    over = ("num_seeds=3", "seed=40", "sim_time=20", "log.members=3", *overrides)
+    ref, fast = train(train_config(*over)), train(train_config(*over, "learner.kernel=fused"))
+    assert fast.failure_steps == ref.failure_steps
+    assert sum(map(len, ref.failure_steps)) > 0 or "learner.action_offset=lqr" in overrides
+    for name in ("critic_weight", "actor_weight"):
+        a, b = getattr(ref.learner, name), getattr(fast.learner, name)
+        assert a.abs().max() > 1e-3  # it learnt something
+        torch.testing.assert_close(b, a, rtol=0, atol=1e-9)
+    torch.testing.assert_close(fast.log, ref.log, rtol=0, atol=1e-9)
+    if ref.td_moments is not None:
+        assert fast.td_moments is not None
+        for name in ("a", "b", "c"):
+            a, b = getattr(ref.td_moments, name), getattr(fast.td_moments, name)
+            torch.testing.assert_close(b, a, rtol=0, atol=1e-9)
+
+
+def test_the_fused_kernel_resumes_bit_for_bit():
+    over = ("sim_time=2", "learner.kernel=fused")
+    full = train(train_config(*over))
+    saved = []  # a checkpoint holds the live buffers: copied when it is made
+    train(
+        train_config(*over, "checkpoint_every=70"),
+        on_checkpoint=lambda c: saved.append(deepcopy(c)),
+    )
+    resumed = train(train_config(*over), resume=saved[0])
+    assert torch.equal(full.learner.critic_weight, resumed.learner.critic_weight)
+    assert torch.equal(full.learner.actor_weight, resumed.learner.actor_weight)
+    assert resumed.failure_steps == full.failure_steps
+
+
+def test_weights_written_after_an_update_are_read_by_the_next_act():
+    # the update leaves V̂(x') and A(x') for the next act; a write to w or w_a in between
+    # (here: a checkpoint loaded) must void them
+    result = train(train_config("sim_time=1", "learner.kernel=fused"))
+    learner = result.learner
+    obs = result.env.robot.observation(result.q, result.v)
+    td = TensorDict({"observation": obs}, batch_size=[1])
+    learner.act(td)
+    nxt = TensorDict(
+        {"observation": obs, "reward": torch.ones(1, dtype=torch.float64),
+         "terminated": torch.zeros(1, dtype=torch.bool)}, batch_size=[1],
+    )  # fmt: skip
+    td.set("next", nxt)
+    learner.update(td)  # the cache now holds V̂(obs) with the new weights
+    learner.critic_weight.mul_(2.0)
+    learner.actor_weight.mul_(-1.0)
+    learner.act(td)
+    torch.testing.assert_close(td["state_value"], learner.value(obs), rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize(
+    "cfg",
+    [RBFConfig(), RBFConfig(num_centres=[5, 7, 3], low=[-1, -2, 0], high=[1, 2, 3]),
+     RBFConfig(num_centres=[4, 9], low=[-1, -1], high=[1, 1], size=[0.7, 5.0])],
+    ids=["paper", "3-d padded", "sizes"],
+)  # fmt: skip
+def test_the_fused_features_are_the_torch_features(cfg):
+    # two exponentials per dimension (a geometric recurrence from the nearest centre) instead
+    # of n_d: equal to rounding, on and far off the grid; NaN in gives NaN out
+    d = len(cfg.num_centres)
+    zero = torch.zeros(1, d, dtype=torch.float64)
+    info = EnvInfo(1, d, 1, torch.ones(1), reinit_observation=zero, dt=0.01, seeds=[0])
+    learner = RBFActorCritic(RBFActorCriticConfig(rbf=cfg, kernel="fused"), info)
+    kernel, feats = learner._fused, RBFFeatures(cfg)
+    lo, hi = feats.axis_centres.amin(-1).numpy(), feats.axis_centres.amax(-1).numpy()
+    x = lo + (hi - lo) * (4 * np.random.default_rng(0).random((2000, len(lo))) - 1.5)
+    ref = feats.torch_forward(torch.from_numpy(x)).numpy()
+    out = np.empty_like(ref)
+    for b in range(len(x)):
+        rbf_fused._phi_row(x[b], kernel.grid, kernel.counts, kernel.p, out[b])
+    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14)
+    rbf_fused._phi_row(np.full(len(lo), np.nan), kernel.grid, kernel.counts, kernel.p, out[0])
+    assert np.isnan(out[0]).all()
+
+
+@pytest.mark.parametrize(
+    "overrides, message",
+    [(("learner.kernel=fused", "learner.actor_trace=0.5"),
+      r"learner\.kernel='?fused'?.*allowed: torch when learner\.actor_trace is set"),
+     (("learner.kernel=fused", "num_envs=2"),
+      r"learner\.kernel='?fused'?.*allowed: torch when num_envs > 1")],
+    ids=["trace", "num_envs"],
+)  # fmt: skip
+def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, message):
+    with pytest.raises(ConfigError, match=message):
+        build(train_config(*overrides))
