@@ -35,12 +35,15 @@ from learners.mlp import ACTIVATIONS, BatchedMLP, MemberScale, member_norm
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 from learners.residual import LQROffset
+from learners.tanh_normal import tanh_normal_log_prob
 
 ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
 CURVES = ("step", "reward", "return", "scale", "loss_objective", "loss_critic")
 """Recorded per rollout: its last control step; per member its mean reward and mean GAE return
 (value target), σ, and its clipped objective and value losses on the rollout after the epochs."""
 OFFSETS = ("none", "equilibrium", "lqr")
+LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
+"""All that ClipPPOLoss reads of a minibatch (advantage given, no value clipping)."""
 
 
 @dataclass
@@ -165,10 +168,14 @@ class PPO(Learner):
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon,
                                 entropy_bonus=cfg.entropy_coef > 0,
                                 entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
-                                loss_critic_type="l2", normalize_advantage=False)  # fmt: skip
+                                loss_critic_type="l2", normalize_advantage=False,
+                                log_explained_variance=False)  # fmt: skip
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic,
                        average_gae=False, time_dim=2)  # fmt: skip
         self.actor_net = actor_net  # the export reads its loc outputs
+        # per step: the actor's and critic's modules without their TensorDict wrappers (a
+        # tuple: not registered again, so the state_dict keeps its keys)
+        self._fast = (params.module, critic_net)
         self.params = [*actor_net.parameters(), *extractor.parameters(), *critic_net.parameters()]
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
         self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
@@ -236,21 +243,22 @@ class PPO(Learner):
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """Sample a ~ TanhNormal(loc(x), scale(x)) over ±u_max from each member's own noise;
         the mean action once exploration has ended (``explore_until``)."""
-        obs = td["observation"]
-        x = obs.view(self.b, self.k, -1)
-        dist, tdx = self._dist(x)
+        obs = td.get("observation")
+        params, critic_net = self._fast  # self.actor's and self.critic's modules, directly
+        x = self.norm._apply_transform(obs.view(self.b, self.k, -1))
+        loc, scale = params(x)
+        value, kw = critic_net(x), self.actor.module[-1].distribution_kwargs  # its low, high
         n = self.noise.next().view(self.b, self.k, self.nu)
         if not self.exploring:
             n = torch.zeros_like(n)
-        loc, scale = tdx["loc"], tdx["scale"]
         a = self.u_max * torch.tanh(loc + scale * n)
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
-        value = self.critic(TensorDict({"observation": x}, batch_size=x.shape[:-1]))
+        log_prob = tanh_normal_log_prob(a, loc, scale, kw["low"], kw["high"])
         td.update({
             "action": (a.reshape(-1, self.nu) + self._offset(obs)),
             "ppo_action": a.reshape(-1, self.nu),
-            "action_log_prob": dist.log_prob(a).reshape(-1),
-            "state_value": value["state_value"].reshape(-1),
+            "action_log_prob": log_prob.reshape(-1),
+            "state_value": value.reshape(-1),
             "noise": n.reshape(-1, self.nu),
             "noise_std": scale.mean(-1).reshape(-1) * self.exploring,
         })  # fmt: skip
@@ -264,29 +272,25 @@ class PPO(Learner):
     def update(self, td: TensorDictBase) -> TensorDictBase:
         """Store the transition; after ``rollout_steps`` steps, learn from the rollout."""
         b, k, t = self.b, self.k, self.t
-        reward = td["next", "reward"].reshape(-1)
+        reward = td.get(("next", "reward")).reshape(-1)
         finite = torch.isfinite(reward)
-        failed = td["next", "terminated"].reshape(-1)
-        nxt = td["next", "observation"]
+        failed = td.get(("next", "terminated")).reshape(-1)
+        nxt = td.get(("next", "observation"))
         x_next = nxt.view(b, k, -1)
         with torch.no_grad():
-            v_next = self.critic(TensorDict({"observation": x_next}, batch_size=[b, k]))
-        v_next = v_next["state_value"].reshape(-1)
-        delta = reward + self.cfg.gamma * v_next * (~failed) - td["state_value"]
+            v_next = self._fast[1](self.norm._apply_transform(x_next))
+        delta = reward + self.cfg.gamma * v_next.reshape(-1) * (~failed) - td.get("state_value")
         td.set("td_error", torch.where(finite, delta, torch.nan))
         if not self.exploring:  # deployed: the mean action, nothing more to learn
             return td
         self.steps += 1
-        row = self.buffer[:, :, t]
-        shape = (b, k)
-        row["observation"] = td["observation"].view(*shape, -1)
-        row["action"] = td["ppo_action"].view(*shape, -1)
-        row["action_log_prob"] = td["action_log_prob"].view(shape)
-        row["next", "observation"] = nxt.view(*shape, -1)
-        row["next", "reward"] = torch.where(finite, reward, 0.0).view(*shape, 1)
-        row["next", "terminated"] = failed.view(*shape, 1)
-        row["next", "done"] = failed.view(*shape, 1)
-        self.buffer[:, :, t] = row
+        for key, v in (("observation", td.get("observation")), ("action", td.get("ppo_action")),
+                       ("action_log_prob", td.get("action_log_prob")),
+                       (("next", "observation"), nxt),
+                       (("next", "reward"), torch.where(finite, reward, 0.0)),
+                       (("next", "terminated"), failed), (("next", "done"), failed)):  # fmt: skip
+            row = self.buffer.get(key)[:, :, t]  # step t of the rollout, in place
+            row.copy_(v.view(row.shape))
         self.t += 1
         if self.t == self.cfg.rollout_steps:
             self._learn()
@@ -310,15 +314,12 @@ class PPO(Learner):
         flat = data.view(b, -1)  # [B, K·T]
         n, mb = flat.shape[1], cfg.minibatch_size
         sums: dict[str, float] = {}
+        rows, columns = torch.arange(b)[:, None], [(k, flat.get(k)) for k in LOSS_KEYS]
         for _ in range(cfg.epochs):
             order = torch.stack([torch.randperm(n, generator=g) for g in self.samplers])
             for start in range(0, n - mb + 1, mb):
                 idx = order[:, start : start + mb]
-                rows = torch.arange(b)[:, None]
-                batch = TensorDict(
-                    {key: flat.get(key)[rows, idx] for key in flat.keys(True, True)},
-                    batch_size=[b, mb],
-                )
+                batch = TensorDict({k: v[rows, idx] for k, v in columns}, batch_size=[b, mb])
                 with torch.enable_grad():  # the online loop runs under no_grad
                     losses = self.loss(batch)
                     total = sum(v for key, v in losses.items() if key.startswith("loss_"))

@@ -7,10 +7,12 @@ import copy
 import pytest
 import torch
 from tensordict import TensorDict
+from torchrl.modules import TanhNormal
 
 from framework.errors import ConfigError
 from framework.trainer import build, train
 from learners.mlp import MemberScale
+from learners.tanh_normal import tanh_normal_log_prob
 from tests.conftest import train_config
 
 PPO = ("experiment=pendulum_ppo", "num_envs=4", "learner.rollout_steps=16",
@@ -64,6 +66,19 @@ def test_a_resumed_run_equals_the_uninterrupted_one(switches):
         assert torch.equal(a, b)
     curves, again = full.learner.learning_curves(), resumed.learner.learning_curves()
     assert curves.keys() == again.keys() and all(torch.equal(curves[k], again[k]) for k in curves)
+
+
+@pytest.mark.parametrize("u_max", [1.0, 2.5])
+def test_the_per_step_log_prob_is_tanh_normals_bit_for_bit(u_max):
+    g = torch.Generator().manual_seed(1)
+    loc = torch.randn(3, 5, 2, generator=g, dtype=torch.float64) * 3
+    scale = torch.rand(3, 5, 2, generator=g, dtype=torch.float64) + 0.05
+    high = torch.full((2,), u_max, dtype=torch.float64)
+    a = (torch.rand(3, 5, 2, generator=g, dtype=torch.float64) * 2 - 1) * u_max
+    a[0, 0] = u_max * (1 - 1e-6)  # near the bound, as act clamps
+    a[0, 1] = -u_max
+    dist = TanhNormal(loc, scale, low=-high, high=high)
+    assert torch.equal(tanh_normal_log_prob(a, loc, scale, -high, high), dist.log_prob(a))
 
 
 def test_a_state_independent_scale_is_one_learned_sigma_per_member_and_joint():
