@@ -91,6 +91,24 @@ def stat_signals(td: TensorDict) -> torch.Tensor:
     )
 
 
+def row_quantiles(x: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
+    """``torch.quantile(x, q, dim=1).T`` ([S, n] → [S, len(q)]) by its own arithmetic (ranks
+    q·(n − 1), ``lerp`` between the order statistics either side; NaN if a row has one), but
+    the order statistics from ``np.partition`` rather than a full sort: at [5, 1024] torch's
+    sort takes ~190 µs here, the partition ~80. The same numbers (tested), but where −0.0 and
+    +0.0 tie either sort may pick either, so a zero quantile's sign may differ."""
+    ranks = q * (x.shape[1] - 1)
+    below, above = ranks.long(), ranks.ceil().long()
+    xs = x.numpy()
+    part = np.partition(xs, np.union1d(below.numpy(), above.numpy()), axis=1)
+    lo = torch.from_numpy(part[:, below.numpy()])
+    out = lo.lerp_(torch.from_numpy(part[:, above.numpy()]), ranks - below)
+    nan_rows = np.isnan(xs).any(1)
+    if nan_rows.any():
+        out[torch.from_numpy(nan_rows)] = float("nan")
+    return out
+
+
 def log_columns(env: PinocchioEnv) -> list[str]:
     """Names of the per-step record's columns."""
     robot = env.robot
@@ -273,6 +291,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     m = state.log.shape[1]
     rows = slice(0, m * k_envs, k_envs)  # robot 0 of members 0 … m − 1
     every_row = m == n  # the log holds every robot (one robot per member, all logged)
+    sensors = (lambda: (env.last_sensors,)) if env.sensor_names else tuple  # the log's columns
     log, failures = state.log.numpy(), state.failures.numpy()  # views: written in place
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
@@ -328,7 +347,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             value = td["state_value"]
             if m:  # one numpy concatenate into the row: a fraction of torch.cat's cost at small B
                 row = [x.numpy() for x in (td["observation"], action, value, td["td_error"],
-                       td["noise_std"], env.last_sensors, *((push,) if pushes.active else ()),
+                       td["noise_std"], *sensors(), *((push,) if pushes.active else ()),
                        failed, diverged)]  # fmt: skip
                 if not every_row:  # robot 0 of members 0 … m − 1
                     row = [x[rows] for x in row]
@@ -343,12 +362,15 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 if state.task_error_sum is not None:  # the state reached, before any re-init
                     state.task_error_sum += per_member(robot.task_error(q, v), k_envs, "mean")
             if stats is not None and k % every == 0 and k // every < len(stats):
-                stats[k // every] = torch.quantile(stat_signals(td), quantiles, dim=1).T
+                stats[k // every] = row_quantiles(stat_signals(td), quantiles)
             if lap:
                 lap("logging")
             if failed.numpy().any():  # numpy on views: a fraction of torch's per-op cost
                 members = np.flatnonzero(failed.numpy()) // k_envs
-                np.add.at(failures, members, 1)
+                if k_envs == 1:  # each member once
+                    failures[members] += 1
+                else:  # a member's K robots may fail together
+                    np.add.at(failures, members, 1)
                 for i in members.tolist():
                     state.failure_steps[i].append(k)
                 q, v = env.reinit(q, v, failed)

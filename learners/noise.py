@@ -31,8 +31,12 @@ class NoiseTable(nn.Module):
         return self._at[0]
 
     def _refill(self) -> None:
+        # each member's draws into a contiguous block, then one transposing copy (writing
+        # them straight into the step-major table strides every draw; the same numbers)
+        block = torch.empty(len(self.generators), self.chunk, self.dim, dtype=torch.float64)
         for i, g in enumerate(self.generators):
-            self._table[:, i] = torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64)
+            torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64, out=block[i])
+        self._table.copy_(block.transpose(0, 1))
         self._rows = list(self._table.unbind(0))
         self._at[1] = 0
 

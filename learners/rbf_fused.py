@@ -19,179 +19,19 @@ file. Only the plain eq. 9–11 with one robot per member run here, as with ``ke
 
 from __future__ import annotations
 
-import math
+from importlib.util import find_spec
 
 import numpy as np
 import torch
 from tensordict import TensorDictBase
-
-try:
-    import numba
-except ImportError:  # the config refuses kernel=fused in one line (RBFActorCritic)
-    numba = None
 
 FAILURE_MODES = {"zero": 0, "reinit": 1, "next": 2}
 """learner.failure_value → the kernel's code for V̂(x') at a failure."""
 
 
 def available() -> bool:
-    """Whether numba is installed (``pinrl[fast]``)."""
-    return numba is not None
-
-
-def _jit(fn=None, inline: str = "never"):
-    """numba.njit with this module's options (cached on disk); the function itself without
-    numba. reassoc: sums may be reordered (vectorised); contract: a·b + c may be one rounding."""
-    if fn is None:
-        return lambda f: _jit(f, inline)
-    if numba is None:
-        return fn
-    flags = {"reassoc", "contract"}
-    return numba.njit(cache=True, nogil=True, error_model="numpy", fastmath=flags, inline=inline)(
-        fn
-    )
-
-
-@_jit(inline="always")
-def _phi_row(x, grid, counts, p, out):
-    """φ(x) [K] into out: one normalized 1-D Gaussian per dimension, then their outer product,
-    last dimension fastest (sec. III).
-
-    On dimension i the centres are c_j = c_0 + j h and z_j = s(x − c_j) = t − jα (α = s h),
-    so a_{j+1}/a_j = exp(2α z_j − α²) and each ratio is the one before times G = exp(−2α²):
-    from the nearest centre (a = 1, the softmax's shift) outwards every ratio is ≤ 1, and
-    the n_i exponentials are 2 (grid[i] = c_0, s, α, G)."""
-    for i in range(grid.shape[0]):
-        c0, s, alpha, g = grid[i, 0], grid[i, 1], grid[i, 2], grid[i, 3]
-        n = counts[i]
-        t = (x[i] - c0) * s
-        if not math.isfinite(t):  # NaN or ±inf in: NaN out, as the torch kernel gives
-            for j in range(n):
-                p[i, j] = np.nan
-            continue
-        top = min(max(round(t / alpha), 0.0), n - 1.0)  # the nearest centre
-        near = int(top)
-        z = t - near * alpha
-        p[i, near] = 1.0
-        total, e, r = 1.0, 1.0, math.exp(2.0 * alpha * z - alpha * alpha)
-        for j in range(near + 1, n):  # upwards
-            e *= r
-            r *= g
-            p[i, j] = e
-            total += e
-        e, r = 1.0, math.exp(-2.0 * alpha * z - alpha * alpha)
-        for j in range(near - 1, -1, -1):  # downwards
-            e *= r
-            r *= g
-            p[i, j] = e
-            total += e
-        inv = 1.0 / total
-        for j in range(n):
-            p[i, j] *= inv
-    if grid.shape[0] == 2:  # the common case, written out: the compiler vectorises it
-        m = counts[1]
-        for j in range(counts[0]):
-            f = p[0, j]
-            for k in range(m):
-                out[j * m + k] = f * p[1, k]
-        return
-    n = counts[0]
-    for j in range(n):
-        out[j] = p[0, j]
-    for i in range(1, grid.shape[0]):  # expand in place from the back: new[j·m + l] = old[j]·p_l
-        m = counts[i]
-        for j in range(n - 1, -1, -1):
-            f = out[j]
-            for k in range(m):
-                out[j * m + k] = f * p[i, k]
-        n *= m
-
-
-@_jit
-def act_kernel(obs, cached, cache_obs, cache_value, cache_pre, phi, w, w_a, noise, sigma0,
-               v_max, floor, u_max, clip, grid, counts, p,
-               value, sigma, u):  # fmt: skip
-    """V̂ = φᵀw (eq. 2), A = φᵀw_a, σ from V̂ (sec. I-C), u = u_max·tanh(A) + σn (eq. 11).
-
-    A member whose x equals the x' of the last update (``cached``) takes φ, V̂ and A from
-    it; the others' φ(x) are computed into ``phi``."""
-    nu = w_a.shape[2]
-    for b in range(obs.shape[0]):
-        same = cached
-        if same:
-            for i in range(obs.shape[1]):
-                if obs[b, i] != cache_obs[b, i]:
-                    same = False
-        if same:
-            value[b] = cache_value[b]
-            for j in range(nu):
-                u[b, j] = cache_pre[b, j]
-        else:
-            row = phi[b]
-            _phi_row(obs[b], grid, counts, p, row)
-            v = 0.0
-            for k in range(len(row)):
-                v += row[k] * w[b, k]
-            value[b] = v
-            for j in range(nu):
-                a = 0.0
-                for k in range(len(row)):
-                    a += row[k] * w_a[b, k, j]
-                u[b, j] = a
-        s = 1.0 - value[b] / v_max  # σ = σ0·clip(1 − V̂/V_max, floor, 1); NaN stays NaN
-        if s < floor:
-            s = floor
-        if s > 1.0:
-            s = 1.0
-        sigma[b] = sigma0 * s
-        for j in range(nu):
-            a = u_max * math.tanh(u[b, j]) + sigma[b] * noise[b, j]  # eq. 11
-            if clip:
-                if a > u_max:
-                    a = u_max
-                if a < -u_max:
-                    a = -u_max
-            u[b, j] = a
-
-
-@_jit
-def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr, actor_lr,
-                  penalty, mode, reinit_phi, grid, counts, p, next_phi, store,
-                  direction, delta, cache_obs, cache_value, cache_pre):  # fmt: skip
-    """φ(x'), δ (eq. 6), w += η δ (φ − γφ') (eq. 9), w_a += η_A δ n φ (eq. 10), in place; then
-    V̂(x') and A(x') with the new weights into the cache the next act reads. ``store``: also
-    write φ − γφ' into ``direction``."""
-    nu, many_reinit = w_a.shape[2], reinit_phi.shape[0] > 1
-    for b in range(phi.shape[0]):
-        x, nphi, wb = phi[b], next_phi[b], w[b]
-        _phi_row(next_obs[b], grid, counts, p, nphi)
-        src, g = nphi, gamma  # the direction is φ − g·src
-        if failed[b] and mode == 0:  # V̂(x') = 0 at a failure
-            src, g = x, 0.0
-        elif failed[b] and mode == 1:  # V̂(x') = V̂(re-initial state)
-            src = reinit_phi[b if many_reinit else 0]
-        dot = 0.0
-        for k in range(len(x)):
-            dot += (x[k] - g * src[k]) * wb[k]
-        d = reward[b] - penalty * failed[b] - dot  # eq. 6
-        delta[b] = d
-        step = d if math.isfinite(d) else 0.0  # a diverged row moves no weight
-        c, v = critic_lr * step, 0.0
-        for k in range(len(x)):
-            e = x[k] - g * src[k]
-            if store:
-                direction[b, k] = e
-            wb[k] += c * e  # eq. 9
-            v += nphi[k] * wb[k]
-        cache_value[b] = v
-        for j in range(nu):
-            a, pre = actor_lr * step * noise[b, j], 0.0
-            for k in range(len(x)):
-                w_a[b, k, j] += x[k] * a  # eq. 10
-                pre += nphi[k] * w_a[b, k, j]
-            cache_pre[b, j] = pre
-        for i in range(next_obs.shape[1]):
-            cache_obs[b, i] = next_obs[b, i]
+    """Whether numba is installed (``pinrl[fast]``); checked without importing it."""
+    return find_spec("numba") is not None
 
 
 class FusedKernel:
@@ -203,6 +43,9 @@ class FusedKernel:
     """
 
     def __init__(self, learner):
+        from learners import rbf_fused_kernels  # numba's import: only for a fused learner
+
+        self.k = rbf_fused_kernels
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
         pad = feats.axis_pad
@@ -246,21 +89,23 @@ class FusedKernel:
         d, k, nu = self.grid.shape[0], self.phi_np[0].shape[1], learner.actor_weight.shape[-1]
         rows, vec = np.zeros((0, d)), np.zeros(0)
         phi, w_a, u = np.zeros((0, k)), np.zeros((0, k, nu)), np.zeros((0, nu))
-        act_kernel(rows, False, rows, vec, u, phi, phi, w_a, u, self.sigma0, self.v_max,
+        self.k.act_kernel(rows, False, rows, vec, u, phi, phi, w_a, u, self.sigma0, self.v_max,
                    self.floor, self.u_max, self.clip, self.grid, self.counts,
                    self.p, vec, vec, u)  # fmt: skip
-        update_kernel(phi, rows, vec, np.zeros(0, bool), u, phi, w_a, self.gamma,
+        self.k.update_kernel(phi, rows, vec, np.zeros(0, bool), u, phi, phi, self.gamma,
                       self.critic_lr, self.actor_lr, self.penalty, self.mode,
                       learner.reinit_features.numpy(), self.grid, self.counts,
                       self.p, phi, True, phi, vec, rows, vec, u)  # fmt: skip
 
     def _views(self, learner) -> tuple:
-        """(w, w_a, their numpy views, the re-initial φ's), made again only if the learner's
-        buffers were replaced; a new w or w_a also voids the cached V̂(x') and A(x')."""
+        """(w, w_a, their numpy views, the re-initial φ's, w_a as [B, K·nu]), made again only
+        if the learner's buffers were replaced; a new w or w_a voids the cached V̂(x'), A(x')."""
         buffers, views = learner._buffers, self._weight_views
         w, w_a = buffers["critic_weight"], buffers["actor_weight"]
         if views is None or views[0] is not w or views[1] is not w_a:
-            views = (w, w_a, w.numpy(), w_a.numpy(), buffers["reinit_features"].numpy())
+            w_a_np = w_a.numpy()  # [B, K, nu], and for the update [B, K·nu], both views
+            flat = w_a_np.reshape(len(w_a_np), -1)
+            views = (w, w_a, w.numpy(), w_a_np, buffers["reinit_features"].numpy(), flat)
             self._weight_views, self.cached_for = views, None
         return views
 
@@ -268,12 +113,12 @@ class FusedKernel:
         """Eq. 11 and the keys the torch kernel writes: features, state_value, noise_std,
         noise, action (each a new tensor, but ``features``: valid until the next update)."""
         obs = td["observation"]
-        w, w_a, w_np, w_a_np, _ = self._views(learner)
+        w, w_a, w_np, w_a_np, _, _ = self._views(learner)
         cached = self.cached_for == (w._version, w_a._version)  # nothing else wrote them
         n = learner.noise.next()
         b, nu = w_np.shape[0], w_a_np.shape[-1]
         value, sigma, u = np.empty(b), np.empty(b), np.empty((b, nu))
-        act_kernel(obs.numpy(), cached, self.cache_obs, self.cache_value, self.cache_pre,
+        self.k.act_kernel(obs.numpy(), cached, self.cache_obs, self.cache_value, self.cache_pre,
                    self.phi_np[self.turn], w_np, w_a_np, n.numpy(), self.sigma0, self.v_max,
                    self.floor, self.u_max, self.clip, self.grid, self.counts,
                    self.p, value, sigma, u)  # fmt: skip
@@ -289,12 +134,12 @@ class FusedKernel:
         """Eq. 6, 9 and 10 in place; writes ``td_error``, and ``td_direction`` = φ − γφ' if
         the learner's ``wants_td_direction``."""
         nxt, turn = td["next"], self.turn
-        w, w_a, w_np, w_a_np, reinit_phi = self._views(learner)
+        w, w_a, w_np, _, reinit_phi, w_a_flat = self._views(learner)
         failed = nxt["terminated"].numpy().reshape(-1)
         delta, store = np.empty(len(failed)), learner.wants_td_direction
-        update_kernel(td["features"].numpy(), nxt["observation"].numpy(),
+        self.k.update_kernel(td["features"].numpy(), nxt["observation"].numpy(),
                       nxt["reward"].numpy().reshape(-1), failed, td["noise"].numpy(), w_np,
-                      w_a_np, self.gamma, self.critic_lr, self.actor_lr, self.penalty,
+                      w_a_flat, self.gamma, self.critic_lr, self.actor_lr, self.penalty,
                       self.mode, reinit_phi, self.grid, self.counts, self.p,
                       self.phi_np[1 - turn], store, self.direction_np[turn], delta,
                       self.cache_obs, self.cache_value, self.cache_pre)  # fmt: skip

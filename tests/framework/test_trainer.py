@@ -77,3 +77,28 @@ def test_the_stage_timer_accounts_for_the_loops_wall_time():
     assert set(timer.seconds) == set(STAGES) and min(timer.seconds.values()) > 0
     spent = sum(timer.seconds.values())
     assert 0.9 * r.wall_time <= spent <= r.wall_time
+
+
+def test_the_quantiles_over_members_are_torch_quantiles_bit_for_bit():
+    # the trainer takes order statistics from np.partition instead of torch's full sort;
+    # ties, NaN and inf rows included, the values must be torch.quantile's (both sorts may
+    # place a tied −0.0 and +0.0 either way, so the sign of a zero quantile may differ)
+    from framework.trainer import STAT_QUANTILES, row_quantiles
+
+    q = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
+    g = torch.Generator().manual_seed(0)
+    for n in (2, 3, 64, 1024, 4097):
+        for trial in range(20):
+            x = torch.randn(5, n, generator=g, dtype=torch.float64)
+            x[1] = x[1].round()
+            x[2, ::3] = -0.0 if trial % 2 else 0.0
+            if trial % 3 == 0:
+                x[3, n // 2] = float("nan")
+            if trial % 4 == 0:
+                x[4, 0] = float("inf")
+            expected = torch.quantile(x, q, dim=1).T
+            got = row_quantiles(x, q)
+            assert torch.equal(got.isnan(), expected.isnan()), (n, trial)
+            assert torch.equal(got.nan_to_num(7.0), expected.nan_to_num(7.0)), (n, trial)
+            nonzero = expected != 0
+            assert torch.equal(got.signbit()[nonzero], expected.signbit()[nonzero])

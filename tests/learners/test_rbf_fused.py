@@ -94,14 +94,17 @@ def test_the_fused_features_are_the_torch_features(cfg):
     info = EnvInfo(1, d, 1, torch.ones(1), reinit_observation=zero, dt=0.01, seeds=[0])
     learner = RBFActorCritic(RBFActorCriticConfig(rbf=cfg, kernel="fused"), info)
     kernel, feats = learner._fused, RBFFeatures(cfg)
+    from learners import rbf_fused_kernels
+
     lo, hi = feats.axis_centres.amin(-1).numpy(), feats.axis_centres.amax(-1).numpy()
     x = lo + (hi - lo) * (4 * np.random.default_rng(0).random((2000, len(lo))) - 1.5)
     ref = feats.torch_forward(torch.from_numpy(x)).numpy()
     out = np.empty_like(ref)
     for b in range(len(x)):
-        rbf_fused._phi_row(x[b], kernel.grid, kernel.counts, kernel.p, out[b])
+        rbf_fused_kernels._phi_row(x[b], kernel.grid, kernel.counts, kernel.p, out[b])
     np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14)
-    rbf_fused._phi_row(np.full(len(lo), np.nan), kernel.grid, kernel.counts, kernel.p, out[0])
+    nan = np.full(len(lo), np.nan)
+    rbf_fused_kernels._phi_row(nan, kernel.grid, kernel.counts, kernel.p, out[0])
     assert np.isnan(out[0]).all()
 
 
