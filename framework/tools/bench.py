@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import json
 import platform
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 
@@ -164,15 +166,41 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
                 (f"{batch}-seed paper run{label} / {batch}-seed LQR run",
                  run[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
             ]  # fmt: skip
+    notes = []
+    if 1 in results.get("paper_fused", {}):  # what the loop times leave out: numba's cache load
+        extra = setup_seconds(["learner.kernel=fused"], repeat) - setup_seconds([], repeat)
+        with_setup = (results["paper_fused"][1]["wall_s"] + extra) / numpy_s
+        rows.append(("the same, with the fused kernel's extra set-up counted", with_setup,
+                     TARGETS["b1"]))  # fmt: skip
+        results["fused_extra_setup_s"] = extra
+        notes = [f"learner.kernel=fused sets up {extra:.2f} s longer than the torch kernel in a "
+                 "new process (numba and its cache of the compiled passes load)", ""]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
     return [
         f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
         f" {sim_time:g} s, one seed: {numpy_s:.3f} s",
         "",
+        *notes,
         "| ratio | measured | target |",
         "| --- | ---: | ---: |",
         *(f"| {name} | {value:.2f}× | ≤ {target:g}× |" for name, value, target in rows),
     ]
+
+
+def setup_seconds(overrides: list[str], repeat: int = 3) -> float:
+    """Seconds ``build`` of a one-seed paper run takes in a new process (imports excluded), the
+    best of ``repeat`` processes."""
+    code = (
+        "import sys, time\n"
+        "from framework.config import compose_train_config\n"
+        "from framework.trainer import build\n"
+        "t0 = time.perf_counter()\n"
+        "build(compose_train_config(sys.argv[1:]))\n"
+        "print(time.perf_counter() - t0)\n"
+    )
+    runs = [subprocess.run([sys.executable, "-c", code, *overrides], capture_output=True,
+                           text=True, check=True) for _ in range(repeat)]  # fmt: skip
+    return min(float(r.stdout.split()[-1]) for r in runs)
 
 
 def learner_table(results: dict, repeat: int, steps: int) -> list[str]:

@@ -17,6 +17,7 @@ def test_bench_prints_one_table_with_ratios(capsys):
     assert "| one paper run, learner.kernel=numpy (opt-in) / the numpy loop |" in out
     assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
     assert "| 4-seed paper run, learner.kernel=fused (opt-in) / 4-seed LQR run |" in out
+    assert "| the same, with the fused kernel's extra set-up counted |" in out
     assert (
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out
