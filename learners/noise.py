@@ -24,6 +24,7 @@ class NoiseTable(nn.Module):
         self._table = torch.empty(chunk, len(self.seeds), dim, dtype=torch.float64)
         """Step-major [chunk, B, dim]: step j's draws are one contiguous block."""
         self._rows: list[torch.Tensor] = []  # the table's steps as views (a list index per step)
+        self._block: torch.Tensor | None = None  # member-major draws, before the table
 
     @property
     def step(self) -> int:
@@ -31,12 +32,17 @@ class NoiseTable(nn.Module):
         return self._at[0]
 
     def _refill(self) -> None:
-        # each member's draws into a contiguous block, then one transposing copy (writing
-        # them straight into the step-major table strides every draw; the same numbers)
-        block = torch.empty(len(self.generators), self.chunk, self.dim, dtype=torch.float64)
+        # each member's draws into its contiguous block, then per entry one 2-D transposing
+        # copy into the step-major table (the same numbers; drawing straight into the table
+        # strides every draw, and a 3-D transposing copy is ~5× slower than 2-D ones)
+        if self._block is None:
+            self._block = torch.empty(len(self.generators), self.chunk, self.dim,
+                                      dtype=torch.float64)  # fmt: skip
+        rows = self._block.unbind(0)
         for i, g in enumerate(self.generators):
-            torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64, out=block[i])
-        self._table.copy_(block.transpose(0, 1))
+            torch.randn(self.chunk, self.dim, generator=g, dtype=torch.float64, out=rows[i])
+        for j in range(self.dim):
+            self._table[:, :, j].copy_(self._block[:, :, j].T)
         self._rows = list(self._table.unbind(0))
         self._at[1] = 0
 

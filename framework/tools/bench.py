@@ -276,8 +276,9 @@ def _main(argv: list[str] | None) -> int | None:
     for label, key, overrides, batches in runs:
         results[key] = {}
         for b in batches:
-            # one seed: the best of --repeat runs, as the numpy loop it is compared with
-            r = paper_run(b, args.sim_time, overrides, args.repeat if b == 1 else 1)
+            # the best of --repeat runs (the numpy loop's timing is too): this shared machine
+            # only ever slows a run down, by up to ~20 % over minutes
+            r = paper_run(b, args.sim_time, overrides, args.repeat)
             results[key][b] = r
             lines.append(
                 f"| {label}, {args.sim_time:g} s | {b} | {r['wall_s']:.2f} | "
