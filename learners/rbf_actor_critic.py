@@ -72,10 +72,10 @@ class RBFActorCriticConfig(LearnerConfig):
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
     kernel: str = "torch"
-    """torch; numpy: the same step in numpy (learners/rbf_numpy.py), the learner's part of a
-    step ~2× cheaper at B = 1; or fused: one compiled pass per member (learners/rbf_fused.py,
-    needs numba), the cheapest at every B. numpy and fused are not bit-identical to torch
-    (docs/results/speed.md) and run the plain eq. 9–11 with one robot per member."""
+    """torch; numpy: the same step in numpy (learners/rbf_numpy.py, the plain eq. 9–11 only),
+    the learner's part of a step ~2× cheaper at B = 1; or fused: one compiled pass per member
+    (learners/rbf_fused.py, needs numba; every switch), the cheapest at every B. Both run one
+    robot per member and are not bit-identical to torch (docs/results/speed.md)."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -107,7 +107,7 @@ class RBFActorCriticConfig(LearnerConfig):
         if self.kernel not in KERNELS:
             raise ConfigError(f"{p}.kernel", self.kernel, ", ".join(KERNELS))
         switches = ("critic_trace", "actor_trace", "critic_lr_normalized", "actor_tanh_gradient")
-        if self.kernel != "torch" and any(getattr(self, s) for s in switches):
+        if self.kernel == "numpy" and any(getattr(self, s) for s in switches):
             on = next(s for s in switches if getattr(self, s))
             raise ConfigError(f"{p}.kernel", self.kernel, f"torch when {p}.{on} is set")
         if self.critic_lr_normalized:

@@ -14,7 +14,8 @@ one rounding, so trajectories part after a few hundred steps the way two seeds' 
 docs/results/speed.md gives its measured effect on results and on speed.
 
 Needs numba (``pip install 'pinrl[fast]'``); compiled once per machine and cached beside this
-file. Only the plain eq. 9–11 with one robot per member run here, as with ``kernel: numpy``.
+file. Every switch of the torch kernel runs here (normalized η, traces, the tanh gradient),
+with one robot per member.
 """
 
 from __future__ import annotations
@@ -81,6 +82,13 @@ class FusedKernel:
         self.u_max, self.clip, self.gamma = float(c.u_max), bool(c.clip_action), float(c.gamma)
         self.critic_lr, self.actor_lr = float(c.critic_lr), float(c.actor_lr)
         self.penalty, self.mode = float(c.failure_penalty), FAILURE_MODES[c.failure_value]
+        self.switches = (  # normalized η, γλ of the critic trace, γλ_A of the actor's (< 0: none),
+            bool(c.critic_lr_normalized),  # and the tanh gradient with its u_max
+            float(c.gamma * c.critic_trace) if c.critic_trace else -1.0,
+            float(c.gamma * c.actor_trace) if c.actor_trace else -1.0,
+            bool(c.actor_tanh_gradient),
+            float(c.u_max),
+        )
         self._compile(learner)
 
     def _compile(self, learner) -> None:
@@ -93,19 +101,24 @@ class FusedKernel:
                    self.floor, self.u_max, self.clip, self.grid, self.counts,
                    self.p, vec, vec, u)  # fmt: skip
         self.k.update_kernel(phi, rows, vec, np.zeros(0, bool), u, phi, phi, self.gamma,
-                      self.critic_lr, self.actor_lr, self.penalty, self.mode,
-                      learner.reinit_features.numpy(), self.grid, self.counts,
-                      self.p, phi, True, phi, vec, rows, vec, u)  # fmt: skip
+                             self.critic_lr, self.actor_lr, self.penalty, self.mode,
+                             learner.reinit_features.numpy(), self.grid, self.counts, self.p,
+                             phi, True, phi, vec, rows, vec, u, *self.switches[:2], phi,
+                             self.switches[2], phi, *self.switches[3:])  # fmt: skip
 
     def _views(self, learner) -> tuple:
-        """(w, w_a, their numpy views, the re-initial φ's, w_a as [B, K·nu]), made again only
-        if the learner's buffers were replaced; a new w or w_a voids the cached V̂(x'), A(x')."""
+        """(w, w_a, their numpy views, the re-initial φ's, w_a as [B, K·nu], the critic and
+        actor traces as [B, K·…] or empty), made again only if the learner's buffers were
+        replaced; a new w or w_a voids the cached V̂(x') and A(x')."""
         buffers, views = learner._buffers, self._weight_views
         w, w_a = buffers["critic_weight"], buffers["actor_weight"]
         if views is None or views[0] is not w or views[1] is not w_a:
             w_a_np = w_a.numpy()  # [B, K, nu], and for the update [B, K·nu], both views
             flat = w_a_np.reshape(len(w_a_np), -1)
-            views = (w, w_a, w.numpy(), w_a_np, buffers["reinit_features"].numpy(), flat)
+            traces = [buffers.get(name) for name in ("critic_trace", "actor_trace")]
+            traces = [np.zeros((0, 0)) if t is None else t.numpy().reshape(len(t), -1)
+                      for t in traces]  # fmt: skip
+            views = (w, w_a, w.numpy(), w_a_np, buffers["reinit_features"].numpy(), flat, *traces)
             self._weight_views, self.cached_for = views, None
         return views
 
@@ -113,7 +126,7 @@ class FusedKernel:
         """Eq. 11 and the keys the torch kernel writes: features, state_value, noise_std,
         noise, action (each a new tensor, but ``features``: valid until the next update)."""
         obs = td["observation"]
-        w, w_a, w_np, w_a_np, _, _ = self._views(learner)
+        w, w_a, w_np, w_a_np = self._views(learner)[:4]
         cached = self.cached_for == (w._version, w_a._version)  # nothing else wrote them
         n = learner.noise.next()
         b, nu = w_np.shape[0], w_a_np.shape[-1]
@@ -134,15 +147,17 @@ class FusedKernel:
         """Eq. 6, 9 and 10 in place; writes ``td_error``, and ``td_direction`` = φ − γφ' if
         the learner's ``wants_td_direction``."""
         nxt, turn = td["next"], self.turn
-        w, w_a, w_np, _, reinit_phi, w_a_flat = self._views(learner)
+        w, w_a, w_np, _, reinit_phi, w_a_flat, critic_trace, actor_trace = self._views(learner)
         failed = nxt["terminated"].numpy().reshape(-1)
         delta, store = np.empty(len(failed)), learner.wants_td_direction
         self.k.update_kernel(td["features"].numpy(), nxt["observation"].numpy(),
-                      nxt["reward"].numpy().reshape(-1), failed, td["noise"].numpy(), w_np,
-                      w_a_flat, self.gamma, self.critic_lr, self.actor_lr, self.penalty,
-                      self.mode, reinit_phi, self.grid, self.counts, self.p,
-                      self.phi_np[1 - turn], store, self.direction_np[turn], delta,
-                      self.cache_obs, self.cache_value, self.cache_pre)  # fmt: skip
+                             nxt["reward"].numpy().reshape(-1), failed, td["noise"].numpy(),
+                             w_np, w_a_flat, self.gamma, self.critic_lr, self.actor_lr,
+                             self.penalty, self.mode, reinit_phi, self.grid, self.counts, self.p,
+                             self.phi_np[1 - turn], store, self.direction_np[turn], delta,
+                             self.cache_obs, self.cache_value, self.cache_pre, *self.switches[:2],
+                             critic_trace, self.switches[2], actor_trace,
+                             *self.switches[3:])  # fmt: skip
         self.cached_for = (w._version, w_a._version)
         self.turn = 1 - turn
         td.set("td_error", torch.from_numpy(delta))

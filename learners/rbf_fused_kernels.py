@@ -127,12 +127,21 @@ def act_kernel(obs, cached, cache_obs, cache_value, cache_pre, phi, w, w_a, nois
 
 @_jit
 def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr, actor_lr,
-                  penalty, mode, reinit_phi, grid, counts, p, next_phi, store,
-                  direction, delta, cache_obs, cache_value, cache_pre):  # fmt: skip
+                  penalty, mode, reinit_phi, grid, counts, p, next_phi, store, direction, delta,
+                  cache_obs, cache_value, cache_pre, normalized, critic_decay, critic_trace,
+                  actor_decay, actor_trace, tanh_gradient, u_max):  # fmt: skip
     """φ(x'), δ (eq. 6), w += η δ (φ − γφ') (eq. 9), w_a += η_A δ n φ (eq. 10), in place; then
-    V̂(x') and A(x') with the new weights into the cache the next act reads. w_a is [B, K·nu]
-    (a view); ``store``: also write φ − γφ' into ``direction``."""
+    V̂(x') and A(x') with the new weights into the cache the next act reads. w_a and the actor
+    trace are [B, K·nu] (views); ``store``: also write φ − γφ' into ``direction``.
+
+    The switches, as in :meth:`RBFActorCritic._robust_steps`: ``normalized`` η/‖φ − γφ'‖²;
+    a critic trace z ← γλ z + (φ − γφ') (``critic_decay`` = γλ ≥ 0; < 0: none); an actor
+    trace z_a ← γλ_A z_a + n φ (``actor_decay``); ``tanh_gradient`` n·u_max(1 − tanh²A(x));
+    traces are zeroed after a failure's step."""
     nu, many_reinit = cache_pre.shape[1], reinit_phi.shape[0] > 1
+    plain = nu == 1 and not normalized and critic_decay < 0 and actor_decay < 0
+    plain = plain and not tanh_gradient
+    gain = np.empty(nu)
     for b in range(phi.shape[0]):
         x, nphi, wb, wa = phi[b], next_phi[b], w[b], w_a[b]
         _phi_row(next_obs[b], grid, counts, p, nphi)
@@ -141,9 +150,15 @@ def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr
             src, g = x, 0.0
         elif failed[b] and mode == 1:  # V̂(x') = V̂(re-initial state)
             src = reinit_phi[b if many_reinit else 0]
-        dot = 0.0
-        for k in range(len(x)):
-            dot += (x[k] - g * src[k]) * wb[k]
+        dot, square = 0.0, 0.0
+        if normalized:
+            for k in range(len(x)):
+                e = x[k] - g * src[k]
+                dot += e * wb[k]
+                square += e * e
+        else:
+            for k in range(len(x)):
+                dot += (x[k] - g * src[k]) * wb[k]
         if store:
             for k in range(len(x)):
                 direction[b, k] = x[k] - g * src[k]
@@ -151,7 +166,10 @@ def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr
         delta[b] = d
         step = d if math.isfinite(d) else 0.0  # a diverged row moves no weight
         c, v = critic_lr * step, 0.0
-        if nu == 1:  # one actuator (the paper's): both steps in one pass
+        if normalized:  # η/‖φ − γφ'‖²: the step removes the fraction η of δ
+            c = d * (critic_lr / max(square, 1e-12))
+            c = c if math.isfinite(c) else 0.0
+        if plain:  # the paper's eq. 9 and 10, one actuator: both steps in one pass
             a, pre = actor_lr * step * noise[b, 0], 0.0
             for k in range(len(x)):
                 wb[k] += c * (x[k] - g * src[k])  # eq. 9
@@ -160,15 +178,43 @@ def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr
                 pre += nphi[k] * wa[k]
             cache_value[b], cache_pre[b, 0] = v, pre
         else:
-            for k in range(len(x)):
-                wb[k] += c * (x[k] - g * src[k])  # eq. 9
-                v += nphi[k] * wb[k]
+            if critic_decay >= 0:
+                z = critic_trace[b]
+                for k in range(len(x)):
+                    z[k] = z[k] * critic_decay + (x[k] - g * src[k])
+                    wb[k] += c * z[k]  # eq. 9 along the trace
+                    v += nphi[k] * wb[k]
+                if failed[b]:
+                    z[:] = 0.0
+            else:
+                for k in range(len(x)):
+                    wb[k] += c * (x[k] - g * src[k])  # eq. 9
+                    v += nphi[k] * wb[k]
             cache_value[b] = v
             for j in range(nu):
-                a, pre = actor_lr * step * noise[b, j], 0.0
-                for k in range(len(x)):
-                    wa[k * nu + j] += x[k] * a  # eq. 10
-                    pre += nphi[k] * wa[k * nu + j]
+                gain[j] = noise[b, j]
+                if tanh_gradient:  # ∂u/∂w_a = u_max(1 − tanh²A)φ, folded into n
+                    pre = 0.0
+                    for k in range(len(x)):
+                        pre += x[k] * wa[k * nu + j]
+                    t = math.tanh(pre)
+                    gain[j] *= u_max * (1.0 - t * t)
+            a = actor_lr * step
+            for j in range(nu):
+                pre = 0.0
+                if actor_decay >= 0:
+                    za = actor_trace[b]
+                    for k in range(len(x)):
+                        i = k * nu + j
+                        za[i] = za[i] * actor_decay + x[k] * gain[j]
+                        wa[i] += za[i] * a  # eq. 10 along the trace
+                        pre += nphi[k] * wa[i]
+                else:
+                    for k in range(len(x)):
+                        wa[k * nu + j] += x[k] * (a * gain[j])  # eq. 10
+                        pre += nphi[k] * wa[k * nu + j]
                 cache_pre[b, j] = pre
+            if failed[b] and actor_decay >= 0:
+                actor_trace[b, :] = 0.0
         for i in range(next_obs.shape[1]):
             cache_obs[b, i] = next_obs[b, i]

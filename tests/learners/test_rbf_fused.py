@@ -24,8 +24,17 @@ pytestmark = pytest.mark.skipif(not rbf_fused.available(), reason="numba is not 
     "overrides",
     [(), ("learner.failure_value=reinit", "learner.failure_penalty=0.5"),
      ("learner.failure_value=next", "learner.clip_action=false"), ("learner.action_offset=lqr",),
-     ("starts.mode=uniform", "pushes.rate=1.0", "pushes.size=[0.3]", "log.td_gram_every=5")],
-    ids=["paper", "reinit", "next", "residual", "starts-pushes-gram"],
+     ("starts.mode=uniform", "pushes.rate=1.0", "pushes.size=[0.3]", "log.td_gram_every=5"),
+     ("learner.critic_lr_normalized=true", "learner.critic_lr=0.5", "learner.critic_trace=0.5",
+      "learner.actor_trace=0.9", "learner.failure_value=reinit"),
+     ("learner.actor_tanh_gradient=true", "learner.actor_trace=0.5", "starts.mode=uniform"),
+     ("robot=cartpole", "learner.rbf.num_centres=[3,3,4,4]", "learner.rbf.low=[-1,-0.3,-1,-1]",
+      "learner.rbf.high=[1,0.3,1,1]", "learner.critic_trace=0.3"),
+     ("robot=leg_swing", "learner.rbf.num_centres=[3,3,3,2,2,2]",
+      "learner.rbf.low=[-1,-1,-1,-2,-2,-2]", "learner.rbf.high=[1,1,1,2,2,2]",
+      "learner.actor_tanh_gradient=true", "learner.actor_trace=0.5")],
+    ids=["paper", "reinit", "next", "residual", "starts-pushes-gram", "normalized-traces",
+         "tanh-gradient", "cartpole-4d", "leg-3-actuators"],
 )  # fmt: skip
 def test_the_fused_kernel_learns_what_the_torch_kernel_learns(overrides):
     # the same equations: the same failures, and weights, log and TD moments equal up to
@@ -110,11 +119,9 @@ def test_the_fused_features_are_the_torch_features(cfg):
 
 @pytest.mark.parametrize(
     "overrides, message",
-    [(("learner.kernel=fused", "learner.actor_trace=0.5"),
-      r"learner\.kernel='?fused'?.*allowed: torch when learner\.actor_trace is set"),
-     (("learner.kernel=fused", "num_envs=2"),
+    [(("learner.kernel=fused", "num_envs=2"),
       r"learner\.kernel='?fused'?.*allowed: torch when num_envs > 1")],
-    ids=["trace", "num_envs"],
+    ids=["num_envs"],
 )  # fmt: skip
 def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, message):
     with pytest.raises(ConfigError, match=message):

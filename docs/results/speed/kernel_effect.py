@@ -1,11 +1,11 @@
-"""The effect of an opt-in ``learner.kernel`` (numpy or fused) on the paper run's results.
+"""The effect of an opt-in ``learner.kernel`` (numpy or fused) on an experiment's results.
 
-20 seeds (100–119, not the ones the kernels were written on), 120 s each, in one batch per
-kernel, against the torch kernel: how many seeds fail at exactly the same steps, how far the
-final weights are apart, and each kernel's success and basin (the share of 121 test starts
-the learned controller holds, over the LQR's).
+20 seeds (100–119, not the ones the kernels were written on), the experiment's sim_time, in
+one batch per kernel, against the torch kernel: how many seeds fail at exactly the same
+steps, how far the final weights are apart, and each kernel's success and basin (the share of
+the test starts the learned controller holds, over the LQR's).
 
-    OMP_NUM_THREADS=1 .venv/bin/python docs/results/speed/kernel_effect.py fused
+    OMP_NUM_THREADS=1 .venv/bin/python docs/results/speed/kernel_effect.py fused [experiment]
 """
 
 import json
@@ -18,14 +18,17 @@ from framework.control.evaluation import evaluate_run
 from framework.trainer import train
 
 kernel = sys.argv[1] if len(sys.argv) > 1 else "fused"
-over = ["num_seeds=20", "seed=100", "sim_time=120", "log.progress=false", "log.members=0"]
+experiment = sys.argv[2] if len(sys.argv) > 2 else "paper_pendulum"
+over = [f"experiment={experiment}", "num_seeds=20", "seed=100", "log.progress=false",
+        "log.members=0"]  # fmt: skip
 a = train(compose_train_config(over))
 b = train(compose_train_config([*over, f"learner.kernel={kernel}"]))
 basin_a, basin_b = evaluate_run(a), evaluate_run(b)
 out = {
     "kernel": kernel,
+    "experiment": experiment,
     "seeds": "100-119",
-    "sim_time": 120,
+    "sim_time": a.cfg.sim_time,
     "identical_failure_steps": sum(x == y for x, y in zip(a.failure_steps, b.failure_steps)),
     "failures_torch": a.failures.tolist(),
     f"failures_{kernel}": b.failures.tolist(),
@@ -46,4 +49,5 @@ out = {
 }
 text = json.dumps(out)
 print(text)
-Path(__file__).with_name(f"{kernel}_kernel_effect_{date.today()}.json").write_text(text + "\n")
+name = f"{kernel}_kernel_effect_{experiment}_{date.today()}.json"
+Path(__file__).with_name(name).write_text(text + "\n")
