@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from copy import deepcopy
-
 import numpy as np
 import pytest
 import torch
@@ -16,6 +14,7 @@ from learners import rbf_fused
 from learners.features import RBFConfig, RBFFeatures
 from learners.rbf_actor_critic import RBFActorCritic, RBFActorCriticConfig
 from tests.conftest import train_config
+from tests.learners.kernel_checks import assert_learns_like_torch, assert_resumes_bit_for_bit
 
 pytestmark = pytest.mark.skipif(not rbf_fused.available(), reason="numba is not installed")
 
@@ -37,36 +36,11 @@ pytestmark = pytest.mark.skipif(not rbf_fused.available(), reason="numba is not 
          "tanh-gradient", "cartpole-4d", "leg-3-actuators"],
 )  # fmt: skip
 def test_the_fused_kernel_learns_what_the_torch_kernel_learns(overrides):
-    # the same equations: the same failures, and weights, log and TD moments equal up to
-    # rounding (the sums run in another order), over 3 members × 20 s
-    over = ("num_seeds=3", "seed=40", "sim_time=20", "log.members=3", *overrides)
-    ref, fast = train(train_config(*over)), train(train_config(*over, "learner.kernel=fused"))
-    assert fast.failure_steps == ref.failure_steps
-    assert sum(map(len, ref.failure_steps)) > 0 or "learner.action_offset=lqr" in overrides
-    for name in ("critic_weight", "actor_weight"):
-        a, b = getattr(ref.learner, name), getattr(fast.learner, name)
-        assert a.abs().max() > 1e-3  # it learnt something
-        torch.testing.assert_close(b, a, rtol=0, atol=1e-9)
-    torch.testing.assert_close(fast.log, ref.log, rtol=0, atol=1e-9)
-    if ref.td_moments is not None:
-        assert fast.td_moments is not None
-        for name in ("a", "b", "c"):
-            a, b = getattr(ref.td_moments, name), getattr(fast.td_moments, name)
-            torch.testing.assert_close(b, a, rtol=0, atol=1e-9)
+    assert_learns_like_torch("fused", overrides)
 
 
 def test_the_fused_kernel_resumes_bit_for_bit():
-    over = ("sim_time=2", "learner.kernel=fused")
-    full = train(train_config(*over))
-    saved = []  # a checkpoint holds the live buffers: copied when it is made
-    train(
-        train_config(*over, "checkpoint_every=70"),
-        on_checkpoint=lambda c: saved.append(deepcopy(c)),
-    )
-    resumed = train(train_config(*over), resume=saved[0])
-    assert torch.equal(full.learner.critic_weight, resumed.learner.critic_weight)
-    assert torch.equal(full.learner.actor_weight, resumed.learner.actor_weight)
-    assert resumed.failure_steps == full.failure_steps
+    assert_resumes_bit_for_bit("fused")
 
 
 def test_weights_written_after_an_update_are_read_by_the_next_act():
