@@ -171,21 +171,12 @@ class StartDistribution:
         x = torch.stack([self.draw(i) for i in range(len(self.generators))])
         return x[:, : self.nq].contiguous(), x[:, self.nq :].contiguous()
 
-    def _reinit_arrays(self) -> tuple[np.ndarray, np.ndarray]:
-        """numpy views of the re-initial states (made again if those tensors were replaced)."""
-        cached = self.__dict__.get("_reinit_views")
-        if cached is None or cached[0] is not self.q_reinit or cached[1] is not self.v_reinit:
-            cached = (self.q_reinit, self.v_reinit, self.q_reinit.numpy(), self.v_reinit.numpy())
-            self._reinit_views = cached
-        return cached[2], cached[3]
-
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] re-initialised."""
         if not self.generators:  # a selection: numpy on views, a fraction of torch's cost
             m = mask.numpy()[:, None]
-            q_re, v_re = self._reinit_arrays()
-            return (torch.from_numpy(np.where(m, q_re, q.numpy())),
-                    torch.from_numpy(np.where(m, v_re, v.numpy())))  # fmt: skip
+            return (torch.from_numpy(np.where(m, self.q_reinit.numpy(), q.numpy())),
+                    torch.from_numpy(np.where(m, self.v_reinit.numpy(), v.numpy())))  # fmt: skip
         q, v = q.clone(), v.clone()
         for i in mask.nonzero().flatten().tolist():
             x = self.draw(i)

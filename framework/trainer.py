@@ -291,7 +291,6 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     m = state.log.shape[1]
     rows = slice(0, m * k_envs, k_envs)  # robot 0 of members 0 … m − 1
     every_row = m == n  # the log holds every robot (one robot per member, all logged)
-    sensors = (lambda: (env.last_sensors,)) if env.sensor_names else tuple  # the log's columns
     log, failures = state.log.numpy(), state.failures.numpy()  # views: written in place
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
@@ -347,7 +346,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             value = td["state_value"]
             if m:  # one numpy concatenate into the row: a fraction of torch.cat's cost at small B
                 row = [x.numpy() for x in (td["observation"], action, value, td["td_error"],
-                       td["noise_std"], *sensors(), *((push,) if pushes.active else ()),
+                       td["noise_std"], *((env.last_sensors,) if env.sensor_names else ()),
+                       *((push,) if pushes.active else ()),
                        failed, diverged)]  # fmt: skip
                 if not every_row:  # robot 0 of members 0 … m − 1
                     row = [x[rows] for x in row]

@@ -63,11 +63,9 @@ class FusedKernel:
         self.p = np.empty((d, n_max))
         k, nu = feats.num_features, learner.actor_weight.shape[-1]
         self.phi = [torch.zeros(b, k, dtype=torch.float64) for _ in range(2)]
-        self.direction = [torch.zeros(b, k, dtype=torch.float64) for _ in range(2)]
-        self.phi_np, self.direction_np = (
-            [x.numpy() for x in self.phi],
-            [x.numpy() for x in self.direction],
-        )
+        self.phi_np = [x.numpy() for x in self.phi]
+        self.direction: list[torch.Tensor] | None = None  # φ − γφ', two like φ, when recorded
+        self._unwritten = np.zeros((0, k))  # the update's direction argument when not recorded
         self.turn = 0
         self.cache_obs = np.zeros((b, d))
         self.cache_value, self.cache_pre = np.zeros(b), np.zeros((b, nu))
@@ -82,8 +80,8 @@ class FusedKernel:
         self.u_max, self.clip, self.gamma = float(c.u_max), bool(c.clip_action), float(c.gamma)
         self.critic_lr, self.actor_lr = float(c.critic_lr), float(c.actor_lr)
         self.penalty, self.mode = float(c.failure_penalty), FAILURE_MODES[c.failure_value]
-        self.switches = (  # normalized η, γλ of the critic trace, γλ_A of the actor's (< 0: none),
-            bool(c.critic_lr_normalized),  # and the tanh gradient with its u_max
+        self.switches = (  # the update's last arguments: normalized η, γλ of the critic trace,
+            bool(c.critic_lr_normalized),  # γλ_A of the actor's (< 0: none), the tanh gradient
             float(c.gamma * c.critic_trace) if c.critic_trace else -1.0,
             float(c.gamma * c.actor_trace) if c.actor_trace else -1.0,
             bool(c.actor_tanh_gradient),
@@ -103,8 +101,8 @@ class FusedKernel:
         self.k.update_kernel(phi, rows, vec, np.zeros(0, bool), u, phi, phi, self.gamma,
                              self.critic_lr, self.actor_lr, self.penalty, self.mode,
                              learner.reinit_features.numpy(), self.grid, self.counts, self.p,
-                             phi, True, phi, vec, rows, vec, u, *self.switches[:2], phi,
-                             self.switches[2], phi, *self.switches[3:])  # fmt: skip
+                             phi, True, phi, vec, rows, vec, u, phi, phi,
+                             *self.switches)  # fmt: skip
 
     def _views(self, learner) -> tuple:
         """(w, w_a, their numpy views, the re-initial φ's, w_a as [B, K·nu], the critic and
@@ -150,16 +148,19 @@ class FusedKernel:
         w, w_a, w_np, _, reinit_phi, w_a_flat, critic_trace, actor_trace = self._views(learner)
         failed = nxt["terminated"].numpy().reshape(-1)
         delta, store = np.empty(len(failed)), learner.wants_td_direction
+        if store and self.direction is None:  # allocated only for a run that records it
+            self.direction = [torch.zeros_like(x) for x in self.phi]
+        direction = self.direction[turn] if store else None
         self.k.update_kernel(td["features"].numpy(), nxt["observation"].numpy(),
                              nxt["reward"].numpy().reshape(-1), failed, td["noise"].numpy(),
                              w_np, w_a_flat, self.gamma, self.critic_lr, self.actor_lr,
                              self.penalty, self.mode, reinit_phi, self.grid, self.counts, self.p,
-                             self.phi_np[1 - turn], store, self.direction_np[turn], delta,
-                             self.cache_obs, self.cache_value, self.cache_pre, *self.switches[:2],
-                             critic_trace, self.switches[2], actor_trace,
-                             *self.switches[3:])  # fmt: skip
+                             self.phi_np[1 - turn], store,
+                             direction.numpy() if store else self._unwritten, delta,
+                             self.cache_obs, self.cache_value, self.cache_pre, critic_trace,
+                             actor_trace, *self.switches)  # fmt: skip
         self.cached_for = (w._version, w_a._version)
         self.turn = 1 - turn
         td.set("td_error", torch.from_numpy(delta))
         if store:
-            td.set("td_direction", self.direction[turn])
+            td.set("td_direction", direction)

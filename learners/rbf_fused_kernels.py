@@ -128,8 +128,8 @@ def act_kernel(obs, cached, cache_obs, cache_value, cache_pre, phi, w, w_a, nois
 @_jit
 def update_kernel(phi, next_obs, reward, failed, noise, w, w_a, gamma, critic_lr, actor_lr,
                   penalty, mode, reinit_phi, grid, counts, p, next_phi, store, direction, delta,
-                  cache_obs, cache_value, cache_pre, normalized, critic_decay, critic_trace,
-                  actor_decay, actor_trace, tanh_gradient, u_max):  # fmt: skip
+                  cache_obs, cache_value, cache_pre, critic_trace, actor_trace, normalized,
+                  critic_decay, actor_decay, tanh_gradient, u_max):  # fmt: skip
     """φ(x'), δ (eq. 6), w += η δ (φ − γφ') (eq. 9), w_a += η_A δ n φ (eq. 10), in place; then
     V̂(x') and A(x') with the new weights into the cache the next act reads. w_a and the actor
     trace are [B, K·nu] (views); ``store``: also write φ − γφ' into ``direction``.
