@@ -154,7 +154,8 @@ class LegBalance(Robot):
             self._local0[block], self._trig[i, block] = e0.ravel(), (e0 @ k).ravel()
             self._trig[n + i, block] = (e0 @ k @ k).ravel()
             self._levers.append(y.mass * np.append(y.lever, 1.0))
-        self._cache: tuple | None = None
+        self._cache: tuple | None = None  # (q, its version, its values, (cos tilt, CoM))
+        self._start_cache: tuple | None = None  # (cos tilt, CoM) of the re-initial state × B
         self._masses = np.array([y.mass for y in m.inertias[1:]])
         self._mass = self._masses.sum() + self.foot.mass
         self.q_up = self._upright()
@@ -194,8 +195,13 @@ class LegBalance(Robot):
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         """(whole-robot CoM [B, 3], the joints' world placements [B, 4, 4] each) at q [B, n]."""
         b, n = q.shape
-        trig = np.concatenate((np.sin(q), 1.0 - np.cos(q)), axis=1)
-        local = (self._local0 + trig @ self._trig).reshape(b, n, 4, 4)  # one BLAS call
+        trig = np.empty((b, 2 * n))  # [sin q, 1 − cos q], written in place (half the time of
+        np.sin(q, out=trig[:, :n])  # a concatenate of new arrays, the same numbers)
+        np.cos(q, out=trig[:, n:])
+        np.subtract(1.0, trig[:, n:], out=trig[:, n:])
+        local = trig @ self._trig  # one BLAS call
+        local += self._local0
+        local = local.reshape(b, n, 4, 4)
         weighted = self.foot.mass * self.foot.lever  # Σ m c over the bodies, the foot's first
         frames = []
         for k, lever in enumerate(self._levers):
@@ -203,18 +209,47 @@ class LegBalance(Robot):
             weighted = weighted + (frames[-1].reshape(4 * b, 4) @ lever).reshape(b, 4)[:, :3]
         return weighted / self._mass, frames
 
-    def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray, list]:
-        """(cos tilt [B], CoM [B, 3], frames) at q; reused while q is the same, unmodified tensor.
+    def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
+        """(cos tilt [B], CoM [B, 3]) at q; reused while q is the same, unmodified tensor.
 
-        The env asks failure, reward and (next period) sensors about the same q.
+        The env asks failure, reward and (next period) sensors about the same q. A loop's
+        re-initialisation makes a new q from the last one, the failed rows at the re-initial
+        state: then only those rows change, and they take the re-initial state's values
+        (:meth:`_patched`).
         """
-        if self._cache is not None and self._cache[0] is q and self._cache[1] == state_version(q):
-            return self._cache[2]
-        com, frames = self._kinematics(q.numpy())
+        cache = self._cache
+        if cache is not None and cache[0] is q and cache[1] == state_version(q):
+            return cache[3]
+        qn = q.numpy()
+        out = None if cache is None else self._patched(qn, cache[2], cache[3])
+        if out is None:
+            out = self._tilt_and_com(qn)
+        self._cache = (q, state_version(q), qn.copy(), out)
+        return out
+
+    def _tilt_and_com(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(cos tilt [B], CoM [B, 3]) at q [B, n], computed."""
+        com, frames = self._kinematics(q)
         rot = frames[-1][:, :3, :3]
         cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, rot) - 1.0) / 2.0, -1.0, 1.0)
-        self._cache = (q, state_version(q), (cos_tilt, com, frames))
-        return cos_tilt, com, frames
+        return cos_tilt, com
+
+    def _patched(self, q: np.ndarray, q_before: np.ndarray, before: tuple) -> tuple | None:
+        """The results at ``before``'s state ``q_before`` with the rows where q differs taken
+        from the re-initial state's, computed in a batch of the same size (so each row is the
+        same arithmetic as in a batch at q: bit for bit, tested); None where q is not that."""
+        if q.shape != q_before.shape:
+            return None
+        rows = np.flatnonzero((q != q_before).any(-1))  # NaN ≠ NaN: a changed row
+        q0 = self._reinit[: q.shape[1]]
+        if len(rows) > len(q) // 4 or not (q[rows] == q0).all():
+            return None
+        start = self._start_cache
+        if start is None or len(start[0]) != len(q):
+            start = self._start_cache = self._tilt_and_com(np.tile(q0, (len(q), 1)))
+        cos_tilt, com = before[0].copy(), before[1].copy()
+        cos_tilt[rows], com[rows] = start[0][rows], start[1][rows]
+        return cos_tilt, com
 
     def _upright(self) -> np.ndarray:
         """The posture with the ankle turned so that the whole robot's CoM is above the ankle."""
@@ -257,13 +292,13 @@ class LegBalance(Robot):
     # --- task ---------------------------------------------------------------------------------
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = (1 − w)·r_tilt + w·r_com ∈ [0, 1], each the pendulum's reward on its bound."""
-        cos_tilt, com, _ = self._state_kinematics(q)
+        cos_tilt, com = self._state_kinematics(q)
         return balance_reward(self.cfg, cos_tilt, com[:, 0])
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """Tilt ≥ tilt_bound, |CoM x| ≥ com_bound, or a source joint limit exceeded."""
         cfg = self.cfg
-        cos_tilt, com, _ = self._state_kinematics(q)
+        cos_tilt, com = self._state_kinematics(q)
         com_x = com[:, 0]
         failed = (cos_tilt <= math.cos(cfg.tilt_bound)) | (np.abs(com_x) >= cfg.com_bound)
         failed |= limit_failure(self.model, q.numpy(), v.numpy(), cfg.limit_margin)
@@ -285,7 +320,7 @@ class LegBalance(Robot):
         less their weight; the motor rotors' own momentum (armature / gear ratio) is neglected,
         and with armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
         """
-        _, com, _ = self._state_kinematics(q)
+        _, com = self._state_kinematics(q)
         wrench = self._ground_wrench(q.numpy(), v.numpy(), tau.numpy())
         force_z, moment_y = wrench[:, 2], wrench[:, 4]
         out = np.stack((com[:, 0], com[:, 2], -moment_y / force_z, force_z), axis=-1)

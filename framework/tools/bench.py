@@ -24,6 +24,7 @@ import torch
 
 from framework.config import compose_train_config
 from framework.control.evaluation import evaluate_run
+from framework.control.linearize import equilibrium
 from framework.robot import ROBOTS
 from framework.tools.cli import CommandParser, UsageError, positive_int, positive_ints, run_command
 from framework.trainer import build, train
@@ -32,13 +33,21 @@ from learners import rbf_fused
 
 def best_time(fn: Callable[[], None], repeat: int) -> float:
     """Smallest wall time of ``repeat`` calls of fn (after one warm-up call)."""
-    fn()
-    times = []
-    for _ in range(repeat):
-        t0 = time.perf_counter()
+    return best_times([fn], repeat)[0]
+
+
+def best_times(fns: list[Callable[[], None]], repeat: int) -> list[float]:
+    """Each fn's smallest wall time of ``repeat`` calls (after one warm-up call each), the
+    calls taken in turns: a slow spell of this shared machine slows them all, not one row."""
+    for fn in fns:
         fn()
-        times.append(time.perf_counter() - t0)
-    return min(times)
+    times: list[list[float]] = [[] for _ in fns]
+    for _ in range(repeat):
+        for fn, spent in zip(fns, times):
+            t0 = time.perf_counter()
+            fn()
+            spent.append(time.perf_counter() - t0)
+    return [min(x) for x in times]
 
 
 def paper_run(batch: int, sim_time: float, robot_overrides: list[str], repeat: int = 1) -> dict:
@@ -64,17 +73,31 @@ def paper_run(batch: int, sim_time: float, robot_overrides: list[str], repeat: i
 
 
 def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]) -> dict:
-    """µs per env-step of the env's transition, of EnvBase.step, and of raw ABA calls."""
+    """µs per env-step of the env's transition, of EnvBase.step, and of raw ABA calls.
+
+    The transition is stepped as a loop steps it, from the initial states under the torque of
+    the robot's equilibrium plus a random ±5 % of the limits, a member that fails re-initialised
+    (that timed too): every state is one a run meets. (Chained under a random torque alone the
+    robot falls, spins and ends in NaN, whose arithmetic costs other than a run's: the sine of a
+    large angle, 4×.) The raw calls evaluate ABA at the initial states."""
     cfg = compose_train_config([f"num_seeds={batch}", "log.progress=false", *robot_overrides])
     env, _ = build(cfg)
     g = torch.Generator().manual_seed(0)
     q, v = env.q_init.clone(), env.v_init.clone()
-    tau = (torch.rand(batch, env.nu, generator=g, dtype=torch.float64) - 0.5) * env.tau_max
+    try:  # the torque holding the equilibrium (robots that have none: zero)
+        u_eq = torch.as_tensor(equilibrium(env.robot).tau, dtype=torch.float64)
+    except ValueError:
+        u_eq = torch.zeros(env.nu, dtype=torch.float64)
+    tau = u_eq + (torch.rand(batch, env.nu, generator=g, dtype=torch.float64) - 0.5) * (
+        0.1 * env.tau_max
+    )
 
     def ours():
         qq, vv = q, v
         for _ in range(steps):
-            qq, vv, _, _ = env.transition(qq, vv, tau)
+            qq, vv, _, failed = env.transition(qq, vv, tau)
+            if failed.numpy().any():
+                qq, vv = env.reinit(qq, vv, failed)
 
     model = env.robot.model
     qn, vn, tn = q.numpy().copy(), v.numpy().copy(), env.joint_torques(tau.numpy())
@@ -103,10 +126,8 @@ def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]
             env.step(td)
 
     n = steps * batch
-    row = {
-        "pinrl_us": best_time(ours, repeat) / n * 1e6,
-        "raw_aba_us": best_time(raw, repeat) / n * 1e6,
-    }
+    ours_s, raw_s = best_times([ours, raw], repeat)
+    row = {"pinrl_us": ours_s / n * 1e6, "raw_aba_us": raw_s / n * 1e6}
     threads_now = torch.get_num_threads()
     row["torchrl_step_us"] = best_time(torchrl_step, max(1, repeat // 2)) / n * 1e6
     torch.set_num_threads(threads_now)

@@ -308,7 +308,7 @@ def test_balance_reward_failure_and_sensor_failure(balance):
     # the ankle turns the whole robot: CoM x ≈ −0.75 m · sin δ (Pinocchio's CoM of the bodies
     # above the foot, with the foot's own mass); the knee tilts the top body
     assert balance.failure(q, v).tolist() == [False, False, True, True]
-    _, com, _ = balance._state_kinematics(q)
+    _, com = balance._state_kinematics(q)
     model, data = balance.model, balance.model.createData()
     moving = pin.centerOfMass(model, data, q[2].numpy())  # the bodies above the welded foot
     total = data.mass[0] + balance.foot.mass
