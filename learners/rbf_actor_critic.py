@@ -74,8 +74,9 @@ class RBFActorCriticConfig(LearnerConfig):
     kernel: str = "torch"
     """torch; numpy: the same step in numpy (learners/rbf_numpy.py, the plain eq. 9–11 only),
     the learner's part of a step ~2× cheaper at B = 1; or fused: one compiled pass per member
-    (learners/rbf_fused.py, needs numba; every switch), the cheapest at every B. Both run one
-    robot per member and are not bit-identical to torch (docs/results/speed.md)."""
+    (learners/rbf_fused.py, a C extension built at install; every switch), the cheapest at
+    every B. Both run one robot per member and are not bit-identical to torch
+    (docs/results/speed.md)."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -145,7 +146,7 @@ class RBFActorCritic(Learner):
         if cfg.kernel != "torch" and n_env > 1:
             raise ConfigError("learner.kernel", cfg.kernel, "torch when num_envs > 1")
         if cfg.kernel == "fused" and not rbf_fused.available():
-            allowed = "torch or numpy (fused needs numba: pip install 'pinrl[fast]')"
+            allowed = "torch or numpy (fused needs its C extension: pip install with a C compiler)"
             raise ConfigError("learner.kernel", cfg.kernel, allowed)
         self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
         self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))

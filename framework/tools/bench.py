@@ -188,14 +188,14 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
                  run[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
             ]  # fmt: skip
     notes = []
-    if 1 in results.get("paper_fused", {}):  # what the loop times leave out: numba's cache load
+    if 1 in results.get("paper_fused", {}):  # what the loop times leave out: its set-up
         extra = setup_seconds(["learner.kernel=fused"], repeat) - setup_seconds([], repeat)
         with_setup = (results["paper_fused"][1]["wall_s"] + extra) / numpy_s
         rows.append(("the same, with the fused kernel's extra set-up counted", with_setup,
                      TARGETS["b1"]))  # fmt: skip
         results["fused_extra_setup_s"] = extra
-        notes = [f"learner.kernel=fused sets up {extra:.2f} s longer than the torch kernel in a "
-                 "new process (numba and its cache of the compiled passes load)", ""]  # fmt: skip
+        notes = [f"learner.kernel=fused sets up {extra:.3f} s longer than the torch kernel in a "
+                 "new process (its C extension loads)", ""]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
     return [
         f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
@@ -289,7 +289,7 @@ def _main(argv: list[str] | None) -> int | None:
     runs = [("paper run", "paper", [], (1, args.batch)),
             ("paper run, learner.kernel=numpy", "paper_numpy", ["learner.kernel=numpy"], (1,)),
             ("LQR reference", "lqr", ["experiment=lqr_pendulum"], (1, args.batch))]  # fmt: skip
-    if rbf_fused.available():  # numba installed (pinrl[fast])
+    if rbf_fused.available():  # its C extension built at install
         runs.insert(2, ("paper run, learner.kernel=fused", "paper_fused",
                         ["learner.kernel=fused"], (1, args.batch)))  # fmt: skip
     if args.no_runs:

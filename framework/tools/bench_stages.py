@@ -43,7 +43,7 @@ def stage_us(batch: int, sim_time: float, kernel: str = "torch") -> dict[str, fl
 
 def stage_table(results: dict, batch: int, sim_time: float = 20.0) -> list[str]:
     """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``, for the
-    default kernel and (with numba) ``learner.kernel=fused``."""
+    default kernel and (where its C extension is built) ``learner.kernel=fused``."""
     rows = []
     results["stages"] = {}
     kernels = ("torch", "fused") if rbf_fused.available() else ("torch",)

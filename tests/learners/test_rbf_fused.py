@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import shutil
+
 import numpy as np
 import pytest
 import torch
@@ -16,9 +18,10 @@ from learners.rbf_actor_critic import RBFActorCritic, RBFActorCriticConfig
 from tests.conftest import train_config
 from tests.learners.kernel_checks import assert_learns_like_torch, assert_resumes_bit_for_bit
 
-pytestmark = pytest.mark.skipif(not rbf_fused.available(), reason="numba is not installed")
+needs_extension = pytest.mark.skipif(not rbf_fused.available(), reason="no C extension built")
 
 
+@needs_extension
 @pytest.mark.parametrize(
     "overrides",
     [(), ("learner.failure_value=reinit", "learner.failure_penalty=0.5"),
@@ -39,10 +42,12 @@ def test_the_fused_kernel_learns_what_the_torch_kernel_learns(overrides):
     assert_learns_like_torch("fused", overrides)
 
 
+@needs_extension
 def test_the_fused_kernel_resumes_bit_for_bit():
     assert_resumes_bit_for_bit("fused")
 
 
+@needs_extension
 def test_weights_written_after_an_update_are_read_by_the_next_act():
     # the update leaves V̂(x') and A(x') for the next act; a write to w or w_a in between
     # (here: a checkpoint loaded) must void them
@@ -63,6 +68,7 @@ def test_weights_written_after_an_update_are_read_by_the_next_act():
     torch.testing.assert_close(td["state_value"], learner.value(obs), rtol=0, atol=1e-12)
 
 
+@needs_extension
 @pytest.mark.parametrize(
     "cfg",
     [RBFConfig(), RBFConfig(num_centres=[5, 7, 3], low=[-1, -2, 0], high=[1, 2, 3]),
@@ -77,20 +83,23 @@ def test_the_fused_features_are_the_torch_features(cfg):
     info = EnvInfo(1, d, 1, torch.ones(1), reinit_observation=zero, dt=0.01, seeds=[0])
     learner = RBFActorCritic(RBFActorCriticConfig(rbf=cfg, kernel="fused"), info)
     kernel, feats = learner._fused, RBFFeatures(cfg)
-    from learners import rbf_fused_kernels
-
     lo, hi = feats.axis_centres.amin(-1).numpy(), feats.axis_centres.amax(-1).numpy()
     x = lo + (hi - lo) * (4 * np.random.default_rng(0).random((2000, len(lo))) - 1.5)
+    x[7] = np.nan
     ref = feats.torch_forward(torch.from_numpy(x)).numpy()
     out = np.empty_like(ref)
-    for b in range(len(x)):
-        rbf_fused_kernels._phi_row(x[b], kernel.grid, kernel.counts, kernel.p, out[b])
-    np.testing.assert_allclose(out, ref, rtol=0, atol=1e-14)
-    nan = np.full(len(lo), np.nan)
-    rbf_fused_kernels._phi_row(nan, kernel.grid, kernel.counts, kernel.p, out[0])
-    assert np.isnan(out[0]).all()
+    kernel.lib.rbf_features(kernel._ref, x.ctypes.data, len(x), out.ctypes.data)
+    assert np.isnan(out[7]).all() and np.isnan(ref[7]).all()
+    np.testing.assert_allclose(np.delete(out, 7, 0), np.delete(ref, 7, 0), rtol=0, atol=1e-14)
 
 
+def test_the_extension_is_built_where_a_compiler_is():
+    # pip builds it where a C compiler is: a skipped fused suite must not hide a failed build
+    if shutil.which("cc") or shutil.which("gcc"):
+        assert rbf_fused.available()
+
+
+@needs_extension
 @pytest.mark.parametrize(
     "overrides, message",
     [(("learner.kernel=fused", "num_envs=2"),
