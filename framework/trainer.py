@@ -332,7 +332,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 q_next, v_next = env.reinit(q_next, v_next, diverged)
             q, v = q_next, v_next
             obs = robot.observation(q, v)
-            nxt.update({"observation": obs, "reward": reward, "terminated": failed})
+            nxt.set("observation", obs)
+            nxt.set("reward", reward)
+            nxt.set("terminated", failed)
             if env.sensor_names:
                 td.set("sensors", env.last_sensors)
             if lap:

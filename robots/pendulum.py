@@ -52,7 +52,10 @@ class Pendulum(Robot):
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = (cos x − cos x_f)/(1 − cos x_f): 1 upright, 0 at the failure angle."""
         cos_f = math.cos(self.cfg.failure_angle)
-        return (torch.cos(q[:, 0]) - cos_f) / (1.0 - cos_f)
+        # torch's cos (numpy's rounds differently), the rest in numpy: the same two roundings
+        # at a fraction of torch's per-op cost
+        cos_x = torch.cos(q).numpy()[:, 0]
+        return torch.from_numpy((cos_x - cos_f) / (1.0 - cos_f))
 
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """|x| ≥ x_f (numpy on a view: an exact predicate at a fraction of torch's cost)."""
