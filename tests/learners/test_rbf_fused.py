@@ -109,3 +109,12 @@ def test_the_extension_is_built_where_a_compiler_is():
 def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, message):
     with pytest.raises(ConfigError, match=message):
         build(train_config(*overrides))
+
+
+def test_without_the_extension_fused_is_refused_in_one_line(monkeypatch):
+    # an install without a C compiler: the package works, kernel=fused names what it needs
+    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "EXTENSION", "learners._not_built")
+    assert not rbf_fused.available()
+    with pytest.raises(ConfigError, match=r"learner\.kernel.*fused needs its C extension"):
+        build(train_config("learner.kernel=fused"))
+    build(train_config("learner.kernel=numpy"))  # the other kernels need nothing
