@@ -37,9 +37,15 @@ def available() -> bool:
     return rbf_fused_kernels.available()
 
 
-def _ptr(x: torch.Tensor, keep: list, dtype: torch.dtype = torch.float64) -> int:
-    """The address of x as a contiguous ``dtype`` tensor (x itself when it is one); a copy is
+def _ptr(x: torch.Tensor, keep: list, numel: int, what: str, dtype=torch.float64) -> int:
+    """The address of x as a contiguous ``dtype`` tensor (x itself when it is one) of ``numel``
+    numbers, which the C passes read without bounds: any other size is refused. A copy is
     appended to ``keep``, so that it lives until the call that reads the address."""
+    if x.numel() != numel:
+        raise ValueError(
+            f"learner.kernel=fused: {what} holds {x.numel()} numbers; this learner's "
+            f"{numel} (its batch of members, one robot each)"
+        )
     if x.dtype != dtype or not x.is_contiguous():
         x = x.to(dtype).contiguous()
         keep.append(x)
@@ -134,9 +140,10 @@ class FusedKernel:
         # numpy's allocation and a view: half of torch.empty's cost under inference mode
         value, sigma, u = (torch.from_numpy(np.empty(shape)) for shape in (b, b, (b, nu)))
         keep: list = []
-        phi = self.phi[self.turn]
-        self.lib.rbf_act(self._ref, _ptr(obs, keep), cached, phi.data_ptr(), _ptr(n, keep),
-                         value.data_ptr(), sigma.data_ptr(), u.data_ptr())  # fmt: skip
+        phi, d = self.phi[self.turn], self.kernel.d
+        x, noise = _ptr(obs, keep, b * d, "observation"), _ptr(n, keep, b * nu, "noise")
+        self.lib.rbf_act(self._ref, x, cached, phi.data_ptr(), noise, value.data_ptr(),
+                         sigma.data_ptr(), u.data_ptr())  # fmt: skip
         if learner.prior is not None:  # the learned part is added to the LQR's torque
             u = u + learner.prior(obs)
         td.update({"features": phi, "state_value": value, "noise_std": sigma, "noise": n,
@@ -151,11 +158,14 @@ class FusedKernel:
         if store and self.direction is None:  # allocated only for a run that records it
             self.direction = [torch.zeros_like(x) for x in self.phi]
         direction = self.direction[turn] if store else None
-        delta = torch.from_numpy(np.empty(len(w)))
-        keep: list = []
-        self.lib.rbf_update(self._ref, _ptr(td["features"], keep), _ptr(nxt["observation"], keep),
-                            _ptr(nxt["reward"], keep), _ptr(nxt["terminated"], keep, torch.bool),
-                            _ptr(td["noise"], keep), self.phi[1 - turn].data_ptr(), store,
+        b, kern, keep = len(w), self.kernel, []
+        delta = torch.from_numpy(np.empty(b))
+        args = (_ptr(td["features"], keep, b * kern.k, "features"),
+                _ptr(nxt["observation"], keep, b * kern.d, "next observation"),
+                _ptr(nxt["reward"], keep, b, "reward"),
+                _ptr(nxt["terminated"], keep, b, "terminated", torch.bool),
+                _ptr(td["noise"], keep, b * kern.nu, "noise"))  # fmt: skip
+        self.lib.rbf_update(self._ref, *args, self.phi[1 - turn].data_ptr(), store,
                             direction.data_ptr() if store else None, delta.data_ptr())  # fmt: skip
         self.cached_for = (w._version, w_a._version)
         self.turn = 1 - turn

@@ -118,3 +118,12 @@ def test_without_the_extension_fused_is_refused_in_one_line(monkeypatch):
     with pytest.raises(ConfigError, match=r"learner\.kernel.*fused needs its C extension"):
         build(train_config("learner.kernel=fused"))
     build(train_config("learner.kernel=numpy"))  # the other kernels need nothing
+
+
+@needs_extension
+def test_arrays_of_another_batch_are_refused_before_the_c_reads_them():
+    # the C passes read without bounds: a batch of another size must not reach them
+    learner = build(train_config("learner.kernel=fused", "num_seeds=2"))[1]
+    td = TensorDict({"observation": torch.zeros(3, 2, dtype=torch.float64)}, batch_size=[3])
+    with pytest.raises(ValueError, match="observation holds 6 numbers; this learner's 4"):
+        learner.act(td)
