@@ -46,6 +46,16 @@ def test_reward_and_failure_are_the_papers():
     assert robot.failure(q, v).tolist() == [False, False, True, True]
 
 
+def test_reward_is_torchs_arithmetic_bit_for_bit():
+    # torch's cos (numpy's rounds differently), then the affine map: the same two roundings
+    robot, cos_f = pendulum(), math.cos(0.3)
+    g = torch.Generator().manual_seed(5)
+    for b in (1, 7, 1024, 4099):
+        q = 0.4 * torch.randn(b, 1, generator=g, dtype=torch.float64)
+        expected = (torch.cos(q[:, 0]) - cos_f) / (1.0 - cos_f)
+        assert torch.equal(robot.reward(q, torch.zeros_like(q)), expected)
+
+
 def test_initial_and_reinit_state():
     q0, v0 = pendulum().reinit_state()
     assert q0.tolist() == [0.011] and v0.tolist() == [0.001]
