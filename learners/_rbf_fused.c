@@ -84,6 +84,9 @@ static void phi_row(const kernel_t *K, const double *x, double *out) {
     }
 }
 
+/* sizeof(kernel_t): the binding checks its mirror against it (a stale build is refused). */
+int64_t rbf_kernel_size(void) { return (int64_t)sizeof(kernel_t); }
+
 /* phi of n rows x [n, d] into out [n, K] (the tests compare it with the torch features). */
 void rbf_features(const kernel_t *K, const double *x, int64_t n, double *out) {
     for (int64_t r = 0; r < n; r++) phi_row(K, x + r * K->d, out + r * K->k);

@@ -168,7 +168,12 @@ class RBFActorCritic(Learner):
             None  # (x', φ(x')) of the last update
         )
         self.prior: LQROffset | None = None  # u_LQR(x) with action_offset: lqr; set by bind()
-        self._fused = rbf_fused.FusedKernel(self) if cfg.kernel == "fused" else None
+        self._fused = None
+        if cfg.kernel == "fused":
+            try:
+                self._fused = rbf_fused.FusedKernel(self)
+            except ImportError as e:  # built, but not from this source (a stale build)
+                raise ConfigError("learner.kernel", cfg.kernel, f"torch or numpy ({e})") from e
 
     def bind(self, env) -> RBFActorCritic:
         """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""

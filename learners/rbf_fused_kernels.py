@@ -39,6 +39,12 @@ def available() -> bool:
 def load() -> ctypes.CDLL:
     """The extension's shared library, with its functions' argument types."""
     lib = ctypes.CDLL(import_module(EXTENSION).__file__)
+    lib.rbf_kernel_size.restype, lib.rbf_kernel_size.argtypes = _I, []
+    if lib.rbf_kernel_size() != ctypes.sizeof(Kernel):  # C and Python from different versions
+        raise ImportError(
+            f"{EXTENSION} was built from another version of learners/_rbf_fused.c; rebuild it: "
+            "pip install -e ."
+        )
     kernel = ctypes.POINTER(Kernel)
     # rbf_act(K, obs, cached, phi, noise, value, sigma, u)
     lib.rbf_act.argtypes = [kernel, _P, _I, _P, _P, _P, _P, _P]

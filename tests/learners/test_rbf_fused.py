@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import ctypes
 import shutil
 
 import numpy as np
@@ -127,3 +128,14 @@ def test_arrays_of_another_batch_are_refused_before_the_c_reads_them():
     td = TensorDict({"observation": torch.zeros(3, 2, dtype=torch.float64)}, batch_size=[3])
     with pytest.raises(ValueError, match="observation holds 6 numbers; this learner's 4"):
         learner.act(td)
+
+
+@needs_extension
+def test_a_stale_build_is_refused_in_one_line(monkeypatch):
+    # the Python mirror of the C struct and the built library disagree: refused, not run
+    class Longer(rbf_fused.rbf_fused_kernels.Kernel):
+        _fields_ = [("extra", ctypes.c_double)]
+
+    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "Kernel", Longer)
+    with pytest.raises(ConfigError, match=r"learner\.kernel.*another version.*rebuild"):
+        build(train_config("learner.kernel=fused"))
