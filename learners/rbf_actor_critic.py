@@ -145,9 +145,6 @@ class RBFActorCritic(Learner):
         self.num_envs = n_env = env.num_envs
         if cfg.kernel != "torch" and n_env > 1:
             raise ConfigError("learner.kernel", cfg.kernel, "torch when num_envs > 1")
-        if cfg.kernel == "fused" and not rbf_fused.available():
-            allowed = "torch or numpy (fused needs its C extension: pip install with a C compiler)"
-            raise ConfigError("learner.kernel", cfg.kernel, allowed)
         self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
         self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
         # member b's generator draws the noise of its K robots: [B, K·nu] per step
@@ -172,7 +169,7 @@ class RBFActorCritic(Learner):
         if cfg.kernel == "fused":
             try:
                 self._fused = rbf_fused.FusedKernel(self)
-            except ImportError as e:  # built, but not from this source (a stale build)
+            except ImportError as e:  # not built (no C compiler), or a stale build
                 raise ConfigError("learner.kernel", cfg.kernel, f"torch or numpy ({e})") from e
 
     def bind(self, env) -> RBFActorCritic:

@@ -65,7 +65,7 @@ class FusedKernel:
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
         pad = feats.axis_pad
-        self.counts = (
+        counts = (
             np.full(len(centres), centres.shape[1], np.int64)
             if pad is None
             else (~pad).sum(-1).numpy().astype(np.int64)
@@ -85,7 +85,7 @@ class FusedKernel:
         c = learner.cfg
         # the C kernel's own arrays: alive as long as this object (the struct points into them)
         self._own = {
-            "grid": np.ascontiguousarray(grid), "counts": self.counts, "p": np.empty((d, n_max)),
+            "grid": np.ascontiguousarray(grid), "counts": counts, "p": np.empty((d, n_max)),
             "cache_obs": np.zeros((b, d)), "cache_value": np.zeros(b),
             "cache_pre": np.zeros((b, nu)), "gain": np.empty(nu),
         }  # fmt: skip
@@ -119,11 +119,8 @@ class FusedKernel:
                 None if x is None else x.data_ptr() for x in now[2:]
             )
             self._weights, self.cached_for = now, None
-        if (
-            self._reinit is None
-            or self._reinit[0] is not reinit
-            or self._reinit[1] != (reinit._version)
-        ):
+        held = self._reinit
+        if held is None or held[0] is not reinit or held[1] != reinit._version:
             copy = reinit.contiguous().clone()
             self._reinit = (reinit, reinit._version, copy)
             kern.reinit_phi, kern.reinit_rows = copy.data_ptr(), len(copy)
@@ -135,12 +132,11 @@ class FusedKernel:
         obs = td["observation"]
         w, w_a = self._bind(learner)
         cached = self.cached_for == (w._version, w_a._version)  # nothing else wrote them
-        n = learner.noise.next()
-        b, nu = len(w), w_a.shape[-1]
+        n, kern, keep = learner.noise.next(), self.kernel, []
+        b, d, nu = kern.b, kern.d, kern.nu
         # numpy's allocation and a view: half of torch.empty's cost under inference mode
         value, sigma, u = (torch.from_numpy(np.empty(shape)) for shape in (b, b, (b, nu)))
-        keep: list = []
-        phi, d = self.phi[self.turn], self.kernel.d
+        phi = self.phi[self.turn]
         x, noise = _ptr(obs, keep, b * d, "observation"), _ptr(n, keep, b * nu, "noise")
         self.lib.rbf_act(self._ref, x, cached, phi.data_ptr(), noise, value.data_ptr(),
                          sigma.data_ptr(), u.data_ptr())  # fmt: skip
@@ -158,7 +154,8 @@ class FusedKernel:
         if store and self.direction is None:  # allocated only for a run that records it
             self.direction = [torch.zeros_like(x) for x in self.phi]
         direction = self.direction[turn] if store else None
-        b, kern, keep = len(w), self.kernel, []
+        kern, keep = self.kernel, []
+        b = kern.b
         delta = torch.from_numpy(np.empty(b))
         args = (_ptr(td["features"], keep, b * kern.k, "features"),
                 _ptr(nxt["observation"], keep, b * kern.d, "next observation"),

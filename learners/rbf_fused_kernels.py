@@ -37,7 +37,10 @@ def available() -> bool:
 
 
 def load() -> ctypes.CDLL:
-    """The extension's shared library, with its functions' argument types."""
+    """The extension's shared library, with its functions' argument types; ImportError, in
+    words a user can act on, where it was not built or was built from another C source."""
+    if not available():
+        raise ImportError("fused needs its C extension: pip install with a C compiler")
     lib = ctypes.CDLL(import_module(EXTENSION).__file__)
     lib.rbf_kernel_size.restype, lib.rbf_kernel_size.argtypes = _I, []
     if lib.rbf_kernel_size() != ctypes.sizeof(Kernel):  # C and Python from different versions
