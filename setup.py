@@ -1,7 +1,9 @@
-"""The package's one compiled part: learner.kernel=fused's C passes (learners/_rbf_fused.c).
+"""The package's compiled parts, both optional (without a C compiler the install still
+succeeds): learner.kernel=fused's C passes (learners/_rbf_fused.c), refused in one line
+without them, and the torch kernel's passes in C, bit for bit (learners/_rbf_exact.c), which
+the torch kernel runs where they are built and proven identical, and does without otherwise.
 
-Everything else is in pyproject.toml. The extension is optional: without a C compiler the
-install still succeeds, and kernel=fused is refused in one line.
+Everything else is in pyproject.toml.
 """
 
 from setuptools import Extension, setup
@@ -13,9 +15,18 @@ FLAGS = [
     "-fno-math-errno", "-fno-trapping-math", "-fno-signed-zeros", "-fassociative-math",
 ]  # fmt: skip
 
+EXACT_FLAGS = [
+    "-O2",
+    # torch's roundings, no others: no contraction into FMAs but the fma() calls it writes
+    "-ffp-contract=off", "-fno-fast-math",
+]  # fmt: skip
+
 setup(
     ext_modules=[
         Extension("learners._rbf_fused", ["learners/_rbf_fused.c"], extra_compile_args=FLAGS,
-                  optional=True)
+                  optional=True),
+        Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
+                  depends=["learners/_rbf_fused.c"], extra_compile_args=EXACT_FLAGS,
+                  optional=True),
     ]
 )  # fmt: skip

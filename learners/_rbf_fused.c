@@ -1,6 +1,13 @@
 /* The compiled passes of learner.kernel: fused: phi, the act (eq. 2, 11) and the update
  * (eq. 6, 9, 10) of the paper's RBF actor-critic, one member after the other.
  *
+ * Built twice (setup.py). As _rbf_fused with -fassociative-math: the fast passes, not
+ * bit-identical to torch. As _rbf_exact (RBF_EXACT, learners/_rbf_exact.c, strict IEEE
+ * arithmetic): the torch kernel's own operations, each as ATen computes it on the CPU (its
+ * fused multiply-adds, its cascade sum of SumKernel.cpp, its sequential small bmm, MKL's exp
+ * and tanh through the pointers torch's library exports), so the same bits; the binding
+ * checks that on a probe before it uses them (learners/rbf_exact.py).
+ *
  * Built with the package (setup.py, an optional extension) and called through ctypes
  * (learners/rbf_fused_kernels.py): loading it costs a millisecond, where a JIT's cache costs
  * a process ~0.4 s. The module object itself is empty; its functions are plain C.
@@ -26,11 +33,16 @@ typedef struct {
     double *critic_trace;     /* [B, K], or NULL: no critic trace */
     double *actor_trace;      /* [B, K nu], or NULL: no actor trace */
     double *gain;             /* [nu]: scratch, the actor step's n (times the tanh gradient) */
+    const double *centres;    /* [d, n_max]: the centres per dimension (exact build) */
+    void *vexp, *vtanh;       /* MKL's vmdExp and vmdTanh, as torch calls them (exact build) */
+    double *scratch;          /* [2 K]: a member's direction and its products with w (exact) */
     int64_t b, d, k, nu, n_max, reinit_rows;
-    int64_t clip, mode, normalized, tanh_gradient;
+    int64_t clip, mode, normalized, tanh_gradient, lanes;
     double sigma0, v_max, floor_, u_max, gamma, critic_lr, actor_lr, penalty;
-    double critic_decay, actor_decay;
+    double critic_decay, actor_decay, alpha;
 } kernel_t;
+
+#ifndef RBF_EXACT /* the exact build's passes are in _rbf_exact.c, which includes this file */
 
 /* phi(x) [K] into out: one normalised 1-D Gaussian per dimension, then their outer product,
  * the last dimension fastest (sec. III). On dimension i the centres are c_j = c_0 + j h and
@@ -83,9 +95,6 @@ static void phi_row(const kernel_t *K, const double *x, double *out) {
         n *= m;
     }
 }
-
-/* sizeof(kernel_t): the binding checks its mirror against it (a stale build is refused). */
-int64_t rbf_kernel_size(void) { return (int64_t)sizeof(kernel_t); }
 
 /* phi of n rows x [n, d] into out [n, K] (the tests compare it with the torch features). */
 void rbf_features(const kernel_t *K, const double *x, int64_t n, double *out) {
@@ -245,6 +254,19 @@ void rbf_update(const kernel_t *K, const double *phi, const double *next_obs,
     }
 }
 
+#endif /* !RBF_EXACT */
+
+/* sizeof(kernel_t): the binding checks its mirror against it (a stale build is refused). */
+int64_t rbf_kernel_size(void) { return (int64_t)sizeof(kernel_t); }
+
+#ifdef RBF_EXACT
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_rbf_exact",
+    "the torch kernel's passes in C, bit for bit; called through ctypes (rbf_exact.py).", -1, NULL,
+};
+
+PyMODINIT_FUNC PyInit__rbf_exact(void) { return PyModule_Create(&module); }
+#else
 static struct PyModuleDef module = {
     PyModuleDef_HEAD_INIT, "_rbf_fused",
     "learner.kernel=fused's compiled passes; called through ctypes (rbf_fused_kernels.py).",
@@ -252,3 +274,4 @@ static struct PyModuleDef module = {
 };
 
 PyMODINIT_FUNC PyInit__rbf_fused(void) { return PyModule_Create(&module); }
+#endif

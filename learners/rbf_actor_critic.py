@@ -11,7 +11,7 @@ from tensordict import TensorDictBase
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
-from learners import rbf_fused, rbf_numpy
+from learners import rbf_exact, rbf_fused, rbf_numpy
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
     linear_value,
@@ -72,10 +72,11 @@ class RBFActorCriticConfig(LearnerConfig):
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
     kernel: str = "torch"
-    """torch; numpy: the same step in numpy (learners/rbf_numpy.py, the plain eq. 9–11 only),
-    the learner's part of a step ~2× cheaper at B = 1; or fused: one compiled pass per member
+    """torch: its operations, run by their C replica where that is built and proven bit for
+    bit on this machine (learners/rbf_exact.py); numpy: the same step in numpy
+    (learners/rbf_numpy.py, the plain eq. 9–11 only); or fused: one compiled pass per member
     (learners/rbf_fused.py, a C extension built at install; every switch), the cheapest at
-    every B. Both run one robot per member and are not bit-identical to torch
+    every B. numpy and fused run one robot per member and are not bit-identical to torch
     (docs/results/speed.md)."""
 
     def validate(self, obs_dim: int | None = None) -> None:
@@ -137,7 +138,9 @@ class RBFActorCritic(Learner):
     pools_envs = True
     without_autograd = True  # analytic updates
 
-    def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
+    def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo, replica: bool = True):
+        """``replica``: let ``kernel: torch`` run its C replica where proven bit for bit
+        (:mod:`learners.rbf_exact`; false: torch's operations, always)."""
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim)
         self.features = RBFFeatures(cfg.rbf)
@@ -171,6 +174,15 @@ class RBFActorCritic(Learner):
                 self._fused = rbf_fused.FusedKernel(self)
             except ImportError as e:  # not built (no C compiler), or a stale build
                 raise ConfigError("learner.kernel", cfg.kernel, f"torch or numpy ({e})") from e
+        elif cfg.kernel == "torch" and replica:
+            self._fused = rbf_exact.replica(self, env)
+        self.runs_in = (
+            cfg.kernel
+            if cfg.kernel != "torch"
+            else ("torch, in its C replica" if self._fused is not None else "torch, its operations")
+        )
+        """Which passes run the steps (``kernel: torch``: its C replica, where proven the same
+        bits, or torch's operations)."""
 
     def bind(self, env) -> RBFActorCritic:
         """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""

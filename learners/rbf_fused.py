@@ -30,6 +30,8 @@ from learners import rbf_fused_kernels
 
 FAILURE_MODES = {"zero": 0, "reinit": 1, "next": 2}
 """learner.failure_value → the kernel's code for V̂(x') at a failure."""
+LANES = 4
+"""Lanes of the vectors torch's CPU sum adds float64 in (the exact build's torch_sum)."""
 
 
 def available() -> bool:
@@ -43,7 +45,7 @@ def _ptr(x: torch.Tensor, keep: list, numel: int, what: str, dtype=torch.float64
     appended to ``keep``, so that it lives until the call that reads the address."""
     if x.numel() != numel:
         raise ValueError(
-            f"learner.kernel=fused: {what} holds {x.numel()} numbers; this learner's "
+            f"the RBF learner's C passes: {what} holds {x.numel()} numbers; this learner's "
             f"{numel} (its batch of members, one robot each)"
         )
     if x.dtype != dtype or not x.is_contiguous():
@@ -60,8 +62,10 @@ class FusedKernel:
     the step after (the trainer reads ``features`` and ``td_direction`` in the same step).
     """
 
-    def __init__(self, learner):
-        self.lib = rbf_fused_kernels.load()
+    def __init__(self, learner, build: str = "fused", mkl: tuple[int, int] | None = None):
+        """``build``: fused, or exact (:mod:`learners.rbf_exact`, which passes the addresses
+        of MKL's vmdExp and vmdTanh as ``mkl``)."""
+        self.lib = rbf_fused_kernels.load(build)
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
         pad = feats.axis_pad
@@ -88,7 +92,9 @@ class FusedKernel:
             "grid": np.ascontiguousarray(grid), "counts": counts, "p": np.empty((d, n_max)),
             "cache_obs": np.zeros((b, d)), "cache_value": np.zeros(b),
             "cache_pre": np.zeros((b, nu)), "gain": np.empty(nu),
+            "centres": np.ascontiguousarray(centres), "scratch": np.empty(2 * k),
         }  # fmt: skip
+        vexp, vtanh = mkl or (None, None)
         self.kernel = rbf_fused_kernels.Kernel(
             **{name: x.ctypes.data for name, x in self._own.items()},
             b=b, d=d, k=k, nu=nu, n_max=n_max, clip=bool(c.clip_action),
@@ -100,6 +106,7 @@ class FusedKernel:
             # γλ of the critic trace, γλ_A of the actor's (< 0: none)
             critic_decay=float(c.gamma * c.critic_trace) if c.critic_trace else -1.0,
             actor_decay=float(c.gamma * c.actor_trace) if c.actor_trace else -1.0,
+            vexp=vexp, vtanh=vtanh, lanes=LANES, alpha=1.0 / learner.v_max,  # as noise_std's
         )  # fmt: skip
         self._ref = ctypes.byref(self.kernel)
 
@@ -113,7 +120,7 @@ class FusedKernel:
         if bound is None or any(a is not b for a, b in zip(now, bound)):
             for x in now:  # written in place by the kernel: they must be its layout
                 if x is not None and not (x.is_contiguous() and x.dtype == torch.float64):
-                    raise ValueError("learner.kernel=fused needs contiguous float64 weights")
+                    raise ValueError("the RBF learner's C passes need contiguous float64 weights")
             kern.w, kern.w_a = w.data_ptr(), w_a.data_ptr()
             kern.critic_trace, kern.actor_trace = (
                 None if x is None else x.data_ptr() for x in now[2:]

@@ -1,10 +1,12 @@
-"""The compiled passes of ``learner.kernel: fused`` (``learners/_rbf_fused.c``), through ctypes.
+"""The compiled RBF passes, through ctypes: ``fused`` (``learners/_rbf_fused.c``, the passes
+of ``learner.kernel: fused``) and ``exact`` (``learners/_rbf_exact.c``, the torch kernel's
+operations bit for bit, see :mod:`learners.rbf_exact`).
 
-The C extension is built when the package is installed (``pip install -e .`` with a C
-compiler; setup.py marks it optional, so an install without one still succeeds and
-``kernel=fused`` is then refused in one line). :class:`Kernel` mirrors the C ``kernel_t``:
-what stays between steps (buffers, constants, switches), filled once; a call passes only the
-step's own arrays.
+The C extensions are built when the package is installed (``pip install -e .`` with a C
+compiler; setup.py marks them optional, so an install without one still succeeds:
+``kernel=fused`` is then refused in one line, and the torch kernel runs its torch operations).
+:class:`Kernel` mirrors the C ``kernel_t`` both builds share: what stays between steps
+(buffers, constants, switches), filled once; a call passes only the step's own arrays.
 """
 
 from __future__ import annotations
@@ -13,7 +15,8 @@ import ctypes
 from importlib import import_module
 from importlib.util import find_spec
 
-EXTENSION = "learners._rbf_fused"
+EXTENSIONS = {"fused": "learners._rbf_fused", "exact": "learners._rbf_exact"}
+SOURCES = {"fused": "learners/_rbf_fused.c", "exact": "learners/_rbf_exact.c"}
 _P, _I, _D = ctypes.c_void_p, ctypes.c_int64, ctypes.c_double
 
 
@@ -23,30 +26,32 @@ class Kernel(ctypes.Structure):
     _fields_ = [
         *((name, _P) for name in ("grid", "counts", "p", "cache_obs", "cache_value", "cache_pre",
                                   "w", "w_a", "reinit_phi", "critic_trace", "actor_trace",
-                                  "gain")),
+                                  "gain", "centres", "vexp", "vtanh", "scratch")),
         *((name, _I) for name in ("b", "d", "k", "nu", "n_max", "reinit_rows", "clip", "mode",
-                                  "normalized", "tanh_gradient")),
+                                  "normalized", "tanh_gradient", "lanes")),
         *((name, _D) for name in ("sigma0", "v_max", "floor_", "u_max", "gamma", "critic_lr",
-                                  "actor_lr", "penalty", "critic_decay", "actor_decay")),
+                                  "actor_lr", "penalty", "critic_decay", "actor_decay",
+                                  "alpha")),
     ]  # fmt: skip
 
 
-def available() -> bool:
-    """Whether the extension was built (checked without loading it)."""
-    return find_spec(EXTENSION) is not None
+def available(build: str = "fused") -> bool:
+    """Whether the ``build`` extension (fused or exact) was built (checked without loading it)."""
+    return find_spec(EXTENSIONS[build]) is not None
 
 
-def load() -> ctypes.CDLL:
-    """The extension's shared library, with its functions' argument types; ImportError, in
-    words a user can act on, where it was not built or was built from another C source."""
-    if not available():
-        raise ImportError("fused needs its C extension: pip install with a C compiler")
-    lib = ctypes.CDLL(import_module(EXTENSION).__file__)
+def load(build: str = "fused") -> ctypes.CDLL:
+    """The ``build`` extension's shared library, with its functions' argument types;
+    ImportError, in words a user can act on, where it was not built or was built from another
+    C source."""
+    if not available(build):
+        raise ImportError(f"{build} needs its C extension: pip install with a C compiler")
+    lib = ctypes.CDLL(import_module(EXTENSIONS[build]).__file__)
     lib.rbf_kernel_size.restype, lib.rbf_kernel_size.argtypes = _I, []
     if lib.rbf_kernel_size() != ctypes.sizeof(Kernel):  # C and Python from different versions
         raise ImportError(
-            f"{EXTENSION} was built from another version of learners/_rbf_fused.c; rebuild it: "
-            "pip install -e ."
+            f"{EXTENSIONS[build]} was built from another version of {SOURCES[build]}; "
+            "rebuild it: pip install -e ."
         )
     kernel = ctypes.POINTER(Kernel)
     # rbf_act(K, obs, cached, phi, noise, value, sigma, u)

@@ -114,11 +114,14 @@ def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, me
 
 def test_without_the_extension_fused_is_refused_in_one_line(monkeypatch):
     # an install without a C compiler: the package works, kernel=fused names what it needs
-    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "EXTENSION", "learners._not_built")
+    builds = {"fused": "learners._not_built", "exact": "learners._not_built_either"}
+    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "EXTENSIONS", builds)
     assert not rbf_fused.available()
     with pytest.raises(ConfigError, match=r"learner\.kernel.*fused needs its C extension"):
         build(train_config("learner.kernel=fused"))
     build(train_config("learner.kernel=numpy"))  # the other kernels need nothing
+    # and the torch kernel runs its torch operations
+    assert build(train_config())[1].runs_in == "torch, its operations"
 
 
 @needs_extension
