@@ -16,7 +16,7 @@ FLAGS = [
 ]  # fmt: skip
 
 EXACT_FLAGS = [
-    "-O2",
+    "-O3",  # vectorises the elementwise loops only: no sum is reordered without fast-math
     # torch's roundings, no others: no contraction into FMAs but the fma() calls it writes
     "-ffp-contract=off", "-fno-fast-math",
 ]  # fmt: skip

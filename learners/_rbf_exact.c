@@ -18,14 +18,17 @@ typedef void (*vml_fn)(int n, const double *a, double *r, int64_t mode);
 #define VML_MODE (0x2 | 0x140000 | 0x100) /* VML_HA | VML_FTZDAZ_OFF | VML_ERRMODE_IGNORE */
 #define MAX_LANES 16
 /* fma() is exact by definition, so every implementation gives the same bits: the FMA
- * instruction where the CPU has one, libm's elsewhere (one clone each, picked at load). */
+ * instruction where the CPU has one (with AVX2 for the elementwise loops, whose lanes are
+ * independent), libm's elsewhere; one clone of each entry point, picked at load. The helpers
+ * are inlined into both. */
 #if defined(__GNUC__) && defined(__x86_64__)
-#define FAST_FMA __attribute__((target_clones("fma", "default")))
+#define FAST_FMA __attribute__((target_clones("arch=x86-64-v3", "default")))
 #else
 #define FAST_FMA
 #endif
+#define INLINE static inline __attribute__((always_inline))
 
-static int64_t ceil_log2(int64_t x) { /* ATen's utils::CeilLog2 */
+INLINE int64_t ceil_log2(int64_t x) { /* ATen's utils::CeilLog2 */
     if (x <= 2) return 1;
     int64_t bits = 0;
     for (uint64_t y = (uint64_t)(x - 1); y; y >>= 1) bits++;
@@ -33,44 +36,49 @@ static int64_t ceil_log2(int64_t x) { /* ATen's utils::CeilLog2 */
 }
 
 /* SumKernel.cpp's row_sum over ``size`` elements of ``w`` lanes each (element i at x + i w):
- * four interleaved partial sums (ilp), each a multi-level cascade (multi_row_sum). */
-static void row_sum(const double *x, int64_t size, int64_t w, double *out) {
+ * four interleaved partial sums (ilp), each a multi-level cascade (multi_row_sum). One level
+ * holds the four partial sums' lanes side by side, ``span`` numbers, each added on its own. */
+INLINE void row_sum(const double *x, int64_t size, int64_t w, double *out) {
     enum { ILP = 4, LEVELS = 4 };
-    double acc[LEVELS][ILP][MAX_LANES];
-    memset(acc, 0, sizeof(acc));
-    const int64_t rows = size / ILP; /* multi_row_sum over [rows, ILP] */
+    double acc[LEVELS][ILP * MAX_LANES];
+    const int64_t rows = size / ILP, span = ILP * w; /* multi_row_sum over [rows, ILP] */
     int64_t power = ceil_log2(rows) / LEVELS;
     if (power < 4) power = 4;
     const int64_t step = (int64_t)1 << power, mask = step - 1;
     int64_t i = 0;
-    while (i + step <= rows) {
-        for (int64_t j = 0; j < step; ++j, ++i)
-            for (int64_t k = 0; k < ILP; k++)
-                for (int64_t l = 0; l < w; l++) acc[0][k][l] += x[(i * ILP + k) * w + l];
-        for (int64_t j = 1; j < LEVELS; ++j) {
-            for (int64_t k = 0; k < ILP; k++)
-                for (int64_t l = 0; l < w; l++) {
-                    acc[j][k][l] += acc[j - 1][k][l];
-                    acc[j - 1][k][l] = 0.0;
+    for (int64_t m = 0; m < span; m++) acc[0][m] = 0.0;
+    if (rows < step) { /* no level fills: the upper levels stay 0 and add +0.0 at the end */
+        for (; i < rows; ++i)
+            for (int64_t m = 0; m < span; m++) acc[0][m] += x[i * span + m];
+        for (int64_t m = 0; m < span; m++) acc[0][m] += 0.0; /* (thrice: the same) */
+    } else {
+        for (int64_t j = 1; j < LEVELS; j++)
+            for (int64_t m = 0; m < span; m++) acc[j][m] = 0.0;
+        while (i + step <= rows) {
+            for (int64_t j = 0; j < step; ++j, ++i)
+                for (int64_t m = 0; m < span; m++) acc[0][m] += x[i * span + m];
+            for (int64_t j = 1; j < LEVELS; ++j) {
+                for (int64_t m = 0; m < span; m++) {
+                    acc[j][m] += acc[j - 1][m];
+                    acc[j - 1][m] = 0.0;
                 }
-            if ((i & (mask << (j * power))) != 0) break;
+                if ((i & (mask << (j * power))) != 0) break;
+            }
         }
+        for (; i < rows; ++i)
+            for (int64_t m = 0; m < span; m++) acc[0][m] += x[i * span + m];
+        for (int64_t j = 1; j < LEVELS; ++j)
+            for (int64_t m = 0; m < span; m++) acc[0][m] += acc[j][m];
     }
-    for (; i < rows; ++i)
-        for (int64_t k = 0; k < ILP; k++)
-            for (int64_t l = 0; l < w; l++) acc[0][k][l] += x[(i * ILP + k) * w + l];
-    for (int64_t j = 1; j < LEVELS; ++j)
-        for (int64_t k = 0; k < ILP; k++)
-            for (int64_t l = 0; l < w; l++) acc[0][k][l] += acc[j][k][l];
     for (int64_t r = rows * ILP; r < size; ++r) /* row_sum's tail, into partial sum 0 */
-        for (int64_t l = 0; l < w; l++) acc[0][0][l] += x[r * w + l];
+        for (int64_t l = 0; l < w; l++) acc[0][l] += x[r * w + l];
     for (int64_t k = 1; k < ILP; k++)
-        for (int64_t l = 0; l < w; l++) acc[0][0][l] += acc[0][k][l];
-    for (int64_t l = 0; l < w; l++) out[l] = acc[0][0][l];
+        for (int64_t l = 0; l < w; l++) acc[0][l] += acc[0][k * w + l];
+    for (int64_t l = 0; l < w; l++) out[l] = acc[0][l];
 }
 
 /* x.sum(-1) of one contiguous row of n, as cascade_sum adds it with vectors of ``lanes``. */
-static double torch_sum(const double *x, int64_t n, int64_t lanes) {
+INLINE double torch_sum(const double *x, int64_t n, int64_t lanes) {
     double total = 0.0;
     if (n >= lanes) { /* vectorized_inner_sum: the whole vectors, the tail, then the lanes */
         double part[MAX_LANES];
@@ -84,16 +92,13 @@ static double torch_sum(const double *x, int64_t n, int64_t lanes) {
     return 0.0 + total; /* accumulated into the zero-filled output */
 }
 
-/* phi(x) [K] into out as RBFFeatures.torch_forward computes it: per dimension
- * z = -((x - c) s)^2 over the padded centres (-inf in the padding), exp(z - max z),
- * over its sum; then the outer product, the last dimension fastest. */
-static void phi_row(const kernel_t *K, const double *x, double *out) {
-    double *p = K->p;
+/* RBFFeatures.torch_forward's logits of one row x into z [d, n_max]: per dimension
+ * -((x - c) s)^2 over the padded centres (-inf in the padding), less their max. */
+INLINE void phi_logits(const kernel_t *K, const double *x, double *z) {
     const int64_t n_max = K->n_max;
-    for (int64_t i = 0; i < K->d; i++) {
-        const double s = K->grid[4 * i + 1];
-        const double *c = K->centres + i * n_max;
-        double *z = p + i * n_max, top = -INFINITY;
+    for (int64_t i = 0; i < K->d; i++, z += n_max) {
+        const double s = K->grid[4 * i + 1], *c = K->centres + i * n_max;
+        double top = -INFINITY;
         for (int64_t j = 0; j < n_max; j++) {
             double e = -INFINITY;
             if (j < K->counts[i]) {
@@ -105,7 +110,12 @@ static void phi_row(const kernel_t *K, const double *x, double *out) {
         }
         for (int64_t j = 0; j < n_max; j++) z[j] = z[j] - top;
     }
-    ((vml_fn)K->vexp)((int)(K->d * n_max), p, p, VML_MODE);
+}
+
+/* phi [K] into out from p = exp(logits) [d, n_max]: each dimension over its sum, then their
+ * outer product, the last dimension fastest. */
+INLINE void phi_finish(const kernel_t *K, double *p, double *out) {
+    const int64_t n_max = K->n_max;
     for (int64_t i = 0; i < K->d; i++) {
         double *pi = p + i * n_max;
         const double total = torch_sum(pi, n_max, K->lanes);
@@ -124,16 +134,66 @@ static void phi_row(const kernel_t *K, const double *x, double *out) {
     }
 }
 
-/* phi of n rows x [n, d] into out [n, K] (the tests compare it with the torch features). */
-void rbf_features(const kernel_t *K, const double *x, int64_t n, double *out) {
-    for (int64_t r = 0; r < n; r++) phi_row(K, x + r * K->d, out + r * K->k);
+/* phi of the rows x [n, d] whose ``use`` is nonzero (all if use is NULL) into out [n, K],
+ * their exponentials in one call, as torch takes them (elementwise: the same bits). */
+INLINE void phi_rows(const kernel_t *K, const double *x, int64_t n, const uint8_t *use,
+                     double *out) {
+    const int64_t width = K->d * K->n_max;
+    double *z = K->scratch + 2 * K->k; /* [n, d, n_max] */
+    int64_t m = 0;
+    for (int64_t r = 0; r < n; r++)
+        if (!use || use[r]) phi_logits(K, x + r * K->d, z + (m++) * width);
+    ((vml_fn)K->vexp)((int)(m * width), z, z, VML_MODE);
+    m = 0;
+    for (int64_t r = 0; r < n; r++)
+        if (!use || use[r]) phi_finish(K, z + (m++) * width, out + r * K->k);
 }
 
-/* torch.bmm of [1, n] by [n, 1] below ATen's 400 multiply-adds: in order, unfused. */
-static double small_bmm(const double *a, const double *b, int64_t n, int64_t stride) {
-    double s = 0.0;
-    for (int64_t k = 0; k < n; k++) s += a[k] * b[k * stride];
-    return s;
+/* phi of n rows x [n, d] into out [n, K] (the tests compare it with the torch features). */
+void rbf_features(const kernel_t *K, const double *x, int64_t n, double *out) {
+    for (int64_t r = 0; r < n; r += K->b) /* the scratch holds B rows */
+        phi_rows(K, x + r * K->d, n - r < K->b ? n - r : K->b, NULL, out + r * K->k);
+}
+
+/* torch.bmm of [1, n] by [n, 1] below ATen's 400 multiply-adds, in order, unfused: for the
+ * ``count`` <= GROUP members whose rows are a[c] and columns b[c] (stride apart), into out[c].
+ * Each sum is a chain of n dependent adds; taking GROUP chains side by side keeps the adder
+ * busy without changing any chain's order. */
+#define GROUP 8
+INLINE void small_bmm(int64_t count, const double *const *a, const double *const *b,
+                      int64_t n, int64_t stride, double *out) {
+    double s[GROUP] = {0.0};
+    if (count == GROUP) { /* the common case, unrolled by the compiler */
+        for (int64_t k = 0; k < n; k++)
+            for (int64_t c = 0; c < GROUP; c++) s[c] += a[c][k] * b[c][k * stride];
+    } else {
+        for (int64_t k = 0; k < n; k++)
+            for (int64_t c = 0; c < count; c++) s[c] += a[c][k] * b[c][k * stride];
+    }
+    for (int64_t c = 0; c < count; c++) out[c] = s[c];
+}
+
+/* V = phi w and A = phi w_a (cache: their copies for the next act) of the members in
+ * ``members`` [n], their phi rows in phi [B, K]. */
+INLINE void values(const kernel_t *K, const int64_t *members, int64_t n, const double *phi,
+                   double *value, double *pre) {
+    const int64_t nk = K->k, nu = K->nu;
+    const double *a[GROUP], *b[GROUP];
+    double out[GROUP];
+    for (int64_t g = 0; g < n; g += GROUP) {
+        const int64_t count = n - g < GROUP ? n - g : GROUP;
+        for (int64_t c = 0; c < count; c++) {
+            a[c] = phi + members[g + c] * nk;
+            b[c] = K->w + members[g + c] * nk;
+        }
+        small_bmm(count, a, b, nk, 1, out);
+        for (int64_t c = 0; c < count; c++) value[members[g + c]] = out[c];
+        for (int64_t j = 0; j < nu; j++) {
+            for (int64_t c = 0; c < count; c++) b[c] = K->w_a + members[g + c] * nk * nu + j;
+            small_bmm(count, a, b, nk, nu, out);
+            for (int64_t c = 0; c < count; c++) pre[members[g + c] * nu + j] = out[c];
+        }
+    }
 }
 
 /* The act of RBFActorCritic.act: V = phi'w (eq. 2), A = phi'w_a, sigma (noise_std),
@@ -143,19 +203,24 @@ static double small_bmm(const double *a, const double *b, int64_t n, int64_t str
 FAST_FMA void rbf_act(const kernel_t *K, const double *obs, int64_t cached, double *phi,
              const double *noise, double *value, double *sigma, double *u) {
     const int64_t nu = K->nu, d = K->d, nk = K->k;
+    uint8_t *fresh = K->fresh; /* [B]: the members whose x is not the cached x' */
     for (int64_t b = 0; b < K->b; b++) {
         int same = (int)cached;
         for (int64_t i = 0; same && i < d; i++) same = obs[b * d + i] == K->cache_obs[b * d + i];
-        double *ub = u + b * nu;
-        if (same) {
-            value[b] = K->cache_value[b];
-            for (int64_t j = 0; j < nu; j++) ub[j] = K->cache_pre[b * nu + j];
-        } else {
-            double *row = phi + b * nk;
-            phi_row(K, obs + b * d, row);
-            value[b] = small_bmm(row, K->w + b * nk, nk, 1);
-            for (int64_t j = 0; j < nu; j++) ub[j] = small_bmm(row, K->w_a + b * nk * nu + j, nk, nu);
+        fresh[b] = !same;
+    }
+    phi_rows(K, obs, K->b, fresh, phi);
+    int64_t *members = K->members, n = 0;
+    for (int64_t b = 0; b < K->b; b++) {
+        if (fresh[b]) {
+            members[n++] = b;
+            continue;
         }
+        value[b] = K->cache_value[b];
+        for (int64_t j = 0; j < nu; j++) u[b * nu + j] = K->cache_pre[b * nu + j];
+    }
+    values(K, members, n, phi, value, u); /* u holds A until the tanh */
+    for (int64_t b = 0; b < K->b; b++) {
         double s = fma(-K->alpha, value[b], 1.0); /* rsub(V, 1, alpha = 1/V_max) */
         if (s < K->floor_) s = K->floor_;       /* clamp_: NaN stays NaN */
         if (s > 1.0) s = 1.0;
@@ -183,10 +248,10 @@ FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *nex
                 double *next_phi, int64_t store, double *direction, double *delta) {
     const int64_t nu = K->nu, d = K->d, nk = K->k;
     double *dir = K->scratch, *prod = K->scratch + nk;
+    phi_rows(K, next_obs, K->b, NULL, next_phi);
     for (int64_t b = 0; b < K->b; b++) {
         const double *x = phi + b * nk, *src;
         double *nphi = next_phi + b * nk, *wb = K->w + b * nk, *wa = K->w_a + b * nk * nu;
-        phi_row(K, next_obs + b * d, nphi);
         double g = -K->gamma;
         src = nphi;
         if (failed[b] && K->mode == 0) /* (~terminal) * -gamma: V(x') = 0 */
@@ -206,12 +271,17 @@ FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *nex
         const double step = isfinite(dl) ? dl : 0.0; /* nan_to_num(delta, 0, 0, 0) */
         const double c = step * K->critic_lr, a = step * K->actor_lr;
         for (int64_t k = 0; k < nk; k++) wb[k] = fma(c, dir[k], wb[k]); /* eq. 9 */
-        for (int64_t j = 0; j < nu; j++) {
-            const double t = a * noise[b * nu + j];
-            for (int64_t k = 0; k < nk; k++) wa[k * nu + j] = fma(x[k], t, wa[k * nu + j]); /* eq. 10 */
+        if (nu == 1) { /* contiguous: one vector loop */
+            const double t = a * noise[b];
+            for (int64_t k = 0; k < nk; k++) wa[k] = fma(x[k], t, wa[k]); /* eq. 10 */
+        } else {
+            for (int64_t j = 0; j < nu; j++) {
+                const double t = a * noise[b * nu + j];
+                for (int64_t k = 0; k < nk; k++) wa[k * nu + j] = fma(x[k], t, wa[k * nu + j]);
+            }
         }
-        K->cache_value[b] = small_bmm(nphi, wb, nk, 1);
-        for (int64_t j = 0; j < nu; j++) K->cache_pre[b * nu + j] = small_bmm(nphi, wa + j, nk, nu);
         for (int64_t i = 0; i < d; i++) K->cache_obs[b * d + i] = next_obs[b * d + i];
     }
+    for (int64_t b = 0; b < K->b; b++) K->members[b] = b;
+    values(K, K->members, K->b, next_phi, K->cache_value, K->cache_pre);
 }

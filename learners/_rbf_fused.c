@@ -35,7 +35,10 @@ typedef struct {
     double *gain;             /* [nu]: scratch, the actor step's n (times the tanh gradient) */
     const double *centres;    /* [d, n_max]: the centres per dimension (exact build) */
     void *vexp, *vtanh;       /* MKL's vmdExp and vmdTanh, as torch calls them (exact build) */
-    double *scratch;          /* [2 K]: a member's direction and its products with w (exact) */
+    double *scratch;          /* [2 K + B d n_max]: a member's direction, its products with w,
+                                 and the batch's logits (exact build) */
+    uint8_t *fresh;           /* [B]: the members whose phi an act computes (exact build) */
+    int64_t *members;         /* [B]: scratch, a list of members (exact build) */
     int64_t b, d, k, nu, n_max, reinit_rows;
     int64_t clip, mode, normalized, tanh_gradient, lanes;
     double sigma0, v_max, floor_, u_max, gamma, critic_lr, actor_lr, penalty;
