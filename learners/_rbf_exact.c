@@ -46,6 +46,14 @@ INLINE void row_sum(const double *x, int64_t size, int64_t w, double *out) {
     if (power < 4) power = 4;
     const int64_t step = (int64_t)1 << power, mask = step - 1;
     int64_t i = 0;
+    if (rows == 0) { /* only the tail: 0 + each element in turn, then the +0.0 of the levels */
+        for (int64_t l = 0; l < w; l++) {
+            double t = 0.0;
+            for (int64_t r = 0; r < size; ++r) t += x[r * w + l];
+            out[l] = t + 0.0;
+        }
+        return;
+    }
     for (int64_t m = 0; m < span; m++) acc[0][m] = 0.0;
     if (rows < step) { /* no level fills: the upper levels stay 0 and add +0.0 at the end */
         for (; i < rows; ++i)
@@ -134,17 +142,24 @@ INLINE void phi_finish(const kernel_t *K, double *p, double *out) {
     }
 }
 
-/* phi of the rows x [n, d] whose ``use`` is nonzero (all if use is NULL) into out [n, K],
- * their exponentials in one call, as torch takes them (elementwise: the same bits). */
-INLINE void phi_rows(const kernel_t *K, const double *x, int64_t n, const uint8_t *use,
-                     double *out) {
+/* exp of the logits of the rows x [n, d] whose ``use`` is nonzero (all if use is NULL), in
+ * one call, as torch takes them (elementwise: the same bits); [m, d, n_max] in the scratch. */
+INLINE double *phi_exps(const kernel_t *K, const double *x, int64_t n, const uint8_t *use) {
     const int64_t width = K->d * K->n_max;
-    double *z = K->scratch + 2 * K->k; /* [n, d, n_max] */
+    double *z = K->scratch + 2 * K->k; /* [n, d, n_max], the used rows one after the other */
     int64_t m = 0;
     for (int64_t r = 0; r < n; r++)
         if (!use || use[r]) phi_logits(K, x + r * K->d, z + (m++) * width);
     ((vml_fn)K->vexp)((int)(m * width), z, z, VML_MODE);
-    m = 0;
+    return z;
+}
+
+/* phi of the rows x [n, d] whose ``use`` is nonzero (all if use is NULL) into out [n, K]. */
+INLINE void phi_rows(const kernel_t *K, const double *x, int64_t n, const uint8_t *use,
+                     double *out) {
+    const int64_t width = K->d * K->n_max;
+    double *z = phi_exps(K, x, n, use);
+    int64_t m = 0;
     for (int64_t r = 0; r < n; r++)
         if (!use || use[r]) phi_finish(K, z + (m++) * width, out + r * K->k);
 }
@@ -185,6 +200,21 @@ INLINE void values(const kernel_t *K, const int64_t *members, int64_t n, const d
         for (int64_t c = 0; c < count; c++) {
             a[c] = phi + members[g + c] * nk;
             b[c] = K->w + members[g + c] * nk;
+        }
+        if (nu == 1 && count == GROUP) { /* one pass over phi for both: 2 GROUP chains */
+            double sv[GROUP] = {0.0}, sp[GROUP] = {0.0};
+            const double *wa[GROUP];
+            for (int64_t c = 0; c < GROUP; c++) wa[c] = K->w_a + members[g + c] * nk;
+            for (int64_t k = 0; k < nk; k++)
+                for (int64_t c = 0; c < GROUP; c++) {
+                    sv[c] += a[c][k] * b[c][k];
+                    sp[c] += a[c][k] * wa[c][k];
+                }
+            for (int64_t c = 0; c < GROUP; c++) {
+                value[members[g + c]] = sv[c];
+                pre[members[g + c]] = sp[c];
+            }
+            continue;
         }
         small_bmm(count, a, b, nk, 1, out);
         for (int64_t c = 0; c < count; c++) value[members[g + c]] = out[c];
@@ -248,40 +278,45 @@ FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *nex
                 double *next_phi, int64_t store, double *direction, double *delta) {
     const int64_t nu = K->nu, d = K->d, nk = K->k;
     double *dir = K->scratch, *prod = K->scratch + nk;
-    phi_rows(K, next_obs, K->b, NULL, next_phi);
-    for (int64_t b = 0; b < K->b; b++) {
-        const double *x = phi + b * nk, *src;
-        double *nphi = next_phi + b * nk, *wb = K->w + b * nk, *wa = K->w_a + b * nk * nu;
-        double g = -K->gamma;
-        src = nphi;
-        if (failed[b] && K->mode == 0) /* (~terminal) * -gamma: V(x') = 0 */
-            g = 0.0 * -K->gamma;
-        else if (failed[b] && K->mode == 1) /* torch.where(failed, phi(re-initial state), phi') */
-            src = K->reinit_phi + (K->reinit_rows > 1 ? b : 0) * nk;
-        for (int64_t k = 0; k < nk; k++) {
-            dir[k] = fma(g, src[k], x[k]); /* addcmul / sub(alpha = gamma) */
-            prod[k] = dir[k] * wb[k];
-        }
-        if (store) memcpy(direction + b * nk, dir, (size_t)nk * sizeof(double));
-        double r = reward[b];
-        if (K->penalty != 0.0) /* reward - penalty * failed: a float32 product, as torch's */
-            r = r - (double)((float)K->penalty * (float)failed[b]);
-        const double dl = r - torch_sum(prod, nk, K->lanes); /* eq. 6 */
-        delta[b] = dl;
-        const double step = isfinite(dl) ? dl : 0.0; /* nan_to_num(delta, 0, 0, 0) */
-        const double c = step * K->critic_lr, a = step * K->actor_lr;
-        for (int64_t k = 0; k < nk; k++) wb[k] = fma(c, dir[k], wb[k]); /* eq. 9 */
-        if (nu == 1) { /* contiguous: one vector loop */
-            const double t = a * noise[b];
-            for (int64_t k = 0; k < nk; k++) wa[k] = fma(x[k], t, wa[k]); /* eq. 10 */
-        } else {
-            for (int64_t j = 0; j < nu; j++) {
-                const double t = a * noise[b * nu + j];
-                for (int64_t k = 0; k < nk; k++) wa[k * nu + j] = fma(x[k], t, wa[k * nu + j]);
+    const double *z = phi_exps(K, next_obs, K->b, NULL);
+    /* a group of members at a time, phi(x') to V(x'), while their rows are in cache */
+    for (int64_t g = 0; g < K->b; g += GROUP) {
+        const int64_t count = K->b - g < GROUP ? K->b - g : GROUP;
+        for (int64_t b = g; b < g + count; b++) {
+            const double *x = phi + b * nk, *src;
+            double *nphi = next_phi + b * nk, *wb = K->w + b * nk, *wa = K->w_a + b * nk * nu;
+            phi_finish(K, (double *)z + b * d * K->n_max, nphi);
+            double gm = -K->gamma;
+            src = nphi;
+            if (failed[b] && K->mode == 0) /* (~terminal) * -gamma: V(x') = 0 */
+                gm = 0.0 * -K->gamma;
+            else if (failed[b] && K->mode == 1) /* torch.where(failed, phi(re-init), phi') */
+                src = K->reinit_phi + (K->reinit_rows > 1 ? b : 0) * nk;
+            for (int64_t k = 0; k < nk; k++) {
+                dir[k] = fma(gm, src[k], x[k]); /* addcmul / sub(alpha = gamma) */
+                prod[k] = dir[k] * wb[k];
             }
+            if (store) memcpy(direction + b * nk, dir, (size_t)nk * sizeof(double));
+            double r = reward[b];
+            if (K->penalty != 0.0) /* reward - penalty * failed: a float32 product, as torch's */
+                r = r - (double)((float)K->penalty * (float)failed[b]);
+            const double dl = r - torch_sum(prod, nk, K->lanes); /* eq. 6 */
+            delta[b] = dl;
+            const double step = isfinite(dl) ? dl : 0.0; /* nan_to_num(delta, 0, 0, 0) */
+            const double c = step * K->critic_lr, a = step * K->actor_lr;
+            for (int64_t k = 0; k < nk; k++) wb[k] = fma(c, dir[k], wb[k]); /* eq. 9 */
+            if (nu == 1) { /* contiguous: one vector loop */
+                const double t = a * noise[b];
+                for (int64_t k = 0; k < nk; k++) wa[k] = fma(x[k], t, wa[k]); /* eq. 10 */
+            } else {
+                for (int64_t j = 0; j < nu; j++) {
+                    const double t = a * noise[b * nu + j];
+                    for (int64_t k = 0; k < nk; k++) wa[k * nu + j] = fma(x[k], t, wa[k * nu + j]);
+                }
+            }
+            for (int64_t i = 0; i < d; i++) K->cache_obs[b * d + i] = next_obs[b * d + i];
+            K->members[b - g] = b;
         }
-        for (int64_t i = 0; i < d; i++) K->cache_obs[b * d + i] = next_obs[b * d + i];
+        values(K, K->members, count, next_phi, K->cache_value, K->cache_pre);
     }
-    for (int64_t b = 0; b < K->b; b++) K->members[b] = b;
-    values(K, K->members, K->b, next_phi, K->cache_value, K->cache_pre);
 }
