@@ -26,7 +26,8 @@ class Kernel(ctypes.Structure):
     _fields_ = [
         *((name, _P) for name in ("grid", "counts", "p", "cache_obs", "cache_value", "cache_pre",
                                   "w", "w_a", "reinit_phi", "critic_trace", "actor_trace",
-                                  "gain", "centres", "vexp", "vtanh", "scratch", "fresh", "members")),
+                                  "gain", "centres", "vexp", "vtanh", "scratch", "fresh",
+                                  "members")),
         *((name, _I) for name in ("b", "d", "k", "nu", "n_max", "reinit_rows", "clip", "mode",
                                   "normalized", "tanh_gradient", "lanes")),
         *((name, _D) for name in ("sigma0", "v_max", "floor_", "u_max", "gamma", "critic_lr",
