@@ -50,14 +50,29 @@ def best_times(fns: list[Callable[[], None]], repeat: int) -> list[float]:
     return [min(x) for x in times]
 
 
-def paper_run(batch: int, sim_time: float, robot_overrides: list[str], repeat: int = 1) -> dict:
+def paper_run(
+    batch: int,
+    sim_time: float,
+    robot_overrides: list[str],
+    repeat: int = 1,
+    beside: Callable[[], None] | None = None,
+) -> dict:
     """Loop wall time of the paper's learner (imports and set-up excluded), the best of
-    ``repeat`` runs (the same seeds, so the same results)."""
+    ``repeat`` runs (the same seeds, so the same results). ``beside``: a baseline timed after
+    each run, in turns with them (its times in ``beside_s``), so that a slow spell of this
+    shared machine slows both."""
     cfg = compose_train_config(
         [f"num_seeds={batch}", f"sim_time={sim_time}", "log.progress=false", "log.members=1",
          *robot_overrides]
     )  # fmt: skip
-    result = min((train(cfg) for _ in range(repeat)), key=lambda r: r.wall_time)
+    runs, beside_s = [], []
+    for _ in range(repeat):
+        runs.append(train(cfg))
+        if beside is not None:
+            t0 = time.perf_counter()
+            beside()
+            beside_s.append(time.perf_counter() - t0)
+    result = min(runs, key=lambda r: r.wall_time)
     t0 = time.perf_counter()
     evaluate_run(result)  # what every pinrl-train run adds after its loop (figures aside)
     eval_s = time.perf_counter() - t0
@@ -69,6 +84,8 @@ def paper_run(batch: int, sim_time: float, robot_overrides: list[str], repeat: i
         "env_steps_per_s": steps / result.wall_time,
         "success_rate": sum(result.success()) / batch,
         "failures_median": result.failures.double().median().item(),
+        "runs_in": getattr(result.learner, "runs_in", None),
+        "beside_s": beside_s,
     }
 
 
@@ -172,7 +189,10 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
     from framework.tools.bench_reference import paper_loop, reference_config
 
     cfg = reference_config(sim_time)
-    numpy_s = best_time(lambda: paper_loop(cfg, 0), repeat)
+    # its best here, and beside every one-seed run (paper_run's ``beside``)
+    beside = [t for run in results.values() if isinstance(run, dict) and 1 in run
+              for t in run[1].get("beside_s", [])]  # fmt: skip
+    numpy_s = min([best_time(lambda: paper_loop(cfg, 0), repeat), *beside])
     lqr, rows = results["lqr"], []
     for key, label in (("paper", ""), ("paper_numpy", ", learner.kernel=numpy (opt-in)"),
                        ("paper_fused", ", learner.kernel=fused (opt-in)")):  # fmt: skip
@@ -196,6 +216,20 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
         results["fused_extra_setup_s"] = extra
         notes = [f"learner.kernel=fused sets up {extra:.3f} s longer than the torch kernel in a "
                  "new process (its C extension loads)", ""]  # fmt: skip
+    if 1 in results.get("paper", {}):  # the replica's probe, part of the torch kernel's set-up
+        probe = probe_seconds(repeat)
+        results["replica_probe_s"] = probe
+        if probe is not None:
+            rows.insert(
+                1,
+                (
+                    "the same, with the torch kernel's C replica probe counted",
+                    (results["paper"][1]["wall_s"] + probe) / numpy_s,
+                    TARGETS["b1"],
+                ),
+            )
+            notes += [f"the default paper run ran {results['paper'][1]['runs_in']}; its probe "
+                      f"(learners/rbf_exact.py) took {probe:.3f} s at set-up", ""]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
     return [
         f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
@@ -206,6 +240,18 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
         "| --- | ---: | ---: |",
         *(f"| {name} | {value:.2f}× | ≤ {target:g}× |" for name, value, target in rows),
     ]
+
+
+def probe_seconds(repeat: int = 3) -> float | None:
+    """Seconds the torch kernel's C replica takes to prove itself for a one-seed paper run
+    (:func:`learners.rbf_exact.replica`), the best of ``repeat``; None where it is not used."""
+    from learners import rbf_exact
+
+    env, learner = build(compose_train_config(["log.progress=false"]))
+    if learner.runs_in != "torch, in its C replica":
+        return None
+    info = learner.env_info
+    return best_time(lambda: rbf_exact.replica(learner, info), repeat)
 
 
 def setup_seconds(overrides: list[str], repeat: int = 3) -> float:
@@ -294,12 +340,18 @@ def _main(argv: list[str] | None) -> int | None:
                         ["learner.kernel=fused"], (1, args.batch)))  # fmt: skip
     if args.no_runs:
         runs, lines = [], []
+    from framework.tools.bench_reference import paper_loop, reference_config
+
+    ref = reference_config(args.sim_time)
+    numpy_loop = lambda: paper_loop(ref, 0)  # noqa: E731  (the ratios' baseline)
     for label, key, overrides, batches in runs:
         results[key] = {}
         for b in batches:
             # the best of --repeat runs (the numpy loop's timing is too): this shared machine
             # only ever slows a run down, by up to ~20 % over minutes
-            r = paper_run(b, args.sim_time, overrides, args.repeat)
+            r = paper_run(
+                b, args.sim_time, overrides, args.repeat, beside=numpy_loop if b == 1 else None
+            )
             results[key][b] = r
             lines.append(
                 f"| {label}, {args.sim_time:g} s | {b} | {r['wall_s']:.2f} | "

@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 
 from framework.tools import bench, gamma_study
+from learners import rbf_exact, rbf_fused_kernels
 
 
 def test_bench_prints_one_table_with_ratios(capsys):
@@ -18,6 +19,9 @@ def test_bench_prints_one_table_with_ratios(capsys):
     assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
     assert "| 4-seed paper run, learner.kernel=fused (opt-in) / 4-seed LQR run |" in out
     assert "| the same, with the fused kernel's extra set-up counted |" in out
+    if rbf_fused_kernels.available("exact") and rbf_exact.mkl_functions():  # its probe counted
+        assert "the default paper run ran torch, in its C replica" in out
+        assert "| the same, with the torch kernel's C replica probe counted |" in out
     assert (
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out
@@ -29,7 +33,7 @@ def test_bench_prints_one_table_with_ratios(capsys):
             float, row.strip("|").split("|")[2:]
         )
         assert min(physics, learner, logging, rest) > 0
-        assert features > 0 if kernel == "torch" else features != features  # fused: NaN
+        assert features > 0  # each kernel's own φ, timed alone
         assert abs(physics + learner + logging + rest - loop) < 0.01 * loop + 0.2
     rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
     assert len(rows) == 2
