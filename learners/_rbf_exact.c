@@ -268,16 +268,24 @@ FAST_FMA void rbf_act(const kernel_t *K, const double *obs, int64_t cached, doub
         }
 }
 
-/* The update of RBFActorCritic.update's plain path (one robot per member, no switches):
- * phi(x'), the direction phi - gamma phi' (residual_direction), delta (eq. 6), the critic step
- * (eq. 9, residual_gradient_step) and the actor step (eq. 10, actor_step), in place; then V(x')
- * and A(x') with the new weights for the next act. ``store``: the direction into
- * ``direction`` [B, K]. */
+/* The update of RBFActorCritic.update, one robot per member: phi(x'), the direction
+ * phi - gamma phi' (residual_direction), delta (eq. 6), the critic step (eq. 9) and the actor
+ * step (eq. 10) in place, as its plain path or, with any switch, as _robust_steps (normalized
+ * eta, critic and actor traces, the tanh gradient); then V(x') and A(x') with the new weights
+ * for the next act. ``store``: the direction into ``direction`` [B, K]. */
 FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *next_obs,
-                const double *reward, const uint8_t *failed, const double *noise,
-                double *next_phi, int64_t store, double *direction, double *delta) {
+                         const double *reward, const uint8_t *failed, const double *noise,
+                         double *next_phi, int64_t store, double *direction, double *delta) {
     const int64_t nu = K->nu, d = K->d, nk = K->k;
+    const int robust = K->normalized || K->critic_decay >= 0 || K->actor_decay >= 0
+                       || K->tanh_gradient;
     double *dir = K->scratch, *prod = K->scratch + nk;
+    double *tanh_pre = K->scratch + 2 * nk + K->b * d * K->n_max; /* [B, nu] */
+    if (K->tanh_gradient) { /* tanh(A(x)) with w_a before this step (the critic's leaves it) */
+        for (int64_t b = 0; b < K->b; b++) K->members[b] = b;
+        values(K, K->members, K->b, phi, tanh_pre + K->b * nu, tanh_pre);
+        ((vml_fn)K->vtanh)((int)(K->b * nu), tanh_pre, tanh_pre, VML_MODE);
+    }
     const double *z = phi_exps(K, next_obs, K->b, NULL);
     /* a group of members at a time, phi(x') to V(x'), while their rows are in cache */
     for (int64_t g = 0; g < K->b; g += GROUP) {
@@ -303,17 +311,50 @@ FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *nex
             const double dl = r - torch_sum(prod, nk, K->lanes); /* eq. 6 */
             delta[b] = dl;
             const double step = isfinite(dl) ? dl : 0.0; /* nan_to_num(delta, 0, 0, 0) */
-            const double c = step * K->critic_lr, a = step * K->actor_lr;
-            for (int64_t k = 0; k < nk; k++) wb[k] = fma(c, dir[k], wb[k]); /* eq. 9 */
-            if (nu == 1) { /* contiguous: one vector loop */
-                const double t = a * noise[b];
-                for (int64_t k = 0; k < nk; k++) wa[k] = fma(x[k], t, wa[k]); /* eq. 10 */
-            } else {
-                for (int64_t j = 0; j < nu; j++) {
-                    const double t = a * noise[b * nu + j];
+            double c = step * K->critic_lr; /* residual_gradient_step */
+            if (K->normalized) { /* critic_lr / (dir . dir).clamp_min(1e-12): reciprocal, times */
+                for (int64_t k = 0; k < nk; k++) prod[k] = dir[k] * dir[k];
+                double sq = torch_sum(prod, nk, K->lanes);
+                if (sq < 1e-12) sq = 1e-12; /* clamp_min: NaN stays NaN */
+                c = dl * ((1.0 / sq) * K->critic_lr);
+                c = isfinite(c) ? c : 0.0;
+            } else if (robust) { /* nan_to_num(delta * critic_lr) */
+                c = dl * K->critic_lr;
+                c = isfinite(c) ? c : 0.0;
+            }
+            const double *cd = dir;
+            if (K->critic_decay >= 0) { /* z <- gamma lambda z + (phi - gamma phi') */
+                double *zc = K->critic_trace + b * nk;
+                for (int64_t k = 0; k < nk; k++) zc[k] = zc[k] * K->critic_decay + dir[k];
+                cd = zc;
+            }
+            for (int64_t k = 0; k < nk; k++) wb[k] = fma(c, cd[k], wb[k]); /* eq. 9 */
+            const double a = step * K->actor_lr;
+            for (int64_t j = 0; j < nu; j++) {
+                double n = noise[b * nu + j];
+                if (K->tanh_gradient) { /* n u_max (1 - tanh^2 A) */
+                    const double t = tanh_pre[b * nu + j];
+                    n = n * (K->u_max * (1.0 - t * t));
+                }
+                if (K->actor_decay >= 0) { /* z_a <- gamma lambda_A z_a + n phi; w_a += z_a a */
+                    double *za = K->actor_trace + b * nk * nu;
+                    for (int64_t k = 0; k < nk; k++) {
+                        const int64_t i = k * nu + j;
+                        za[i] = fma(x[k], n, za[i] * K->actor_decay);
+                        wa[i] = wa[i] + za[i] * a; /* eq. 10 along the trace */
+                    }
+                } else if (nu == 1) { /* contiguous: one vector loop */
+                    const double t = a * n;
+                    for (int64_t k = 0; k < nk; k++) wa[k] = fma(x[k], t, wa[k]); /* eq. 10 */
+                } else {
+                    const double t = a * n;
                     for (int64_t k = 0; k < nk; k++) wa[k * nu + j] = fma(x[k], t, wa[k * nu + j]);
                 }
             }
+            if (failed[b] && K->critic_decay >= 0) /* a failure ends the traces' trajectory */
+                memset(K->critic_trace + b * nk, 0, (size_t)nk * sizeof(double));
+            if (failed[b] && K->actor_decay >= 0)
+                memset(K->actor_trace + b * nk * nu, 0, (size_t)(nk * nu) * sizeof(double));
             for (int64_t i = 0; i < d; i++) K->cache_obs[b * d + i] = next_obs[b * d + i];
             K->members[b - g] = b;
         }

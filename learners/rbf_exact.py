@@ -11,9 +11,9 @@ it hands the passes out: two learners of the same config, one on torch's operati
 the C passes, start from the same random weights and take the same few steps (random states,
 rewards and failures, a re-initialisation, a non-finite row); every key the trainer reads and
 every weight must agree bit for bit. Where they do not, or where the C is not built, or the
-config takes a path the C does not replicate (K robots per member, the switches of
-``_robust_steps``, a bmm above ATen's small-size threshold), the torch operations run, as
-before. :attr:`RBFActorCritic.runs_in <learners.rbf_actor_critic.RBFActorCritic>` says which.
+config takes a path the C does not replicate (K robots per member, a bmm above ATen's
+small-size threshold), the torch operations run, as before. Every switch of
+``_robust_steps`` is replicated (normalized η, traces, the tanh gradient). :attr:`RBFActorCritic.runs_in <learners.rbf_actor_critic.RBFActorCritic>` says which.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from learners.features import NUMPY_ROWS
 SMALL_BMM = 400
 """ATen's bmm adds in order, unfused, below this many multiply-adds per product (K·nu)."""
 PROBE_STEPS = 4
-SWITCHES = ("critic_trace", "actor_trace", "critic_lr_normalized", "actor_tanh_gradient")
 
 
 def mkl_functions() -> tuple[int, int] | None:
@@ -53,7 +52,6 @@ def replicable(learner) -> bool:
     return (
         cfg.kernel == "torch"
         and learner.num_envs == 1
-        and not any(getattr(cfg, s) for s in SWITCHES)
         and k * learner.actor_weight.shape[-1] < SMALL_BMM
         and rbf_fused_kernels.available("exact")
     )

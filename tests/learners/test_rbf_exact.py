@@ -42,9 +42,19 @@ def _train(overrides, replica: bool, monkeypatch):
       "pushes.rate=1.0", "pushes.size=[0.3]", "log.td_gram_every=5"),
      ("sim_time=20", "learner.action_offset=lqr", "starts.mode=uniform"),
      ("sim_time=10", "robot=cartpole", "learner.rbf.num_centres=[3,3,4,5]",
-      "learner.rbf.low=[-1,-0.3,-1,-1]", "learner.rbf.high=[1,0.3,1,1]")],
+      "learner.rbf.low=[-1,-0.3,-1,-1]", "learner.rbf.high=[1,0.3,1,1]"),
+     ("experiment=pendulum_balance", "sim_time=20", "num_seeds=3"),
+     ("experiment=pendulum_robust", "sim_time=20", "num_seeds=70"),
+     ("sim_time=20", "num_seeds=2", "starts.mode=uniform", "learner.critic_trace=0.5",
+      "learner.actor_tanh_gradient=true", "learner.actor_trace=0.7",
+      "learner.failure_value=reinit"),
+     ("sim_time=10", "robot=leg_swing", "learner.rbf.num_centres=[2,2,3,2,2,2]",
+      "learner.rbf.low=[-1,-1,-1,-2,-2,-2]", "learner.rbf.high=[1,1,1,2,2,2]",
+      "learner.actor_tanh_gradient=true", "learner.critic_lr_normalized=true",
+      "learner.critic_lr=0.5")],
     ids=["paper", "70-seeds-torch-features", "reinit-penalty", "next-pushes-gram", "residual",
-         "cartpole-padded"],
+         "cartpole-padded", "balance-preset", "robust-preset-70-seeds", "traces-tanh-gradient",
+         "leg-3-actuators"],
 )  # fmt: skip
 def test_the_replica_runs_the_torch_kernel_bit_for_bit(overrides, monkeypatch):
     ops, c = (_train(overrides, replica, monkeypatch) for replica in (False, True))
@@ -66,13 +76,13 @@ def test_a_replica_whose_bits_differ_is_not_used(monkeypatch):
 
 @pytest.mark.parametrize(
     "overrides",
-    [("num_envs=2",), ("learner.critic_trace=0.5",), ("learner.actor_tanh_gradient=true",),
-     ("learner.critic_lr_normalized=true", "learner.critic_lr=0.5"),
-     ("learner.rbf.num_centres=[20,20]",)],
-    ids=["robots-per-member", "trace", "tanh-gradient", "normalized", "large-bmm"],
+    [("num_envs=2",), ("learner.rbf.num_centres=[20,20]",),
+     ("learner.kernel=numpy",), ("learner.kernel=fused",)],
+    ids=["robots-per-member", "large-bmm", "numpy-kernel", "fused-kernel"],
 )  # fmt: skip
 def test_what_the_replica_does_not_cover_runs_torch_operations(overrides):
-    assert build(train_config(*overrides))[1].runs_in == OPS
+    kernel = next((o.split("=")[1] for o in overrides if o.startswith("learner.kernel")), None)
+    assert build(train_config(*overrides))[1].runs_in == (kernel or OPS)
 
 
 @needs_replica
