@@ -13,7 +13,8 @@ rewards and failures, a re-initialisation, a non-finite row); every key the trai
 every weight must agree bit for bit. Where they do not, or where the C is not built, or the
 config takes a path the C does not replicate (K robots per member, a bmm above ATen's
 small-size threshold), the torch operations run, as before. Every switch of
-``_robust_steps`` is replicated (normalized η, traces, the tanh gradient). :attr:`RBFActorCritic.runs_in <learners.rbf_actor_critic.RBFActorCritic>` says which.
+``_robust_steps`` is replicated (normalized η, traces, the tanh gradient).
+``RBFActorCritic.runs_in`` says which passes run.
 """
 
 from __future__ import annotations

@@ -92,7 +92,8 @@ class FusedKernel:
             "grid": np.ascontiguousarray(grid), "counts": counts, "p": np.empty((d, n_max)),
             "cache_obs": np.zeros((b, d)), "cache_value": np.zeros(b),
             "cache_pre": np.zeros((b, nu)), "gain": np.empty(nu),
-            "centres": np.ascontiguousarray(centres), "scratch": np.empty(2 * k + b * d * n_max + b * (1 + nu)),
+            "centres": np.ascontiguousarray(centres),
+            "scratch": np.empty(2 * k + b * d * n_max + b * (1 + nu)),  # the exact build's
             "fresh": np.empty(b, np.uint8), "members": np.empty(b, np.int64),
         }  # fmt: skip
         vexp, vtanh = mkl or (None, None)
