@@ -33,6 +33,8 @@ from learners.features import NUMPY_ROWS
 SMALL_BMM = 400
 """ATen's bmm adds in order, unfused, below this many multiply-adds per product (K·nu)."""
 PROBE_STEPS = 4
+LANES = (4, 8, 2)
+"""Vector widths of torch's CPU sum to try, the likeliest first (4 on AVX2 and AVX-512 here)."""
 
 
 def mkl_functions() -> tuple[int, int] | None:
@@ -65,19 +67,19 @@ def replica(learner, env) -> rbf_fused.FusedKernel | None:
     if mkl is None or not replicable(learner):
         return None
     try:
-        matches = _probe(type(learner), learner.cfg, env, mkl)
+        lanes = next((w for w in LANES if _probe(type(learner), learner.cfg, env, mkl, w)), None)
     except ImportError:  # a stale build: torch's operations, as without one
         return None
-    return rbf_fused.FusedKernel(learner, "exact", mkl) if matches else None
+    return None if lanes is None else rbf_fused.FusedKernel(learner, "exact", mkl, lanes)
 
 
-def _probe(cls, cfg, env, mkl) -> bool:
+def _probe(cls, cfg, env, mkl, lanes: int) -> bool:
     """Torch's operations against the C passes on the same random steps, bit for bit."""
     rows = min(env.batch_size, NUMPY_ROWS + 16)  # above NUMPY_ROWS: torch's φ, as at large B
     small = dataclasses.replace(env, batch_size=rows, seeds=list(env.seeds[:rows]),
                                 reinit_observation=env.reinit_observation[:rows])  # fmt: skip
     ops, c = cls(cfg, small, replica=False), cls(cfg, small, replica=False)
-    c._fused = rbf_fused.FusedKernel(c, "exact", mkl)
+    c._fused = rbf_fused.FusedKernel(c, "exact", mkl, lanes)
     g = torch.Generator().manual_seed(0)
     for m in (ops, c):
         m.wants_td_direction = True

@@ -30,8 +30,6 @@ from learners import rbf_fused_kernels
 
 FAILURE_MODES = {"zero": 0, "reinit": 1, "next": 2}
 """learner.failure_value → the kernel's code for V̂(x') at a failure."""
-LANES = 4
-"""Lanes of the vectors torch's CPU sum adds float64 in (the exact build's torch_sum)."""
 
 
 def available() -> bool:
@@ -62,9 +60,12 @@ class FusedKernel:
     the step after (the trainer reads ``features`` and ``td_direction`` in the same step).
     """
 
-    def __init__(self, learner, build: str = "fused", mkl: tuple[int, int] | None = None):
+    def __init__(
+        self, learner, build: str = "fused", mkl: tuple[int, int] | None = None, lanes: int = 4
+    ):
         """``build``: fused, or exact (:mod:`learners.rbf_exact`, which passes the addresses
-        of MKL's vmdExp and vmdTanh as ``mkl``)."""
+        of MKL's vmdExp and vmdTanh as ``mkl``, and the vector width of torch's sums found
+        on this machine as ``lanes``)."""
         self.lib = rbf_fused_kernels.load(build)
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
@@ -108,7 +109,7 @@ class FusedKernel:
             # γλ of the critic trace, γλ_A of the actor's (< 0: none)
             critic_decay=float(c.gamma * c.critic_trace) if c.critic_trace else -1.0,
             actor_decay=float(c.gamma * c.actor_trace) if c.actor_trace else -1.0,
-            vexp=vexp, vtanh=vtanh, lanes=LANES, alpha=1.0 / learner.v_max,  # as noise_std's
+            vexp=vexp, vtanh=vtanh, lanes=lanes, alpha=1.0 / learner.v_max,  # as noise_std's
         )  # fmt: skip
         self._ref = ctypes.byref(self.kernel)
 
@@ -117,7 +118,13 @@ class FusedKernel:
         again only if the learner's buffers were replaced (which voids the cached V̂(x') and
         A(x')) or, for the re-initial φ's, written (the kernel reads a contiguous copy)."""
         buffers, kern, bound = learner._buffers, self.kernel, self._weights
-        w, w_a, reinit = (buffers[k] for k in ("critic_weight", "actor_weight", "reinit_features"))
+        w, w_a = buffers["critic_weight"], buffers["actor_weight"]
+        reinit = buffers["reinit_features"]
+        held = self._reinit
+        if (bound is not None and w is bound[0] and w_a is bound[1] and held[0] is reinit
+                and held[1] == reinit._version and buffers.get("critic_trace") is bound[2]
+                and buffers.get("actor_trace") is bound[3]):  # fmt: skip
+            return w, w_a  # the common case: nothing replaced or written since the last step
         now = (w, w_a, buffers.get("critic_trace"), buffers.get("actor_trace"))
         if bound is None or any(a is not b for a, b in zip(now, bound)):
             for x in now:  # written in place by the kernel: they must be its layout
@@ -128,7 +135,6 @@ class FusedKernel:
                 None if x is None else x.data_ptr() for x in now[2:]
             )
             self._weights, self.cached_for = now, None
-        held = self._reinit
         if held is None or held[0] is not reinit or held[1] != reinit._version:
             copy = reinit.contiguous().clone()
             self._reinit = (reinit, reinit._version, copy)
@@ -144,7 +150,8 @@ class FusedKernel:
         n, kern, keep = learner.noise.next(), self.kernel, []
         b, d, nu = kern.b, kern.d, kern.nu
         # numpy's allocation and a view: half of torch.empty's cost under inference mode
-        value, sigma, u = (torch.from_numpy(np.empty(shape)) for shape in (b, b, (b, nu)))
+        value, sigma = torch.from_numpy(np.empty(b)), torch.from_numpy(np.empty(b))
+        u = torch.from_numpy(np.empty((b, nu)))
         phi = self.phi[self.turn]
         x, noise = _ptr(obs, keep, b * d, "observation"), _ptr(n, keep, b * nu, "noise")
         self.lib.rbf_act(self._ref, x, cached, phi.data_ptr(), noise, value.data_ptr(),

@@ -10,7 +10,7 @@ import torch
 
 from framework.learner import EnvInfo
 from framework.trainer import build, train
-from learners import rbf_exact, rbf_fused, rbf_fused_kernels
+from learners import rbf_exact, rbf_fused_kernels
 from learners.features import RBFConfig, RBFFeatures
 from learners.rbf_actor_critic import RBFActorCritic, RBFActorCriticConfig
 from tests.conftest import train_config
@@ -68,9 +68,14 @@ def test_the_replica_runs_the_torch_kernel_bit_for_bit(overrides, monkeypatch):
 
 @needs_replica
 def test_a_replica_whose_bits_differ_is_not_used(monkeypatch):
-    # the probe must catch a replica that rounds otherwise: here its sums add 8 lanes, not 4
+    # the probe must catch a replica that rounds otherwise: here its sums may add 8 or 2
+    # lanes only, where torch's add 4; or its tanh is MKL's exp
     assert build(train_config())[1].runs_in == REPLICA
-    monkeypatch.setattr(rbf_fused, "LANES", 8)
+    with monkeypatch.context() as m:
+        m.setattr(rbf_exact, "LANES", (8, 2))
+        assert build(train_config())[1].runs_in == OPS
+    vexp, _ = rbf_exact.mkl_functions()
+    monkeypatch.setattr(rbf_exact, "mkl_functions", lambda: (vexp, vexp))
     assert build(train_config())[1].runs_in == OPS
 
 
@@ -99,7 +104,7 @@ def test_the_replica_features_are_the_torch_features_bit_for_bit(cfg):
     zero = torch.zeros(1, d, dtype=torch.float64)
     info = EnvInfo(1, d, 1, torch.ones(1), reinit_observation=zero, dt=0.01, seeds=[0])
     learner = RBFActorCritic(RBFActorCriticConfig(rbf=cfg), info)
-    kernel = rbf_fused.FusedKernel(learner, "exact", rbf_exact.mkl_functions())
+    kernel = learner._fused  # the replica, proven on the learner's probe
     feats = RBFFeatures(cfg)
     lo, hi = feats.axis_centres.amin(-1).numpy(), feats.axis_centres.amax(-1).numpy()
     x = lo + (hi - lo) * (6 * np.random.default_rng(0).random((3000, len(lo))) - 2.5)
