@@ -1,8 +1,9 @@
 /* The torch kernel of the paper's RBF actor-critic in C, bit for bit: learner.kernel: torch
  * runs these passes where learners/rbf_exact.py found them identical to its torch operations.
  *
- * Each line does what one torch operation of RBFActorCritic's plain path does, in the order
- * and with the roundings ATen's CPU kernels use (compiled without contraction or reordering):
+ * Each line does what one torch operation of RBFActorCritic's act and update does (its plain
+ * path and _robust_steps, one robot per member), in the order and with the roundings ATen's
+ * CPU kernels use (compiled without contraction or reordering):
  * - a*b + c where ATen's kernels fuse it (addcmul, add/sub with alpha, rsub): fma();
  * - the small bmm of V = phi'w and A = phi'w_a: a sequential sum, unfused, as
  *   baddbmm_cpu_kernel does below 400 multiply-adds;
