@@ -16,6 +16,10 @@ the way two seeds' do. docs/results/speed.md gives its measured effect on result
 The C extension is built with the package (a C compiler at ``pip install``); loading it costs
 about a millisecond. Every switch of the torch kernel runs here (normalized η, traces, the
 tanh gradient), with one robot per member.
+
+:class:`FusedKernel` also binds the torch kernel's C replica (``build="exact"``,
+``learners/_rbf_exact.c``): the same struct and calls, torch's roundings
+(:mod:`learners.rbf_exact`).
 """
 
 from __future__ import annotations

@@ -189,28 +189,32 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
     from framework.tools.bench_reference import paper_loop, reference_config
 
     cfg = reference_config(sim_time)
-    # its best here, and beside every one-seed run (paper_run's ``beside``)
-    beside = [t for run in results.values() if isinstance(run, dict) and 1 in run
-              for t in run[1].get("beside_s", [])]  # fmt: skip
-    numpy_s = min([best_time(lambda: paper_loop(cfg, 0), repeat), *beside])
+    numpy_s = best_time(lambda: paper_loop(cfg, 0), repeat)
+
+    def numpy_beside(run: dict) -> float:
+        """The numpy loop's best beside this run (paper_run's ``beside``), where it was timed:
+        the two in the same minutes, so a slow spell of the machine slows both."""
+        return min(run["beside_s"]) if run.get("beside_s") else numpy_s
+
     lqr, rows = results["lqr"], []
     for key, label in (("paper", ""), ("paper_numpy", ", learner.kernel=numpy (opt-in)"),
                        ("paper_fused", ", learner.kernel=fused (opt-in)")):  # fmt: skip
         run = results.get(key, {})
         if 1 in run:
-            rows.append((f"one paper run{label} / the numpy loop", run[1]["wall_s"] / numpy_s,
-                         TARGETS["b1"]))  # fmt: skip
+            rows.append((f"one paper run{label} / the numpy loop",
+                         run[1]["wall_s"] / numpy_beside(run[1]), TARGETS["b1"]))  # fmt: skip
         if batch in run and batch != 1:
             rows += [
                 (f"{batch} seeds in one batch{label} / one numpy run",
-                 run[batch]["wall_s"] / numpy_s, TARGETS["batch"]),
+                 run[batch]["wall_s"] / numpy_beside(run[batch]), TARGETS["batch"]),
                 (f"{batch}-seed paper run{label} / {batch}-seed LQR run",
                  run[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
             ]  # fmt: skip
     notes = []
     if 1 in results.get("paper_fused", {}):  # what the loop times leave out: its set-up
         extra = setup_seconds(["learner.kernel=fused"], repeat) - setup_seconds([], repeat)
-        with_setup = (results["paper_fused"][1]["wall_s"] + extra) / numpy_s
+        fused = results["paper_fused"][1]
+        with_setup = (fused["wall_s"] + extra) / numpy_beside(fused)
         rows.append(("the same, with the fused kernel's extra set-up counted", with_setup,
                      TARGETS["b1"]))  # fmt: skip
         results["fused_extra_setup_s"] = extra
@@ -220,20 +224,20 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
         probe = probe_seconds(repeat)
         results["replica_probe_s"] = probe
         if probe is not None:
-            rows.insert(
-                1,
-                (
-                    "the same, with the torch kernel's C replica probe counted",
-                    (results["paper"][1]["wall_s"] + probe) / numpy_s,
-                    TARGETS["b1"],
-                ),
-            )
+            paper = results["paper"][1]
+            counted = (paper["wall_s"] + probe) / numpy_beside(paper)
+            rows.insert(1, ("the same, with the torch kernel's C replica probe counted", counted,
+                            TARGETS["b1"]))  # fmt: skip
             notes += [f"the default paper run ran {results['paper'][1]['runs_in']}; its probe "
                       f"(learners/rbf_exact.py) took {probe:.3f} s at set-up", ""]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
+    beside = ", ".join(f"{numpy_beside(run[b]):.3f}" for key, run in results.items()
+                       if key.startswith("paper") and isinstance(run, dict)
+                       for b in run)  # fmt: skip
     return [
         f"plain numpy + pin.aba loop of the paper's learner (framework/tools/bench_reference.py),"
-        f" {sim_time:g} s, one seed: {numpy_s:.3f} s",
+        f" {sim_time:g} s, one seed: {numpy_s:.3f} s alone; beside each paper row, the ratios' "
+        f"baseline: {beside} s",
         "",
         *notes,
         "| ratio | measured | target |",
