@@ -174,7 +174,7 @@ class RBFActorCritic(Learner):
                 self._fused = rbf_fused.FusedKernel(self)
             except ImportError as e:  # not built (no C compiler), or a stale build
                 raise ConfigError("learner.kernel", cfg.kernel, f"torch or numpy ({e})") from e
-        elif cfg.kernel == "torch" and replica:
+        elif replica:  # kernel: torch, where rbf_exact.replicable covers the config
             self._fused = rbf_exact.replica(self, env)
         self.runs_in = (
             cfg.kernel

@@ -123,22 +123,18 @@ class FusedKernel:
         A(x')) or, for the re-initial φ's, written (the kernel reads a contiguous copy)."""
         buffers, kern, bound = learner._buffers, self.kernel, self._weights
         w, w_a = buffers["critic_weight"], buffers["actor_weight"]
-        reinit = buffers["reinit_features"]
-        held = self._reinit
-        if (bound is not None and w is bound[0] and w_a is bound[1] and held[0] is reinit
-                and held[1] == reinit._version and buffers.get("critic_trace") is bound[2]
-                and buffers.get("actor_trace") is bound[3]):  # fmt: skip
-            return w, w_a  # the common case: nothing replaced or written since the last step
-        now = (w, w_a, buffers.get("critic_trace"), buffers.get("actor_trace"))
-        if bound is None or any(a is not b for a, b in zip(now, bound)):
+        traces = buffers.get("critic_trace"), buffers.get("actor_trace")
+        if (bound is None or w is not bound[0] or w_a is not bound[1] or traces[0] is not bound[2]
+                or traces[1] is not bound[3]):  # fmt: skip
+            now = (w, w_a, *traces)
             for x in now:  # written in place by the kernel: they must be its layout
                 if x is not None and not (x.is_contiguous() and x.dtype == torch.float64):
                     raise ValueError("the RBF learner's C passes need contiguous float64 weights")
             kern.w, kern.w_a = w.data_ptr(), w_a.data_ptr()
-            kern.critic_trace, kern.actor_trace = (
-                None if x is None else x.data_ptr() for x in now[2:]
-            )
+            kern.critic_trace, kern.actor_trace = (None if x is None else x.data_ptr()
+                                                   for x in traces)  # fmt: skip
             self._weights, self.cached_for = now, None
+        reinit, held = buffers["reinit_features"], self._reinit
         if held is None or held[0] is not reinit or held[1] != reinit._version:
             copy = reinit.contiguous().clone()
             self._reinit = (reinit, reinit._version, copy)

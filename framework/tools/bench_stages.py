@@ -32,14 +32,13 @@ def stage_us(batch: int, sim_time: float, kernel: str = "torch") -> dict[str, fl
     per_step = {s: timer.seconds[s] / cfg.steps * 1e6 for s in STAGES}
     learner, env = result.learner, result.env
     features, compiled = getattr(learner, "features", None), getattr(learner, "_fused", None)
+    obs = env.robot.observation(result.q, result.v).contiguous()
     if compiled is not None:  # the C passes' own φ (the fused kernel's, or the replica's)
-        obs = env.robot.observation(result.q, result.v).contiguous()
         out = torch.empty(len(obs), features.num_features, dtype=torch.float64)
         features = lambda x: compiled.lib.rbf_features(  # noqa: E731
             compiled._ref, x.data_ptr(), len(x), out.data_ptr()
         )
     if features is not None and kernel != "numpy":  # numpy computes φ inside its step
-        obs = env.robot.observation(result.q, result.v).contiguous()
         features(obs)
         reps = max(20, 20000 // batch)
         t0 = time.perf_counter()
