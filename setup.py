@@ -23,10 +23,10 @@ EXACT_FLAGS = [
 
 setup(
     ext_modules=[
-        Extension("learners._rbf_fused", ["learners/_rbf_fused.c"], extra_compile_args=FLAGS,
-                  optional=True),
+        Extension("learners._rbf_fused", ["learners/_rbf_fused.c"],
+                  depends=["learners/_rbf_module.h"], extra_compile_args=FLAGS, optional=True),
         Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
-                  depends=["learners/_rbf_fused.c"], extra_compile_args=EXACT_FLAGS,
-                  optional=True),
+                  depends=["learners/_rbf_fused.c", "learners/_rbf_module.h"],
+                  extra_compile_args=EXACT_FLAGS, optional=True),
     ]
 )  # fmt: skip

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 import torch
 from tensordict import TensorDict, TensorDictBase
@@ -140,17 +138,27 @@ class PinocchioEnv(EnvBase):
     def diverged(
         self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
     ) -> torch.Tensor:
-        """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound.
+        """Bool [B]: a non-finite torque or state, or a mean acceleration over the bound."""
+        bad = self.divergence(v, tau, q_next, v_next)
+        return torch.zeros(len(v), dtype=torch.bool) if bad is None else bad
 
-        numpy on views of the tensors: exact predicates, a fraction of torch's per-op cost."""
+    def divergence(
+        self, v: torch.Tensor, tau: torch.Tensor, q_next: torch.Tensor, v_next: torch.Tensor
+    ) -> torch.Tensor | None:
+        """:meth:`diverged`, or None where no member diverged: the usual step, which one scalar
+        test decides (numpy on views of the tensors: exact predicates, a fraction of torch's
+        per-op cost)."""
         tau, q_next = tau.numpy(), q_next.numpy()
-        jump = np.abs(v_next.numpy() - v.numpy()).max(-1)
-        bad = ~(jump <= self.max_acceleration * self.dt)  # also NaN or inf in v'
-        # a NaN or inf anywhere makes the sum non-finite (so may an overflow: then the exact
-        # test below finds no row); rare: find the rows
-        if not math.isfinite(tau.sum() + q_next.sum()):
-            bad |= ~(np.isfinite(tau).all(-1) & np.isfinite(q_next).all(-1))
-        return torch.from_numpy(bad)
+        jump = np.abs(v_next.numpy() - v.numpy())
+        bound = self.max_acceleration * self.dt
+        # NaN or inf in v' makes the largest jump NaN; in τ or q', their sum times 0 NaN (so may
+        # an overflow of the sum: then the exact test below finds no row): all fail the test
+        largest = np.maximum.reduce(jump, None, initial=0.0)
+        if largest + 0.0 * (np.add.reduce(tau, None) + np.add.reduce(q_next, None)) <= bound:
+            return None
+        bad = ~(jump.max(-1) <= bound)  # also NaN or inf in v'
+        bad |= ~(np.isfinite(tau).all(-1) & np.isfinite(q_next).all(-1))
+        return torch.from_numpy(bad) if bad.any() else None
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
         """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""

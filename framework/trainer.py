@@ -25,6 +25,7 @@ from framework.learner import EnvInfo, Learner, make_learner
 from framework.robot import make_robot
 from framework.stages import StageTimer
 from framework.starts import Pushes, StartDistribution, test_starts
+from framework.step_log import StepLog
 
 
 @dataclass
@@ -288,10 +289,8 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
-    m = state.log.shape[1]
-    rows = slice(0, m * k_envs, k_envs)  # robot 0 of members 0 … m − 1
-    every_row = m == n  # the log holds every robot (one robot per member, all logged)
-    log, failures = state.log.numpy(), state.failures.numpy()  # views: written in place
+    rows = StepLog(state.log.numpy(), n, k_envs)  # a view: written in place
+    failures = state.failures.numpy()
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
@@ -299,6 +298,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     learner.wants_td_direction = bool(gram_every and gamma)
     ckpt_every = cfg.checkpoint_every
     nan = torch.tensor(float("nan"), dtype=torch.float64)
+    calm = torch.zeros(n, dtype=torch.bool)  # no robot diverged (logged; never written)
     q, v = state.q, state.v
     obs = robot.observation(q, v)
     td = TensorDict({}, batch_size=[n])
@@ -324,8 +324,10 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             if pushes.active:
                 push = pushes.next()  # applied after this step's update (logged in its row)
             q_next, v_next, reward, failed = env.transition(q, v, action)
-            diverged = env.diverged(v, action, q_next, v_next)
-            if diverged.numpy().any():  # end the episode; its transition is not learnt from
+            diverged = env.divergence(v, action, q_next, v_next)
+            if diverged is None:  # the usual step
+                diverged = calm
+            else:  # end the episode; its transition is not learnt from
                 state.diverged += per_member(diverged.long(), k_envs)
                 failed = failed | diverged
                 reward = torch.where(diverged, nan, reward)
@@ -344,15 +346,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 lap("learner")
 
             value = td["state_value"]
-            if m:  # one numpy concatenate into the row: a fraction of torch.cat's cost at small B
-                row = [x.numpy() for x in (td["observation"], action, value, td["td_error"],
-                       td["noise_std"], *((env.last_sensors,) if env.sensor_names else ()),
-                       *((push,) if pushes.active else ()),
-                       failed, diverged)]  # fmt: skip
-                if not every_row:  # robot 0 of members 0 … m − 1
-                    row = [x[rows] for x in row]
-                row = [x if x.ndim == 2 else x[:, None] for x in row]
-                np.concatenate(row, axis=1, out=log[k])
+            rows.add(k, (td["observation"], action, value, td["td_error"], td["noise_std"],
+                         *((env.last_sensors,) if env.sensor_names else ()),
+                         *((push,) if pushes.active else ()), failed, diverged))  # fmt: skip
             if gram_every and gamma and k % gram_every == 0 and "td_direction" in td.keys():
                 phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
                 state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])
@@ -386,10 +382,12 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             if lap:
                 lap("loop")
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
+                rows.flush()
                 state.step, state.q, state.v = k + 1, q, v
                 state.wall_time += time.perf_counter() - t0
                 on_checkpoint(checkpoint(cfg, env, learner, state))
                 t0 = time.perf_counter()
+    rows.flush()
     bar.close()
     state.step, state.q, state.v = steps, q, v
     state.wall_time += time.perf_counter() - t0

@@ -362,3 +362,5 @@ FAST_FMA void rbf_update(const kernel_t *K, const double *phi, const double *nex
         values(K, K->members, count, next_phi, K->cache_value, K->cache_pre);
     }
 }
+
+#include "_rbf_module.h"

@@ -262,19 +262,6 @@ void rbf_update(const kernel_t *K, const double *phi, const double *next_obs,
 /* sizeof(kernel_t): the binding checks its mirror against it (a stale build is refused). */
 int64_t rbf_kernel_size(void) { return (int64_t)sizeof(kernel_t); }
 
-#ifdef RBF_EXACT
-static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_rbf_exact",
-    "the torch kernel's passes in C, bit for bit; called through ctypes (rbf_exact.py).", -1, NULL,
-};
-
-PyMODINIT_FUNC PyInit__rbf_exact(void) { return PyModule_Create(&module); }
-#else
-static struct PyModuleDef module = {
-    PyModuleDef_HEAD_INIT, "_rbf_fused",
-    "learner.kernel=fused's compiled passes; called through ctypes (rbf_fused_kernels.py).",
-    -1, NULL,
-};
-
-PyMODINIT_FUNC PyInit__rbf_fused(void) { return PyModule_Create(&module); }
+#ifndef RBF_EXACT /* the exact build includes the module at its own end, after its passes */
+#include "_rbf_module.h"
 #endif

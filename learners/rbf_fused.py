@@ -25,6 +25,7 @@ tanh gradient), with one robot per member.
 from __future__ import annotations
 
 import ctypes
+from importlib import import_module
 
 import numpy as np
 import torch
@@ -71,6 +72,7 @@ class FusedKernel:
         of MKL's vmdExp and vmdTanh as ``mkl``, and the vector width of torch's sums found
         on this machine as ``lanes``)."""
         self.lib = rbf_fused_kernels.load(build)
+        self.passes = import_module(rbf_fused_kernels.EXTENSIONS[build])  # act, update: FASTCALL
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
         pad = feats.axis_pad
@@ -116,6 +118,7 @@ class FusedKernel:
             vexp=vexp, vtanh=vtanh, lanes=lanes, alpha=1.0 / learner.v_max,  # as noise_std's
         )  # fmt: skip
         self._ref = ctypes.byref(self.kernel)
+        self._address = ctypes.addressof(self.kernel)
 
     def _bind(self, learner) -> tuple[torch.Tensor, torch.Tensor]:
         """(w, w_a), the kernel pointing at them, the traces and the re-initial φ's: pointed
@@ -154,8 +157,8 @@ class FusedKernel:
         u = torch.from_numpy(np.empty((b, nu)))
         phi = self.phi[self.turn]
         x, noise = _ptr(obs, keep, b * d, "observation"), _ptr(n, keep, b * nu, "noise")
-        self.lib.rbf_act(self._ref, x, cached, phi.data_ptr(), noise, value.data_ptr(),
-                         sigma.data_ptr(), u.data_ptr())  # fmt: skip
+        self.passes.act(self._address, x, cached, phi.data_ptr(), noise, value.data_ptr(),
+                        sigma.data_ptr(), u.data_ptr())  # fmt: skip
         if learner.prior is not None:  # the learned part is added to the LQR's torque
             u = u + learner.prior(obs)
         td.update({"features": phi, "state_value": value, "noise_std": sigma, "noise": n,
@@ -178,8 +181,8 @@ class FusedKernel:
                 _ptr(nxt["reward"], keep, b, "reward"),
                 _ptr(nxt["terminated"], keep, b, "terminated", torch.bool),
                 _ptr(td["noise"], keep, b * kern.nu, "noise"))  # fmt: skip
-        self.lib.rbf_update(self._ref, *args, self.phi[1 - turn].data_ptr(), store,
-                            direction.data_ptr() if store else None, delta.data_ptr())  # fmt: skip
+        self.passes.update(self._address, *args, self.phi[1 - turn].data_ptr(), store,
+                           direction.data_ptr() if store else None, delta.data_ptr())  # fmt: skip
         self.cached_for = (w._version, w_a._version)
         self.turn = 1 - turn
         td.set("td_error", delta)
