@@ -1,7 +1,9 @@
-"""The package's compiled parts, both optional (without a C compiler the install still
+"""The package's compiled parts, all optional (without a C compiler the install still
 succeeds): learner.kernel=fused's C passes (learners/_rbf_fused.c), refused in one line
-without them, and the torch kernel's passes in C, bit for bit (learners/_rbf_exact.c), which
-the torch kernel runs where they are built and proven identical, and does without otherwise.
+without them; the torch kernel's passes in C, bit for bit (learners/_rbf_exact.c), which
+the torch kernel runs where they are built and proven identical, and does without otherwise;
+RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), which the
+dynamics use where it is built.
 
 Everything else is in pyproject.toml.
 """
@@ -25,6 +27,8 @@ setup(
     ext_modules=[
         Extension("learners._rbf_fused", ["learners/_rbf_fused.c"],
                   depends=["learners/_rbf_module.h"], extra_compile_args=FLAGS, optional=True),
+        Extension("framework._rk4", ["framework/_rk4.c"], extra_compile_args=EXACT_FLAGS,
+                  optional=True),
         Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
                   depends=["learners/_rbf_fused.c", "learners/_rbf_module.h"],
                   extra_compile_args=EXACT_FLAGS, optional=True),

@@ -16,6 +16,11 @@ import torch
 
 from framework.configuration import ConfigurationSpace
 
+try:  # RK4's stage arithmetic in C (optional: built where pip had a C compiler)
+    from framework import _rk4
+except ImportError:  # pragma: no cover - an install without a compiler
+    _rk4 = None
+
 MANY_THREADS_FROM = 1024
 """From this batch size on, pin.abaInParallel runs on torch's thread count, below on one thread."""
 Integrator = Literal["euler", "rk4"]
@@ -97,7 +102,15 @@ class Dynamics:
         return torch.from_numpy(qn), torch.from_numpy(vn)
 
     def _rk4(self, q, v, tau, h):
-        """Classical 4th-order Runge–Kutta on ẋ = (v, ABA(q, v, τ))."""
+        """Classical 4th-order Runge–Kutta on ẋ = (v, ABA(q, v, τ)); its stage arithmetic in
+        one C call where ``framework._rk4`` is built (the same bits: the same operations in the
+        same order), the numpy lines below otherwise."""
+        if _rk4 is not None and q.dtype == v.dtype == tau.dtype == np.float64:
+            # q2, v2, q3, v3, q4, v4, q', v': the stages and the result, fresh each step
+            out = np.empty((8, *v.shape))
+            stages = tuple(out)
+            _rk4.rk4(self.acceleration, q, v, tau, float(h), *stages)
+            return stages[6], stages[7]
         a1 = self.acceleration(q, v, tau)
         v2 = v + 0.5 * h * a1
         a2 = self.acceleration(q + 0.5 * h * v, v2, tau)
