@@ -11,15 +11,18 @@
 /* A C-contiguous float64 buffer of exactly n numbers; -1 with TypeError otherwise. */
 static int get_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable, const char *what) {
     int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    if (PyObject_GetBuffer(obj, view, flags) < 0) return -1;
-    if (view->itemsize != 8 || view->format == NULL || view->format[0] != 'd'
-        || view->format[1] != '\0' || view->len != n * 8) {
+    int ok = PyObject_GetBuffer(obj, view, flags) == 0;
+    if (ok && (view->itemsize != 8 || view->format == NULL || view->format[0] != 'd'
+               || view->format[1] != '\0' || view->len != n * 8)) {
         PyBuffer_Release(view);
-        PyErr_Format(PyExc_TypeError, "rk4: %s must be a C-contiguous float64 array of %zd numbers",
-                     what, n);
-        return -1;
+        ok = 0;
     }
-    return 0;
+    if (ok) return 0;
+    PyErr_Clear(); /* the buffer's own reason (not contiguous, read-only, ...) is in ours */
+    PyErr_Format(PyExc_TypeError,
+                 "rk4: %s must be a C-contiguous%s float64 array of %zd numbers", what,
+                 writable ? ", writable" : "", n);
+    return -1;
 }
 
 /* rk4(acceleration, q, v, tau, h, q2, v2, q3, v3, q4, v4, q_next, v_next): the stages and
@@ -36,8 +39,8 @@ static PyObject *rk4(PyObject *module, PyObject *const *args, Py_ssize_t nargs) 
     Py_buffer in[3], st[8], acc[4];
     int n_in = 0, n_st = 0, n_acc = 0;
     PyObject *result = NULL;
-    if (PyObject_GetBuffer(args[2], &in[1], PyBUF_C_CONTIGUOUS | PyBUF_FORMAT) < 0) return NULL;
-    const Py_ssize_t n = in[1].len / 8; /* v's numbers; every other array must hold as many */
+    if (PyObject_GetBuffer(args[2], &in[1], PyBUF_STRIDES | PyBUF_FORMAT) < 0) return NULL;
+    const Py_ssize_t n = in[1].len / 8; /* v's numbers (its bytes / 8): every array holds as many */
     PyBuffer_Release(&in[1]);
     static const char *names[] = {"q", "v", "tau"};
     for (; n_in < 3; n_in++)

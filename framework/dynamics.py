@@ -109,7 +109,9 @@ class Dynamics:
             # q2, v2, q3, v3, q4, v4, q', v': the stages and the result, fresh each step
             out = np.empty((8, *v.shape))
             stages = tuple(out)
-            _rk4.rk4(self.acceleration, q, v, tau, float(h), *stages)
+            own = type(self).acceleration is Dynamics.acceleration  # C-contiguous float64
+            accel = self.acceleration if own else self._contiguous_acceleration
+            _rk4.rk4(accel, q, v, tau, float(h), *stages)
             return stages[6], stages[7]
         a1 = self.acceleration(q, v, tau)
         v2 = v + 0.5 * h * a1
@@ -121,6 +123,10 @@ class Dynamics:
         q_next = q + (h / 6.0) * (v + 2.0 * (v2 + v3) + v4)
         v_next = v + (h / 6.0) * (a1 + 2.0 * (a2 + a3) + a4)
         return q_next, v_next
+
+    def _contiguous_acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """A subclass's :meth:`acceleration` as the C stages read it: C-contiguous float64."""
+        return np.ascontiguousarray(self.acceleration(q, v, tau), dtype=np.float64)
 
     def _rk4_manifold(self, q, v, tau, h):
         """RK4 in the exponential chart δ ↦ q ⊕ δ at q (Munthe-Kaas): the stages move δ, whose

@@ -51,3 +51,24 @@ def test_an_acceleration_of_the_wrong_size_is_refused_in_words():
         rk4.rk4(lambda q, v, tau: q, q, v, np.zeros((2, 2)), 0.01, *outs)
     with pytest.raises(ZeroDivisionError):  # the callable's own error comes through
         rk4.rk4(lambda q, v, tau: 1 / 0, q, v, tau, 0.01, *outs)
+
+
+def test_a_subclass_acceleration_in_any_layout_steps_as_numpy_does(monkeypatch):
+    # a plugin's Dynamics may return its ABA in Fortran order (a transposed view), which the
+    # C stages cannot read in place: they read a contiguous copy, and the numbers are numpy's
+    class Transposed(dynamics.Dynamics):
+        def acceleration(self, q, v, tau):
+            return np.asfortranarray(super().acceleration(q, v, tau))
+
+    cfg = compose_train_config(["robot=cartpole", "learner=ppo", "num_seeds=3"])
+    env, _ = build(cfg)
+    model = env.robot.model
+    q, v = env.q_init.numpy().copy(), env.v_init.numpy().copy()
+    tau = np.full((3, model.nv), 0.3)
+    stepper = Transposed(model, 3)
+    with pytest.raises(TypeError, match="acceleration"):  # read as it is, it would be refused
+        rk4.rk4(stepper.acceleration, q, v, tau, 0.01, *np.empty((8, 3, model.nv)))
+    c = stepper._rk4(q, v, tau, 0.01)
+    monkeypatch.setattr(dynamics, "_rk4", None)
+    plain = Transposed(model, 3)._rk4(q, v, tau, 0.01)
+    assert all(np.array_equal(x, y) for x, y in zip(c, plain))
