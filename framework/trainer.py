@@ -289,7 +289,7 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
     """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
-    rows = StepLog(state.log.numpy(), n, k_envs)  # a view: written in place
+    step_log = StepLog(state.log.numpy(), n, k_envs)  # a view: written in place
     failures = state.failures.numpy()
     window_start = max(0, steps - round(5.0 / env.dt))
     every, stats = cfg.log.stats_every, state.stats
@@ -346,9 +346,9 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
                 lap("learner")
 
             value = td["state_value"]
-            rows.add(k, (td["observation"], action, value, td["td_error"], td["noise_std"],
-                         *((env.last_sensors,) if env.sensor_names else ()),
-                         *((push,) if pushes.active else ()), failed, diverged))  # fmt: skip
+            step_log.add(k, (td["observation"], action, value, td["td_error"], td["noise_std"],
+                             *((env.last_sensors,) if env.sensor_names else ()),
+                             *((push,) if pushes.active else ()), failed, diverged))  # fmt: skip
             if gram_every and gamma and k % gram_every == 0 and "td_direction" in td.keys():
                 phi, psi = td["features"][::k_envs], td["td_direction"][::k_envs]  # robot 0's
                 state.moments = state.moments or TDMoments.zeros(b, phi.shape[1])
@@ -382,12 +382,12 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             if lap:
                 lap("loop")
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
-                rows.flush()
+                step_log.flush()
                 state.step, state.q, state.v = k + 1, q, v
                 state.wall_time += time.perf_counter() - t0
                 on_checkpoint(checkpoint(cfg, env, learner, state))
                 t0 = time.perf_counter()
-    rows.flush()
+    step_log.flush()
     bar.close()
     state.step, state.q, state.v = steps, q, v
     state.wall_time += time.perf_counter() - t0

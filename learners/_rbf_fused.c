@@ -8,9 +8,9 @@
  * and tanh through the pointers torch's library exports), so the same bits; the binding
  * checks that on a probe before it uses them (learners/rbf_exact.py).
  *
- * Built with the package (setup.py, an optional extension) and called through ctypes
- * (learners/rbf_fused_kernels.py): loading it costs a millisecond, where a JIT's cache costs
- * a process ~0.4 s. The module object itself is empty; its functions are plain C.
+ * Built with the package (setup.py, an optional extension): loading it costs a millisecond,
+ * where a JIT's cache costs a process ~0.4 s. ctypes fills the struct (learners/
+ * rbf_fused_kernels.py); a step's two passes are the module's act and update (_rbf_module.h).
  * kernel_t holds what stays between steps; its layout is mirrored by rbf_fused_kernels.Kernel:
  * the pointers, then the 64-bit integers, then the doubles (no padding anywhere).
  */

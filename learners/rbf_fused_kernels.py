@@ -1,6 +1,8 @@
-"""The compiled RBF passes, through ctypes: ``fused`` (``learners/_rbf_fused.c``, the passes
-of ``learner.kernel: fused``) and ``exact`` (``learners/_rbf_exact.c``, the torch kernel's
-operations bit for bit, see :mod:`learners.rbf_exact`).
+"""The compiled RBF passes: ``fused`` (``learners/_rbf_fused.c``, the passes of
+``learner.kernel: fused``) and ``exact`` (``learners/_rbf_exact.c``, the torch kernel's
+operations bit for bit, see :mod:`learners.rbf_exact`). ctypes fills their struct and calls
+``rbf_features``; a step's two passes are the modules' own functions ``act`` and ``update``
+(``learners/_rbf_module.h``).
 
 The C extensions are built when the package is installed (``pip install -e .`` with a C
 compiler; setup.py marks them optional, so an install without one still succeeds:
@@ -42,7 +44,7 @@ def available(build: str = "fused") -> bool:
 
 
 def load(build: str = "fused") -> ctypes.CDLL:
-    """The ``build`` extension's shared library, with its functions' argument types;
+    """The ``build`` extension's shared library, ``rbf_features`` with its argument types;
     ImportError, in words a user can act on, where it was not built or was built from another
     C source."""
     if not available(build):
@@ -54,12 +56,7 @@ def load(build: str = "fused") -> ctypes.CDLL:
             f"{EXTENSIONS[build]} was built from another version of {SOURCES[build]}; "
             "rebuild it: pip install -e ."
         )
-    kernel = ctypes.POINTER(Kernel)
-    # rbf_act(K, obs, cached, phi, noise, value, sigma, u)
-    lib.rbf_act.argtypes = [kernel, _P, _I, _P, _P, _P, _P, _P]
-    # rbf_update(K, phi, next_obs, reward, failed, noise, next_phi, store, direction, delta)
-    lib.rbf_update.argtypes = [kernel, _P, _P, _P, _P, _P, _P, _I, _P, _P]
-    # rbf_features(K, x, n, out): φ of n rows
-    lib.rbf_features.argtypes = [kernel, _P, _I, _P]
-    lib.rbf_act.restype = lib.rbf_update.restype = lib.rbf_features.restype = None
+    # rbf_features(K, x, n, out): φ of n rows (the passes: the module's act and update)
+    lib.rbf_features.argtypes = [ctypes.POINTER(Kernel), _P, _I, _P]
+    lib.rbf_features.restype = None
     return lib
