@@ -40,7 +40,8 @@ from learners.tanh_normal import tanh_normal_log_prob
 ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
 CURVES = ("step", "reward", "return", "scale", "loss_objective", "loss_critic")
 """Recorded per rollout: its last control step; per member its mean reward and mean GAE return
-(value target), σ, and its clipped objective and value losses on the rollout after the epochs."""
+(value target), σ, and its clipped objective and value losses over the last epoch (each
+minibatch's, before its Adam step, as TorchRL's PPO examples log them)."""
 OFFSETS = ("none", "equilibrium", "lqr")
 LOSS_KEYS = ("observation", "action", "action_log_prob", "advantage", "value_target")
 """All that ClipPPOLoss reads of a minibatch (advantage given, no value clipping)."""
@@ -169,15 +170,21 @@ class PPO(Learner):
                                 entropy_bonus=cfg.entropy_coef > 0,
                                 entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
                                 loss_critic_type="l2", normalize_advantage=False,
-                                log_explained_variance=False)  # fmt: skip
-        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=self.critic,
+                                log_explained_variance=False, reduction="none")  # fmt: skip
+        # reduction none: each loss term per member and row [B, mb]; _learn takes its mean (what
+        # reduction mean would) and the curves their per-member means at no extra pass
+        # GAE reads V(x) and V(x') stored as the rollout ran (act's and update's critic
+        # passes, with the rollout's weights), as SB3 and CleanRL do: no critic pass of its own
+        self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None,
                        average_gae=False, time_dim=2)  # fmt: skip
         self.actor_net = actor_net  # the export reads its loc outputs
         # per step: the actor's and critic's modules without their TensorDict wrappers (a
         # tuple: not registered again, so the state_dict keeps its keys)
         self._fast = (params.module, critic_net)
         self.params = [*actor_net.parameters(), *extractor.parameters(), *critic_net.parameters()]
-        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr)
+        # foreach: one multi-tensor kernel per Adam op over all the tensors (the single-tensor
+        # loop's numbers, tested; it is torch's default only on CUDA)
+        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, foreach=True)
         self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
         self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
         self.buffer = self._empty_buffer(d)
@@ -196,8 +203,8 @@ class PPO(Learner):
         b, k, t, nu, f64 = self.b, self.k, self.cfg.rollout_steps, self.nu, torch.float64
         z = lambda *s, dtype=f64: torch.zeros(b, k, t, *s, dtype=dtype)  # noqa: E731
         return TensorDict({
-            "observation": z(d), "action": z(nu), "action_log_prob": z(),
-            ("next", "observation"): z(d), ("next", "reward"): z(1),
+            "observation": z(d), "action": z(nu), "action_log_prob": z(), "state_value": z(1),
+            ("next", "observation"): z(d), ("next", "reward"): z(1), ("next", "state_value"): z(1),
             ("next", "terminated"): z(1, dtype=torch.bool),
             ("next", "done"): z(1, dtype=torch.bool),
         }, batch_size=[b, k, t])  # fmt: skip
@@ -279,14 +286,17 @@ class PPO(Learner):
         x_next = nxt.view(b, k, -1)
         with torch.no_grad():
             v_next = self._fast[1](self.norm._apply_transform(x_next))
-        delta = reward + self.cfg.gamma * v_next.reshape(-1) * (~failed) - td.get("state_value")
+        v_next = v_next.reshape(-1)
+        delta = reward + self.cfg.gamma * v_next * (~failed) - td.get("state_value")
         td.set("td_error", torch.where(finite, delta, torch.nan))
         if not self.exploring:  # deployed: the mean action, nothing more to learn
             return td
         self.steps += 1
         for key, v in (("observation", td.get("observation")), ("action", td.get("ppo_action")),
                        ("action_log_prob", td.get("action_log_prob")),
-                       (("next", "observation"), nxt),
+                       ("state_value", td.get("state_value")), (("next", "observation"), nxt),
+                       # V(x') of a diverged robot (NaN x') is masked by its termination in GAE
+                       (("next", "state_value"), torch.where(torch.isfinite(v_next), v_next, 0.0)),
                        (("next", "reward"), torch.where(finite, reward, 0.0)),
                        (("next", "terminated"), failed), (("next", "done"), failed)):  # fmt: skip
             row = self.buffer.get(key)[:, :, t]  # step t of the rollout, in place
@@ -313,37 +323,31 @@ class PPO(Learner):
         data["advantage"] = adv.view(data["advantage"].shape)
         flat = data.view(b, -1)  # [B, K·T]
         n, mb = flat.shape[1], cfg.minibatch_size
-        sums: dict[str, float] = {}
-        rows, columns = torch.arange(b)[:, None], [(k, flat.get(k)) for k in LOSS_KEYS]
-        for _ in range(cfg.epochs):
+        sums: dict[str, torch.Tensor] = {}
+        curve = torch.zeros(2, b, dtype=torch.float64)  # the last epoch's per-member losses
+        # member b's rows of a column [B, n, …] are rows b·n … b·n + n − 1 of it flattened
+        offsets = torch.arange(b)[:, None] * n
+        columns = [(k, flat.get(k).flatten(0, 1)) for k in LOSS_KEYS]
+        for epoch in range(cfg.epochs):
             order = torch.stack([torch.randperm(n, generator=g) for g in self.samplers])
             for start in range(0, n - mb + 1, mb):
-                idx = order[:, start : start + mb]
-                batch = TensorDict({k: v[rows, idx] for k, v in columns}, batch_size=[b, mb])
+                idx = (order[:, start : start + mb] + offsets).view(-1)
+                batch = TensorDict({k: v.index_select(0, idx).view(b, mb, *v.shape[1:])
+                                    for k, v in columns}, batch_size=[b, mb])  # fmt: skip
                 with torch.enable_grad():  # the online loop runs under no_grad
-                    losses = self.loss(batch)
-                    total = sum(v for key, v in losses.items() if key.startswith("loss_"))
+                    terms = {k: v for k, v in self.loss(batch).items() if k.startswith("loss_")}
+                    means = {k: v.mean() for k, v in terms.items()}  # [B, mb] → its mean
+                    total = sum(means.values())
                     self.optimizer.zero_grad(set_to_none=True)
                     (total * b).backward()  # the mean over B members: each member's own mean
                 self._clip_per_member()
                 self.optimizer.step()
-                for key, v in losses.items():
-                    if key.startswith("loss_"):
-                        sums[key] = float(v)
-        self.last_losses = sums
-        self._record(data, self._member_losses(flat))
-
-    def _member_losses(self, batch: TensorDict) -> torch.Tensor:
-        """[2, B]: each member's clipped objective and value loss on its rollout ``batch``
-        [B, K·T], with the weights after the epochs (for the curves; no gradient)."""
-        with torch.no_grad():
-            dist = self.actor.get_dist(batch.select("observation").copy())
-            log_ratio = dist.log_prob(batch["action"]) - batch["action_log_prob"]
-            ratio, adv, eps = log_ratio.exp(), batch["advantage"].squeeze(-1), self.cfg.clip_epsilon
-            gain = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
-            value = self.critic(batch.select("observation").copy())["state_value"].squeeze(-1)
-            err = (value - batch["value_target"].squeeze(-1)).square()
-        return torch.stack((-gain.mean(1), self.cfg.critic_coef * err.mean(1)))
+                sums = means
+                if epoch == cfg.epochs - 1:
+                    curve[0] += terms["loss_objective"].detach().mean(1)
+                    curve[1] += terms["loss_critic"].detach().mean(1)
+        self.last_losses = {k: float(v) for k, v in sums.items()}
+        self._record(data, curve / (n // mb))
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
         """Append this rollout's row of :data:`CURVES`."""
@@ -372,6 +376,14 @@ class PPO(Learner):
         for g in grads:
             g.mul_(scale.view(-1, *([1] * (g.dim() - 1))))
 
+    def _store_values(self) -> None:
+        """V(x) and V(x') of the whole rollout buffer into it, as act and update store them."""
+        keys = (("observation", "state_value"), (("next", "observation"), ("next", "state_value")))
+        with torch.no_grad():
+            for x, value in keys:
+                v = self._fast[1](self.norm._apply_transform(self.buffer.get(x)))
+                self.buffer.set(value, torch.where(torch.isfinite(v), v, 0.0))
+
     def get_extra_state(self) -> dict:
         """Adam's state, the rollout so far and the samplers: a resumed run repeats exactly."""
         return {
@@ -386,6 +398,8 @@ class PPO(Learner):
         """Inverse of :meth:`get_extra_state`."""
         self.optimizer.load_state_dict(state["optimizer"])
         self.buffer.update(TensorDict(state["buffer"], batch_size=self.buffer.batch_size))
+        if "state_value" not in state["buffer"]:  # saved before GAE read the stored values
+            self._store_values()
         self.t = state["t"]
         self.rollouts = state.get("rollouts", 0)
         self.steps = state.get("steps", 0)

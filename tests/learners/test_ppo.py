@@ -12,6 +12,7 @@ from torchrl.modules import TanhNormal
 from framework.errors import ConfigError
 from framework.trainer import build, train
 from learners.mlp import MemberScale
+from learners.ppo import LOSS_KEYS
 from learners.tanh_normal import tanh_normal_log_prob
 from tests.conftest import train_config
 
@@ -32,13 +33,17 @@ def test_the_loss_is_the_clipped_surrogate_and_the_value_error_computed_by_hand(
                         "advantage": adv, "value_target": target}, batch_size=[b, m])  # fmt: skip
     losses = ppo.loss(batch.clone())
     dist, _ = ppo._dist(obs)
-    ratio = (dist.log_prob(action) - old_logp).exp().unsqueeze(-1)
-    eps = 0.2
-    surrogate = torch.minimum(ratio * adv, ratio.clamp(1 - eps, 1 + eps) * adv)
-    assert torch.allclose(losses["loss_objective"], -surrogate.mean(), rtol=1e-12)
+    log_ratio = (dist.log_prob(action) - old_logp).unsqueeze(-1)
+    # the clip in log space, on TorchRL's bounds log1p(∓ε) of its float32 ε buffer
+    eps = torch.tensor(0.2)
+    clipped = log_ratio.clamp((-eps).log1p(), eps.log1p()).exp()
+    surrogate = torch.minimum(log_ratio.exp() * adv, clipped * adv)
+    # reduction none: each member's row's term [B, mb]; the learner takes their mean
+    assert losses["loss_objective"].shape == (b, m)
+    assert torch.allclose(losses["loss_objective"], -surrogate.squeeze(-1), rtol=1e-12, atol=0)
     value = ppo.critic(TensorDict({"observation": obs}, batch_size=[b, m]))["state_value"]
-    critic = 0.5 * ((value - target) ** 2).mean()  # l2 loss × critic_coef 0.5
-    assert torch.allclose(losses["loss_critic"], critic, rtol=1e-12)
+    critic = 0.5 * ((value - target) ** 2).squeeze(-1)  # l2 loss × critic_coef 0.5
+    assert torch.allclose(losses["loss_critic"], critic, rtol=1e-12, atol=0)
 
 
 def test_a_member_learns_the_same_in_a_batch_as_alone():
@@ -164,3 +169,68 @@ def test_exported_c_controller_equals_the_ppo_mean_action(tmp_path, offset):
     c = load_c_policy(out)(states)
     ref = member_policy(load_run(tmp_path / "run"), 0)(states)
     assert (c.double() - ref).abs().max() <= 1e-9 and ref.abs().max() > 0
+
+
+def _rollout(ppo, env, steps: int):
+    """Drive ``ppo`` as the trainer does for ``steps`` control steps (no log, no evaluation)."""
+    q, v = env.q_init.clone(), env.v_init.clone()
+    td = TensorDict({}, batch_size=[len(q)])
+    with torch.no_grad():
+        for _ in range(steps):
+            td.set("observation", env.robot.observation(q, v))
+            ppo.act(td)
+            q2, v2, reward, failed = env.transition(q, v, td["action"])
+            td.set(("next", "observation"), env.robot.observation(q2, v2))
+            td.set(("next", "reward"), reward)
+            td.set(("next", "terminated"), failed)
+            ppo.update(td)
+            q, v = env.reinit(q2, v2, failed)
+
+
+def test_gae_reads_the_values_the_critic_gives_on_the_stored_rollout():
+    env, ppo = build(train_config(*PPO, "num_seeds=2", "learner.rollout_steps=1000"))
+    _rollout(ppo, env, 40)  # 40 of 1000 steps: the rollout is in the buffer, not yet learnt
+    stored = ppo.buffer[:, :, :40].clone()
+    again = stored.clone()
+    ppo.buffer = again  # recomputed in place by the critic, as a resumed old checkpoint does
+    ppo._store_values()
+    for key in ("state_value", ("next", "state_value")):
+        assert torch.allclose(stored[key], again[key], rtol=1e-12, atol=1e-15)
+    # TorchRL's GAE with the critic as its value network gives the same advantages
+    from torchrl.objectives.value import GAE as TorchRLGAE
+
+    own, critic_pass = stored.clone(), stored.exclude("state_value", ("next", "state_value"))
+    ppo.gae(own)
+    TorchRLGAE(gamma=0.98, lmbda=0.95, value_network=ppo.critic, average_gae=False,
+               time_dim=2)(critic_pass)  # fmt: skip
+    assert torch.allclose(own["advantage"], critic_pass["advantage"], rtol=1e-10, atol=1e-12)
+
+
+def test_the_loss_curves_are_the_last_epochs_minibatch_losses():
+    # with lr = 0 every minibatch of the last epoch sees the same weights, and the epoch's
+    # minibatches partition the rollout: their mean is the loss on the whole rollout
+    env, ppo = build(train_config(*PPO, "num_seeds=2"))
+    for group in ppo.optimizer.param_groups:
+        group["lr"] = 0.0
+    _rollout(ppo, env, 16)  # one rollout: GAE, the epochs, the curves
+    rollout = ppo.buffer.clone()  # still holding it (the next rollout overwrites it)
+    curves = ppo.learning_curves()
+    ppo.gae(rollout)
+    adv = rollout["advantage"].view(2, -1)
+    rollout["advantage"] = ((adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+                            ).view(rollout["advantage"].shape)  # fmt: skip
+    with torch.no_grad():
+        whole = ppo.loss(rollout.view(2, -1).select(*LOSS_KEYS))
+    for name in ("loss_objective", "loss_critic"):
+        assert torch.allclose(curves[name][0], whole[name].mean(1), rtol=1e-9, atol=1e-12)
+
+
+def test_adam_over_all_tensors_at_once_takes_the_single_tensor_steps():
+    env, ppo = build(train_config(*PPO, "num_seeds=2"))
+    _, other = build(train_config(*PPO, "num_seeds=2"))  # the same seeds: the same weights
+    assert ppo.optimizer.defaults["foreach"] is True
+    other.optimizer = torch.optim.Adam(other.params, lr=1e-3, foreach=False)
+    for learner in (ppo, other):
+        _rollout(learner, env, 32)  # two rollouts of 16 steps, 2 epochs each
+    for a, b in zip(ppo.params, other.params):
+        assert torch.equal(a, b)
