@@ -39,6 +39,7 @@ from robots.leg_chain import (
     check_state,
     limit_failure,
     load_source,
+    rows_any,
     source_geometry,
     vector,
 )
@@ -240,7 +241,7 @@ class LegBalance(Robot):
         same arithmetic as in a batch at q: bit for bit, tested); None where q is not that."""
         if q.shape != q_before.shape:
             return None
-        rows = np.flatnonzero((q != q_before).any(-1))  # NaN ≠ NaN: a changed row
+        rows = np.flatnonzero(rows_any(q != q_before))  # NaN ≠ NaN: a changed row
         q0 = self._reinit[: q.shape[1]]
         if len(rows) > len(q) // 4 or not (q[rows] == q0).all():
             return None

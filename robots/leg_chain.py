@@ -184,8 +184,21 @@ def check_state(model: pin.Model, field: str, value, q: np.ndarray, v: np.ndarra
         raise ConfigError(field, value, f"q within {box} rad and |v| within {vmax} rad/s")
 
 
+def rows_any(mask: np.ndarray) -> np.ndarray:
+    """``mask.any(-1)`` of a bool [B, n], one column at a time: on a few columns numpy's
+    reduction along the last axis costs ~10× these n − 1 element-wise ors."""
+    if mask.shape[1] == 0:
+        return np.zeros(len(mask), dtype=bool)
+    out = mask[:, 0].copy()
+    for j in range(1, mask.shape[1]):
+        out |= mask[:, j]
+    return out
+
+
 def limit_failure(model: pin.Model, q: np.ndarray, v: np.ndarray, margin: float) -> np.ndarray:
     """Bool [B]: some q outside [lower + margin, upper − margin] or some |v| above its limit."""
     low, high = model.lowerPositionLimit + margin, model.upperPositionLimit - margin
-    out = ((q < low) | (q > high)).any(-1)
-    return out | (np.abs(v) > model.upperVelocityLimit).any(-1)
+    out = (q < low) | (q > high)
+    if q.shape == v.shape:  # one mask of both (nq = nv), else one for each
+        return rows_any(out | (np.abs(v) > model.upperVelocityLimit))
+    return rows_any(out) | rows_any(np.abs(v) > model.upperVelocityLimit)

@@ -423,3 +423,12 @@ def test_swing_task_error_and_the_summary_of_who_holds_the_target(swing):
     s = summarize(train(cfg), {})
     assert s["task_met"] == [True, True]  # the LQR reaches the target from hanging within 1 s
     assert 0 < s["final_task_error_median"] < s["task_tolerance"]
+
+
+@pytest.mark.parametrize("columns", [0, 1, 3, 7])
+def test_rows_any_is_numpys_any_along_the_last_axis(columns):
+    from robots.leg_chain import rows_any
+
+    mask = np.random.default_rng(columns).random((50, columns)) > 0.8
+    assert np.array_equal(rows_any(mask), mask.any(-1))
+    assert rows_any(mask).dtype == bool and not np.shares_memory(rows_any(mask), mask)
