@@ -166,13 +166,13 @@ class PPO(Learner):
         self.critic = TensorDictSequential(
             self.norm, ValueOperator(critic_net, in_keys=["observation_norm"])
         )
+        # reduction none: each loss term per member and row [B, mb]; _learn takes its mean (what
+        # reduction mean computes) and the curves their per-member means, at no extra pass
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon,
                                 entropy_bonus=cfg.entropy_coef > 0,
                                 entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
                                 loss_critic_type="l2", normalize_advantage=False,
                                 log_explained_variance=False, reduction="none")  # fmt: skip
-        # reduction none: each loss term per member and row [B, mb]; _learn takes its mean (what
-        # reduction mean would) and the curves their per-member means at no extra pass
         # GAE reads V(x) and V(x') stored as the rollout ran (act's and update's critic
         # passes, with the rollout's weights), as SB3 and CleanRL do: no critic pass of its own
         self.gae = GAE(gamma=cfg.gamma, lmbda=cfg.lmbda, value_network=None,
@@ -323,7 +323,7 @@ class PPO(Learner):
         data["advantage"] = adv.view(data["advantage"].shape)
         flat = data.view(b, -1)  # [B, K·T]
         n, mb = flat.shape[1], cfg.minibatch_size
-        sums: dict[str, torch.Tensor] = {}
+        last: dict[str, torch.Tensor] = {}  # the last minibatch's loss terms
         curve = torch.zeros(2, b, dtype=torch.float64)  # the last epoch's per-member losses
         # member b's rows of a column [B, n, …] are rows b·n … b·n + n − 1 of it flattened
         offsets = torch.arange(b)[:, None] * n
@@ -342,11 +342,11 @@ class PPO(Learner):
                     (total * b).backward()  # the mean over B members: each member's own mean
                 self._clip_per_member()
                 self.optimizer.step()
-                sums = means
+                last = means
                 if epoch == cfg.epochs - 1:
                     curve[0] += terms["loss_objective"].detach().mean(1)
                     curve[1] += terms["loss_critic"].detach().mean(1)
-        self.last_losses = {k: float(v) for k, v in sums.items()}
+        self.last_losses = {k: float(v) for k, v in last.items()}
         self._record(data, curve / (n // mb))
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
