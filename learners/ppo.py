@@ -315,12 +315,7 @@ class PPO(Learner):
             for group in self.optimizer.param_groups:
                 group["lr"] = cfg.lr * frac
         self.rollouts += 1
-        data = self.buffer.clone()
-        with torch.no_grad():
-            self.gae(data)
-        adv = data["advantage"].view(b, -1)
-        adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
-        data["advantage"] = adv.view(data["advantage"].shape)
+        data = self._advantages(self.buffer.clone())
         flat = data.view(b, -1)  # [B, K·T]
         n, mb = flat.shape[1], cfg.minibatch_size
         last: dict[str, torch.Tensor] = {}  # the last minibatch's loss terms
@@ -348,6 +343,16 @@ class PPO(Learner):
                     curve[1] += terms["loss_critic"].detach().mean(1)
         self.last_losses = {k: float(v) for k, v in last.items()}
         self._record(data, curve / (n // mb))
+
+    def _advantages(self, data: TensorDict) -> TensorDict:
+        """``data`` (a rollout [B, K, T]) with GAE's advantage and value target, the advantage
+        standardised per member."""
+        with torch.no_grad():
+            self.gae(data)
+        adv = data["advantage"].view(self.b, -1)
+        adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
+        data["advantage"] = adv.view(data["advantage"].shape)
+        return data
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
         """Append this rollout's row of :data:`CURVES`."""

@@ -201,8 +201,8 @@ def test_gae_reads_the_values_the_critic_gives_on_the_stored_rollout():
 
     own, critic_pass = stored.clone(), stored.exclude("state_value", ("next", "state_value"))
     ppo.gae(own)
-    TorchRLGAE(gamma=0.98, lmbda=0.95, value_network=ppo.critic, average_gae=False,
-               time_dim=2)(critic_pass)  # fmt: skip
+    TorchRLGAE(gamma=ppo.cfg.gamma, lmbda=ppo.cfg.lmbda, value_network=ppo.critic,
+               average_gae=False, time_dim=2)(critic_pass)  # fmt: skip
     assert torch.allclose(own["advantage"], critic_pass["advantage"], rtol=1e-10, atol=1e-12)
 
 
@@ -213,12 +213,8 @@ def test_the_loss_curves_are_the_last_epochs_minibatch_losses():
     for group in ppo.optimizer.param_groups:
         group["lr"] = 0.0
     _rollout(ppo, env, 16)  # one rollout: GAE, the epochs, the curves
-    rollout = ppo.buffer.clone()  # still holding it (the next rollout overwrites it)
+    rollout = ppo._advantages(ppo.buffer.clone())  # still holding it (the next one overwrites it)
     curves = ppo.learning_curves()
-    ppo.gae(rollout)
-    adv = rollout["advantage"].view(2, -1)
-    rollout["advantage"] = ((adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
-                            ).view(rollout["advantage"].shape)  # fmt: skip
     with torch.no_grad():
         whole = ppo.loss(rollout.view(2, -1).select(*LOSS_KEYS))
     for name in ("loss_objective", "loss_critic"):
