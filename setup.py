@@ -3,7 +3,9 @@ succeeds): learner.kernel=fused's C passes (learners/_rbf_fused.c), refused in o
 without them; the torch kernel's passes in C, bit for bit (learners/_rbf_exact.c), which
 the torch kernel runs where they are built and proven identical, and does without otherwise;
 RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), which the
-dynamics use where it is built.
+dynamics use where it is built; the leg chain's CoM and top placement in one call
+(robots/_leg_kinematics.c), which the leg robots use where it is built and proven bit for bit
+the numpy lines'.
 
 Everything else is in pyproject.toml.
 """
@@ -29,6 +31,8 @@ setup(
                   depends=["learners/_rbf_module.h"], extra_compile_args=FLAGS, optional=True),
         Extension("framework._rk4", ["framework/_rk4.c"], extra_compile_args=EXACT_FLAGS,
                   optional=True),
+        Extension("robots._leg_kinematics", ["robots/_leg_kinematics.c"],
+                  extra_compile_args=EXACT_FLAGS, optional=True),
         Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
                   depends=["learners/_rbf_fused.c", "learners/_rbf_module.h"],
                   extra_compile_args=EXACT_FLAGS, optional=True),

@@ -43,6 +43,7 @@ from robots.leg_chain import (
     source_geometry,
     vector,
 )
+from robots.leg_kinematics import ChainKinematics
 from robots.one_leg import one_leg_posture
 from robots.reroot import joint_axis, reroot, reroot_geometry
 
@@ -140,27 +141,17 @@ class LegBalance(Robot):
             raise ConfigError(
                 "robot.reward_com_weight", cfg.reward_com_weight, "a number in [0, 1]"
             )
-        m, n = self.model, self.model.nq
+        m = self.model
         self._data = m.createData()
-        # joint k's placement·exp(q_k [a_k]×) = E0 + sin q_k·E1 + (1 − cos q_k)·E2 (Rodrigues,
-        # E1 = E0 [a]×, E2 = E0 [a]×²); all joints' at once, 4 × 4 blocks flattened side by side:
-        # local0 + [sin q, 1 − cos q] @ trig
-        self._local0, self._trig = np.zeros(16 * n), np.zeros((2 * n, 16 * n))
-        self._levers = []  # m_k (c_k, 1): each body's mass times its homogeneous CoM
-        joints = zip(m.jointPlacements[1:], m.joints[1:], m.inertias[1:], strict=True)
-        for i, (x, j, y) in enumerate(joints):
-            k = np.zeros((4, 4))
-            k[:3, :3] = pin.skew(joint_axis(j))
-            e0, block = x.homogeneous, slice(16 * i, 16 * i + 16)
-            self._local0[block], self._trig[i, block] = e0.ravel(), (e0 @ k).ravel()
-            self._trig[n + i, block] = (e0 @ k @ k).ravel()
-            self._levers.append(y.mass * np.append(y.lever, 1.0))
+        axes = [joint_axis(j) for j in m.joints[1:]]
+        self.kinematics = ChainKinematics(m, axes, self.foot.mass, self.foot.lever)
+        """The chain's batched CoM and placements (:class:`ChainKinematics`)."""
         self._cache: tuple | None = None  # (q, its version, its values, (cos tilt, CoM))
         self._start_cache: tuple | None = None  # (cos tilt, CoM) of the re-initial state × B
         self._masses = np.array([y.mass for y in m.inertias[1:]])
-        self._mass = self._masses.sum() + self.foot.mass
         self.q_up = self._upright()
         self._r_up = self._kinematics(self.q_up[None])[1][-1][0, :3, :3]
+        n = m.nq
         off = vector(cfg.reinit_offset, 2 * n, "robot.reinit_offset")
         q0, v0 = self.q_up + off[:n], off[n:]
         check_state(m, "robot.reinit_offset", cfg.reinit_offset, q0, v0, cfg.limit_margin)
@@ -195,20 +186,7 @@ class LegBalance(Robot):
     # --- kinematics, batched ----------------------------------------------------------------
     def _kinematics(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
         """(whole-robot CoM [B, 3], the joints' world placements [B, 4, 4] each) at q [B, n]."""
-        b, n = q.shape
-        trig = np.empty((b, 2 * n))  # [sin q, 1 − cos q], written in place (half the time of
-        np.sin(q, out=trig[:, :n])  # a concatenate of new arrays, the same numbers)
-        np.cos(q, out=trig[:, n:])
-        np.subtract(1.0, trig[:, n:], out=trig[:, n:])
-        local = trig @ self._trig  # one BLAS call
-        local += self._local0
-        local = local.reshape(b, n, 4, 4)
-        weighted = self.foot.mass * self.foot.lever  # Σ m c over the bodies, the foot's first
-        frames = []
-        for k, lever in enumerate(self._levers):
-            frames.append(np.ascontiguousarray(local[:, 0]) if k == 0 else frames[-1] @ local[:, k])
-            weighted = weighted + (frames[-1].reshape(4 * b, 4) @ lever).reshape(b, 4)[:, :3]
-        return weighted / self._mass, frames
+        return self.kinematics.frames(q)
 
     def _state_kinematics(self, q: torch.Tensor) -> tuple[np.ndarray, np.ndarray]:
         """(cos tilt [B], CoM [B, 3]) at q; reused while q is the same, unmodified tensor.
@@ -230,8 +208,8 @@ class LegBalance(Robot):
 
     def _tilt_and_com(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos tilt [B], CoM [B, 3]) at q [B, n], computed."""
-        com, frames = self._kinematics(q)
-        rot = frames[-1][:, :3, :3]
+        com, top = self.kinematics.com_and_top(q)
+        rot = top[:, :3, :3]
         cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, rot) - 1.0) / 2.0, -1.0, 1.0)
         return cos_tilt, com
 

@@ -153,14 +153,14 @@ class LegStand(Robot):
             return self._cache[2]
         qn = q.numpy()
         b, nb = len(qn), len(BASE)
-        com, frames = self.welded._kinematics(qn[:, nb:])  # in the foot's frame
+        com, top = self.welded.kinematics.com_and_top(qn[:, nb:])  # in the foot's frame
         cos, sin = np.cos(qn[:, 2]), np.sin(qn[:, 2])
         rot = np.zeros((b, 3, 3))  # R_y(pitch)
         rot[:, 0, 0], rot[:, 0, 2], rot[:, 1, 1] = cos, sin, 1.0
         rot[:, 2, 0], rot[:, 2, 2] = -sin, cos
         pos = np.stack((qn[:, 0], np.zeros(b), qn[:, 1]), -1)
         com = np.einsum("bij,bj->bi", rot, com) + pos
-        top = rot @ frames[-1][:, :3, :3]
+        top = rot @ top[:, :3, :3]
         cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, top) - 1.0) / 2.0, -1.0, 1.0)
         px, pz = self._points[:, 0], self._points[:, 2]
         xs = qn[:, :1] + cos[:, None] * px + sin[:, None] * pz

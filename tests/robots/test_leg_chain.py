@@ -209,7 +209,7 @@ def test_zmp_equals_the_com_when_static_and_matches_the_momentum_rate(balance):
     s = balance.sensors(torch.from_numpy(qs), torch.from_numpy(zero), torch.from_numpy(hold))
     np.testing.assert_allclose(s[:, 2], s[:, 0], atol=1e-9)  # ZMP x = CoM x
     assert s[0, 2].item() == pytest.approx(0.0, abs=1e-12)
-    np.testing.assert_allclose(s[:, 3], balance._mass * G, rtol=1e-12)  # f_z = M g
+    np.testing.assert_allclose(s[:, 3], balance.kinematics.mass * G, rtol=1e-12)  # f_z = M g
     v, tau = rng.normal(size=(10, 3)), rng.uniform(-50, 50, size=(10, 3))
     s = balance.sensors(torch.from_numpy(qs), torch.from_numpy(v), torch.from_numpy(tau))
     for k in range(10):
@@ -256,7 +256,7 @@ def _sensors_per_member(rob, q, v, tau):
         pin.forwardKinematics(model, data, q[b])
         wrench = data.oMi[1].act(data.f[1]) + foot_wrench  # at the world origin
         com = pin.centerOfMass(model, data, q[b])
-        com = (data.mass[0] * com + rob.foot.mass * rob.foot.lever) / rob._mass
+        com = (data.mass[0] * com + rob.foot.mass * rob.foot.lever) / rob.kinematics.mass
         fz, ny = wrench.linear[2], wrench.angular[1]
         out[b] = com[0], com[2], -ny / fz, fz
     return out
@@ -335,7 +335,7 @@ def test_romeo_works_as_source(name):
     assert rob.state_names()[0] == ("q_LHipPitch" if name == "leg_swing" else "q_LAnklePitch")
     if name == "leg_balance":
         total = sum(y.mass for y in load_model("romeo").inertias)
-        assert rob._mass == pytest.approx(total, abs=1e-9)
+        assert rob.kinematics.mass == pytest.approx(total, abs=1e-9)
         assert linearize(rob).eigenvalues().real.max() > 1.0
 
 

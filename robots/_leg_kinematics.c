@@ -1,0 +1,141 @@
+/* The leg chain's batched forward kinematics in one call: the whole robot's CoM and the top
+ * body's placement, the arithmetic of robots.leg_balance.LegBalance._kinematics without its
+ * numpy temporaries. Each line is the numpy expression it replaces, with the roundings this
+ * machine's BLAS gives it (robots/leg_kinematics.py proves them before the C is used):
+ * - local = [sin q, 1 - cos q] @ trig + local0 (one dgemm): its dot products add in order,
+ *   each a fused multiply-add; joint k's block has two non-zero rows (sin q_k, 1 - cos q_k),
+ *   the others add exact zeros: fma(c_k, E2, s_k * E1), then + E0;
+ * - the stacked 4 x 4 products frames[k - 1] @ local[k] (dgemm per matrix): fused, in order;
+ * - frames[k] @ m_k (c_k, 1) (dgemv): the four products rounded, added (p0 + p2) + (p1 + p3);
+ * - the bodies' sum in order from the foot's m c, then / M.
+ * sin and cos are libm's, numpy's own where its float64 ufuncs call libm; where they do not,
+ * the caller passes numpy's [sin q, 1 - cos q] instead.
+ * Built with -ffp-contract=off: no FMA but the fma() calls written here, which the fma target
+ * turns into the instruction where the CPU has it (the same bits as libm's fma()). */
+#define PY_SSIZE_T_CLEAN
+#include <Python.h>
+#include <math.h>
+
+/* A C-contiguous float64 buffer of exactly n numbers; -1 with TypeError otherwise. */
+static int get_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable, const char *what) {
+    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
+    int ok = PyObject_GetBuffer(obj, view, flags) == 0;
+    if (ok && (view->itemsize != 8 || view->format == NULL || view->format[0] != 'd'
+               || view->format[1] != '\0' || view->len != n * 8)) {
+        PyBuffer_Release(view);
+        ok = 0;
+    }
+    if (ok) return 0;
+    PyErr_Clear();
+    PyErr_Format(PyExc_TypeError,
+                 "chain: %s must be a C-contiguous%s float64 array of %zd numbers", what,
+                 writable ? ", writable" : "", n);
+    return -1;
+}
+
+#define CHAIN_BODY                                                                               \
+    for (Py_ssize_t b = 0; b < rows; b++) {                                                      \
+        const double *t = x + b * (own_trig ? n : 2 * n);                                        \
+        double frame[16], local[16], next[16];                                                   \
+        double w0 = base[0], w1 = base[1], w2 = base[2];                                        \
+        for (int k = 0; k < n; k++) {                                                            \
+            const double s = own_trig ? sin(t[k]) : t[k];                                        \
+            const double c = own_trig ? 1.0 - cos(t[k]) : t[n + k];                              \
+            const double *e0 = basis + 48 * k, *e1 = e0 + 16, *e2 = e0 + 32;                    \
+            for (int j = 0; j < 16; j++) local[j] = fma(c, e2[j], s * e1[j]) + e0[j];            \
+            if (k == 0)                                                                          \
+                memcpy(frame, local, sizeof frame);                                              \
+            else {                                                                               \
+                for (int i = 0; i < 4; i++)                                                      \
+                    for (int j = 0; j < 4; j++) {                                                \
+                        double acc = frame[4 * i] * local[j];                                    \
+                        acc = fma(frame[4 * i + 1], local[4 + j], acc);                          \
+                        acc = fma(frame[4 * i + 2], local[8 + j], acc);                          \
+                        next[4 * i + j] = fma(frame[4 * i + 3], local[12 + j], acc);             \
+                    }                                                                            \
+                memcpy(frame, next, sizeof frame);                                               \
+            }                                                                                    \
+            const double *m = levers + 4 * k;                                                    \
+            double y[3];                                                                         \
+            for (int i = 0; i < 3; i++) {                                                        \
+                const double *r = frame + 4 * i;                                                 \
+                y[i] = (r[0] * m[0] + r[2] * m[2]) + (r[1] * m[1] + r[3] * m[3]);                \
+            }                                                                                    \
+            w0 = w0 + y[0];                                                                      \
+            w1 = w1 + y[1];                                                                      \
+            w2 = w2 + y[2];                                                                      \
+        }                                                                                        \
+        com[3 * b] = w0 / mass;                                                                  \
+        com[3 * b + 1] = w1 / mass;                                                              \
+        com[3 * b + 2] = w2 / mass;                                                              \
+        memcpy(top + 16 * b, frame, sizeof frame);                                               \
+    }
+
+#define CHAIN_ARGS                                                                               \
+    Py_ssize_t rows, int n, int own_trig, const double *x, const double *basis,                \
+        const double *levers, const double *base, double mass, double *com, double *top
+
+/* The FMA instruction where the CPU has it: fma() inlined, the same bits as the call. */
+__attribute__((target("fma"))) static void chain_fma(CHAIN_ARGS) { CHAIN_BODY }
+static void chain_libm(CHAIN_ARGS) { CHAIN_BODY }
+
+/* chain(x, own_trig, basis, levers, base, mass, com, top): x = q [B, n] where own_trig (sin and
+ * cos from libm here), else x = [sin q, 1 - cos q] [B, 2n] (the caller's); basis [n, 3, 16] =
+ * joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 + sin q E1 + (1 - cos q) E2, row-major
+ * 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the foot's m c, mass = M; writes com [B, 3]
+ * and top [B, 16] (the last joint's world placement). */
+static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
+    (void)module;
+    if (nargs != 8) {
+        PyErr_Format(PyExc_TypeError, "chain takes 8 arguments (%zd given)", nargs);
+        return NULL;
+    }
+    const int own_trig = PyObject_IsTrue(args[1]);
+    if (own_trig < 0) return NULL;
+    Py_buffer probe;
+    if (PyObject_GetBuffer(args[3], &probe, PyBUF_SIMPLE) < 0) return NULL;
+    const Py_ssize_t n = probe.len / 32; /* levers' bytes / (4 numbers of 8 bytes) */
+    PyBuffer_Release(&probe);
+    if (PyObject_GetBuffer(args[7], &probe, PyBUF_SIMPLE) < 0) return NULL;
+    const Py_ssize_t rows = probe.len / 128; /* top's bytes / (16 numbers of 8 bytes) */
+    PyBuffer_Release(&probe);
+    const double mass = PyFloat_AsDouble(args[5]);
+    if (mass == -1.0 && PyErr_Occurred()) return NULL;
+    if (n < 1 || n > 64) {
+        PyErr_Format(PyExc_ValueError, "chain: levers must hold 1 to 64 joints (%zd)", n);
+        return NULL;
+    }
+    Py_buffer v[6];
+    int got = 0;
+    PyObject *result = NULL;
+    const int index[6] = {0, 2, 3, 4, 6, 7};
+    const Py_ssize_t size[6] = {rows * (own_trig ? n : 2 * n), n * 48, n * 4, 3, rows * 3,
+                                rows * 16};
+    static const char *names[6] = {"x", "basis", "levers", "base", "com", "top"};
+    for (; got < 6; got++)
+        if (get_array(args[index[got]], &v[got], size[got], got >= 4, names[got]) < 0) goto done;
+    if (__builtin_cpu_supports("fma"))
+        chain_fma(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
+                  v[4].buf, v[5].buf);
+    else
+        chain_libm(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
+                   v[4].buf, v[5].buf);
+    result = Py_None;
+    Py_INCREF(result);
+done:
+    for (int i = 0; i < got; i++) PyBuffer_Release(&v[i]);
+    return result;
+}
+
+static PyMethodDef methods[] = {
+    {"chain", (PyCFunction)(void (*)(void))chain, METH_FASTCALL,
+     "chain(x, own_trig, basis, levers, base, mass, com, top)"},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_leg_kinematics",
+    "The leg chain's CoM and top placement in one call (robots/leg_kinematics.py).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__leg_kinematics(void) { return PyModule_Create(&module); }

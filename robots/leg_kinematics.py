@@ -1,0 +1,123 @@
+"""The leg chain's forward kinematics over a batch: the whole robot's CoM and the joints' world
+placements at q [B, n], for a serial chain of 1-DoF joints on a body fixed to the world.
+
+Joint k's placement·exp(q_k [a_k]×) = E0 + sin q_k·E1 + (1 − cos q_k)·E2 (Rodrigues, E1 = E0
+[a]×, E2 = E0 [a]×²); all joints' at once, 4 × 4 blocks flattened side by side: local0 +
+[sin q, 1 − cos q] @ trig, one BLAS call. The frames follow by stacked 4 × 4 products, the CoM
+by Σ m_k frames_k (c_k, 1) over the bodies and the foot's fixed m c, divided by M.
+
+:meth:`ChainKinematics.com_and_top` gives the CoM and the last frame from one C call
+(``robots/_leg_kinematics.c``), without numpy's temporaries (at B = 1024, 0.1 ms against
+0.6 ms). Its roundings are those this machine's BLAS gives the numpy lines; it is used for a
+batch size only once it has given their bits on random states of that size, the numpy lines
+otherwise, as where the C is not built.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+
+try:
+    from robots import _leg_kinematics
+except ImportError:  # built where pip had a C compiler (setup.py)
+    _leg_kinematics = None
+
+PROOF_SEED = 20261217
+"""Seed of the random states a batch size's C call is proven on."""
+CALLS = ("libm", "numpy")
+"""The C call's sin and cos, in the order tried: libm's (numpy's own where its float64 ufuncs
+call libm, as here), then numpy's passed in."""
+
+
+class ChainKinematics:
+    """CoM [B, 3] and joint placements [B, 4, 4] of a serial chain at q [B, n], batched.
+
+    Args:
+        model: the chain: joint k (1-DoF, revolute) the child of joint k − 1, the first on
+            the universe.
+        axes: each joint's unit axis in its own frame.
+        base_mass, base_lever: the mass and CoM of the body fixed to the world (the foot).
+    """
+
+    def __init__(self, model: pin.Model, axes: list[np.ndarray], base_mass: float,
+                 base_lever: np.ndarray):  # fmt: skip
+        n = model.nq
+        self.n = n
+        self.local0, self.trig = np.zeros(16 * n), np.zeros((2 * n, 16 * n))
+        self.levers = []  # m_k (c_k, 1): each body's mass times its homogeneous CoM
+        basis = np.zeros((n, 3, 16))  # the C's (E0, E1, E2) per joint
+        for i, (x, axis, y) in enumerate(zip(model.jointPlacements[1:], axes, model.inertias[1:],
+                                             strict=True)):  # fmt: skip
+            k = np.zeros((4, 4))
+            k[:3, :3] = pin.skew(axis)
+            e0, block = x.homogeneous, slice(16 * i, 16 * i + 16)
+            self.local0[block], self.trig[i, block] = e0.ravel(), (e0 @ k).ravel()
+            self.trig[n + i, block] = (e0 @ k @ k).ravel()
+            basis[i] = self.local0[block], self.trig[i, block], self.trig[n + i, block]
+            self.levers.append(y.mass * np.append(y.lever, 1.0))
+        self.base = base_mass * base_lever  # Σ m c starts at the base's
+        self.mass = np.array([y.mass for y in model.inertias[1:]]).sum() + base_mass
+        self._basis, self._lever_rows = basis, np.array(self.levers).reshape(n, 4)
+        self._calls: dict[int, str | None] = {}  # batch size → its C call (c_call)
+
+    def trig_rows(self, q: np.ndarray) -> np.ndarray:
+        """[sin q, 1 − cos q] [B, 2n], written in place (half the time of a concatenate of new
+        arrays, the same numbers)."""
+        b, n = q.shape
+        trig = np.empty((b, 2 * n))
+        np.sin(q, out=trig[:, :n])
+        np.cos(q, out=trig[:, n:])
+        np.subtract(1.0, trig[:, n:], out=trig[:, n:])
+        return trig
+
+    def frames(self, q: np.ndarray) -> tuple[np.ndarray, list[np.ndarray]]:
+        """(CoM [B, 3], the joints' world placements [B, 4, 4] each) at q [B, n]: numpy."""
+        b, n = q.shape
+        local = self.trig_rows(q) @ self.trig  # one BLAS call
+        local += self.local0
+        local = local.reshape(b, n, 4, 4)
+        weighted = self.base
+        frames = []
+        for k, lever in enumerate(self.levers):
+            frames.append(np.ascontiguousarray(local[:, 0]) if k == 0 else frames[-1] @ local[:, k])
+            weighted = weighted + (frames[-1].reshape(4 * b, 4) @ lever).reshape(b, 4)[:, :3]
+        return weighted / self.mass, frames
+
+    def com_and_top(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(CoM [B, 3], the last joint's world placement [B, 4, 4]) at q [B, n]: the C call
+        where it is proven for this B (:meth:`c_call`), else :meth:`frames`."""
+        call = self.c_call(len(q))
+        if call is not None:
+            return self._chain(q, call)
+        com, frames = self.frames(q)
+        return com, frames[-1]
+
+    def c_call(self, batch: int) -> str | None:
+        """How the C call gives :meth:`frames`' bits at this batch size: ``"libm"`` (its own sin
+        and cos), ``"numpy"`` (numpy's, passed in) or None (it does not, or is not built).
+        Tried once per size on random states (each angle uniform in ±π), every number of the
+        CoM and the top placement compared."""
+        if batch not in self._calls:
+            self._calls[batch] = None
+            if _leg_kinematics is not None and batch > 0:
+                rng = np.random.default_rng([PROOF_SEED, batch])
+                q = rng.uniform(-np.pi, np.pi, (batch, self.n))
+                com, frames = self.frames(q)
+                want = com.tobytes() + frames[-1].tobytes()
+                for call in CALLS:
+                    c_com, c_top = self._chain(q, call)
+                    if c_com.tobytes() + c_top.tobytes() == want:
+                        self._calls[batch] = call
+                        break
+        return self._calls[batch]
+
+    def _chain(self, q: np.ndarray, call: str) -> tuple[np.ndarray, np.ndarray]:
+        """The C call (robots/_leg_kinematics.c), its sin and cos libm's or numpy's."""
+        b = len(q)
+        com, top = np.empty((b, 3)), np.empty((b, 4, 4))
+        own = call == "libm"
+        x = np.ascontiguousarray(q, dtype=np.float64) if own else self.trig_rows(q)
+        _leg_kinematics.chain(x, own, self._basis, self._lever_rows, self.base, self.mass, com,
+                              top)  # fmt: skip
+        return com, top

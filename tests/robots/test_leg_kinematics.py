@@ -1,0 +1,111 @@
+"""The leg chain's kinematics in one C call (robots/_leg_kinematics.c): numpy's bits where it
+is proven, numpy's lines where not, and the same trajectories either way."""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import pytest
+import torch
+
+from framework.config import compose_train_config
+from framework.trainer import build
+from robots import leg_kinematics
+
+c_kinematics = pytest.importorskip("robots._leg_kinematics", reason="built with a C compiler")
+
+
+def _robot(name: str = "leg_balance", batch: int = 8):
+    cfg = compose_train_config([f"num_seeds={batch}", "log.progress=false", f"robot={name}",
+                                "learner=ppo"])  # fmt: skip
+    return build(cfg)[0]
+
+
+@pytest.fixture(scope="module")
+def kinematics() -> leg_kinematics.ChainKinematics:
+    return _robot().robot.kinematics
+
+
+def test_the_c_call_is_the_chains_kinematics_to_rounding(kinematics):
+    # whatever this machine's BLAS rounds, the C computes the same quantities: Pinocchio's
+    # CoM and the top joint's placement on the re-rooted model
+    robot = _robot().robot
+    q = np.random.default_rng(0).uniform(-1.0, 1.0, (5, kinematics.n))
+    for call in leg_kinematics.CALLS:
+        com, top = kinematics._chain(q, call)
+        for i in range(len(q)):
+            assert np.allclose(com[i], _whole_com(robot, q[i]), rtol=0, atol=1e-14)
+            pin.forwardKinematics(robot.model, robot._data, q[i])
+            placement = robot._data.oMi[robot.model.njoints - 1].homogeneous
+            assert np.allclose(top[i], placement, rtol=0, atol=1e-14)
+
+
+def _whole_com(robot, q: np.ndarray) -> np.ndarray:
+    """Pinocchio's CoM of the moving chain, with the fixed foot's mass added."""
+    moving = robot._masses.sum()
+    com = pin.centerOfMass(robot.model, robot._data, q)
+    return (moving * com + robot.foot.mass * robot.foot.lever) / (moving + robot.foot.mass)
+
+
+@pytest.mark.parametrize("batch", [2, 3, 7, 70, 1024])
+def test_where_proven_the_c_call_gives_numpys_bits_on_other_states(kinematics, batch):
+    call = kinematics.c_call(batch)
+    if call is None:
+        pytest.skip(f"this machine's BLAS rounds otherwise at B = {batch}: numpy's lines run")
+    rng = np.random.default_rng(batch)  # not the proof's states
+    q = rng.uniform(-3.0, 3.0, (batch, kinematics.n))
+    q[0, 1] = np.nan  # a diverged member
+    q[-1] = 0.0  # every sine 0: the exact zeros of the basis
+    com, frames = kinematics.frames(q)
+    for way in leg_kinematics.CALLS[leg_kinematics.CALLS.index(call) :]:
+        c_com, c_top = kinematics._chain(q, way)
+        assert np.array_equal(c_com, com, equal_nan=True)
+        assert np.array_equal(c_top, frames[-1], equal_nan=True)
+    assert np.isnan(com[0]).all() and np.isfinite(com[1:]).all()
+    got = kinematics.com_and_top(q)
+    assert np.array_equal(got[0], com, equal_nan=True)
+
+
+def test_unproven_sizes_run_numpys_lines(kinematics, monkeypatch):
+    fresh = leg_kinematics.ChainKinematics.__new__(leg_kinematics.ChainKinematics)
+    fresh.__dict__.update(kinematics.__dict__, _calls={})
+    monkeypatch.setattr(leg_kinematics, "_leg_kinematics", None)  # not built
+    q = np.random.default_rng(1).uniform(-1.0, 1.0, (16, kinematics.n))
+    assert fresh.c_call(16) is None and fresh._calls == {16: None}
+    com, top = fresh.com_and_top(q)
+    expected, frames = kinematics.frames(q)
+    assert np.array_equal(com, expected) and np.array_equal(top, frames[-1])
+
+
+def _trajectory(name: str, batch: int, steps: int = 80) -> list[np.ndarray]:
+    """Every state, reward, failure and sensor reading of a loop under random torques
+    (failed members re-initialised)."""
+    env = _robot(name, batch)
+    g = torch.Generator().manual_seed(2)
+    q, v, out = env.q_init.clone(), env.v_init.clone(), []
+    for _ in range(steps):
+        u = (torch.rand(batch, env.nu, generator=g, dtype=torch.float64) - 0.5) * 0.3 * env.tau_max
+        q, v, reward, failed = env.transition(q, v, u)
+        out += [x.numpy().copy() for x in (q, v, reward, failed, env.last_sensors)]
+        q, v = env.reinit(q, v, failed)
+    return out
+
+
+@pytest.mark.parametrize(("name", "batch"), [("leg_balance", 70), ("leg_stand", 5)])
+def test_the_loop_is_the_same_bit_for_bit_with_or_without_the_c(name, batch, monkeypatch):
+    c = _trajectory(name, batch)
+    monkeypatch.setattr(leg_kinematics, "_leg_kinematics", None)
+    plain = _trajectory(name, batch)
+    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(c, plain, strict=True))
+    assert any(x.dtype == bool and x.any() for x in c)  # members failed: re-initialised rows
+
+
+def test_bad_buffers_are_refused_in_words(kinematics):
+    q = np.zeros((4, kinematics.n))
+    args = (kinematics._basis, kinematics._lever_rows, kinematics.base, kinematics.mass)
+    with pytest.raises(TypeError, match="com must be a C-contiguous, writable float64 array"):
+        c_kinematics.chain(q, True, *args, np.zeros((4, 3), dtype=np.float32), np.empty((4, 16)))
+    with pytest.raises(TypeError, match="x must be"):  # numpy's trig has 2n columns
+        c_kinematics.chain(q, False, *args, np.empty((4, 3)), np.empty((4, 16)))
+    with pytest.raises(TypeError, match="chain takes 8 arguments"):
+        c_kinematics.chain(q)
