@@ -96,7 +96,10 @@ def test_an_mlp_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps
         transition(one, obs[j : j + 1], nxt[j : j + 1], reward[j : j + 1])
         steps.append([p.detach() - w for p, w in zip(one.parameters(), w0)])
     for p, w, s0, s1 in zip(pooled.parameters(), w0, *steps):
-        assert torch.allclose(p, w + 0.5 * (s0 + s1), rtol=0, atol=1e-14)  # hand rule: the mean
+        # hand rule: the mean, to rounding. The member's products have 2 rows, a robot's 1, which
+        # MKL may round differently (on AMD EPYC it does), and the critic's δ = r + γV' − V
+        # cancels: the normalised step then differs by ~6e-13 of itself there (1e-16 elsewhere)
+        assert torch.allclose(p - w, 0.5 * (s0 + s1), rtol=1e-10, atol=1e-15)
     assert any(not torch.allclose(a, b) for a, b in zip(*steps))
     if pooled.cfg.actor_trace:  # each robot keeps its own trace
         z = pooled.actor_traces[0]
