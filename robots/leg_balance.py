@@ -159,7 +159,6 @@ class LegBalance(Robot):
         self._free = free_foot_model(m, self.foot)
         self._free_data = self._free.createData()
         self._pools: dict[int, tuple[pin.ModelPool, pin.ModelPool]] = {}  # threads → pools
-        self._rnea_rows: tuple[np.ndarray, ...] | None = None  # (q, v, a, τ) (_free_rows)
         self._last_aba: tuple | None = None  # (key(q, v, τ), a) of the last batched sensors
 
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64) -> Dynamics:
@@ -314,9 +313,12 @@ class LegBalance(Robot):
         model, free = self.model, self._free
         q, v, tau = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, v, tau))
         b = q.shape[0]
-        a = np.empty((b, model.nv))  # new each call: the dynamics' first stage reads it
-        q_free, v_free, a_free, tau_free = self._free_rows(b)
-        q_free[:, 7:], v_free[:, 6:] = q, v
+        a = np.empty((b, model.nv))
+        q_free = np.zeros((b, free.nq))  # the base at the ground's pose: (0, 0, 0; quat 0 0 0 1)
+        q_free[:, 6], q_free[:, 7:] = 1.0, q
+        v_free, a_free = np.zeros((b, free.nv)), np.zeros((b, free.nv))
+        v_free[:, 6:] = v
+        tau_free = np.empty((b, free.nv))
         batched = b >= BATCHED_FROM
         if not batched:
             data, free_data = self._data, self._free_data
@@ -336,19 +338,6 @@ class LegBalance(Robot):
             torch.set_num_threads(threads_now)  # Pinocchio's OpenMP shares torch's libgomp
         self._last_aba = (_aba_key(q, v, tau), a) if batched else None  # abaInParallel's only
         return tau_free[:, :6]
-
-    def _free_rows(self, b: int) -> tuple[np.ndarray, ...]:
-        """RNEA's (q, v, a, τ) [B, ·] on the free-flyer foot, kept for the last batch size: the
-        base at the ground's pose (0, 0, 0; quaternion 0 0 0 1) at rest, written once; each
-        call writes the chain's columns (the caller reads τ before the next call)."""
-        rows = self._rnea_rows
-        if rows is None or len(rows[0]) != b:
-            free = self._free
-            rows = (np.zeros((b, free.nq)), np.zeros((b, free.nv)), np.zeros((b, free.nv)),
-                    np.empty((b, free.nv)))  # fmt: skip
-            rows[0][:, 6] = 1.0
-            self._rnea_rows = rows
-        return rows
 
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
         """The ZMP off the foot's [heel, toe] or the foot lifting (normal force ≤ 0)."""
