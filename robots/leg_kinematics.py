@@ -7,10 +7,11 @@ Joint k's placement·exp(q_k [a_k]×) = E0 + sin q_k·E1 + (1 − cos q_k)·E2 (
 by Σ m_k frames_k (c_k, 1) over the bodies and the foot's fixed m c, divided by M.
 
 :meth:`ChainKinematics.com_and_top` gives the CoM and the last frame from one C call
-(``robots/_leg_kinematics.c``), without numpy's temporaries (at B = 1024, 0.1 ms against
-0.6 ms). Its roundings are those this machine's BLAS gives the numpy lines; it is used for a
-batch size only once it has given their bits on random states of that size, the numpy lines
-otherwise, as where the C is not built.
+(``robots/_leg_kinematics.c``), without numpy's ~20 calls and temporaries: at B = 1024, 0.19 ms
+against 0.72 ms, its sin and cos included (AMD EPYC, one thread). Its roundings are those this
+machine's BLAS gives the numpy lines; it is used for a batch size only once it has given their
+bits on random states of that size (at B = 1 numpy's product is a vector-matrix one, which adds
+in another order: the numpy lines run), the numpy lines otherwise, as where the C is not built.
 """
 
 from __future__ import annotations
