@@ -8,22 +8,8 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 
-/* A C-contiguous float64 buffer of exactly n numbers; -1 with TypeError otherwise. */
-static int get_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable, const char *what) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    int ok = PyObject_GetBuffer(obj, view, flags) == 0;
-    if (ok && (view->itemsize != 8 || view->format == NULL || view->format[0] != 'd'
-               || view->format[1] != '\0' || view->len != n * 8)) {
-        PyBuffer_Release(view);
-        ok = 0;
-    }
-    if (ok) return 0;
-    PyErr_Clear(); /* the buffer's own reason (not contiguous, read-only, ...) is in ours */
-    PyErr_Format(PyExc_TypeError,
-                 "rk4: %s must be a C-contiguous%s float64 array of %zd numbers", what,
-                 writable ? ", writable" : "", n);
-    return -1;
-}
+#define BUFFER_CALLER "rk4"
+#include "_float64_buffer.h"
 
 /* rk4(acceleration, q, v, tau, h, q2, v2, q3, v3, q4, v4, q_next, v_next): the stages and
  * the result written into the last eight arrays (each like v; q and v: nq = nv). */

@@ -16,22 +16,8 @@
 #include <Python.h>
 #include <math.h>
 
-/* A C-contiguous float64 buffer of exactly n numbers; -1 with TypeError otherwise. */
-static int get_array(PyObject *obj, Py_buffer *view, Py_ssize_t n, int writable, const char *what) {
-    int flags = PyBUF_C_CONTIGUOUS | PyBUF_FORMAT | (writable ? PyBUF_WRITABLE : 0);
-    int ok = PyObject_GetBuffer(obj, view, flags) == 0;
-    if (ok && (view->itemsize != 8 || view->format == NULL || view->format[0] != 'd'
-               || view->format[1] != '\0' || view->len != n * 8)) {
-        PyBuffer_Release(view);
-        ok = 0;
-    }
-    if (ok) return 0;
-    PyErr_Clear();
-    PyErr_Format(PyExc_TypeError,
-                 "chain: %s must be a C-contiguous%s float64 array of %zd numbers", what,
-                 writable ? ", writable" : "", n);
-    return -1;
-}
+#define BUFFER_CALLER "chain"
+#include "../framework/_float64_buffer.h"
 
 #define CHAIN_BODY                                                                               \
     for (Py_ssize_t b = 0; b < rows; b++) {                                                      \
