@@ -7,7 +7,10 @@
  *   the others add exact zeros: fma(c_k, E2, s_k * E1), then + E0;
  * - the stacked 4 x 4 products frames[k - 1] @ local[k] (dgemm per matrix): fused, in order;
  * - frames[k] @ m_k (c_k, 1) (dgemv): the four products rounded, added (p0 + p2) + (p1 + p3);
- * - the bodies' sum in order from the foot's m c, then / M.
+ * - the bodies' sum in order from the foot's m c, then / M;
+ * - where a reference rotation R is given, cos tilt = clip((einsum("ij,bij->b", R, top) - 1) / 2,
+ *   -1, 1): einsum adds each row's three rounded products (p0 + p2) + p1, then the rows in
+ *   order.
  * sin and cos are libm's, numpy's own where its float64 ufuncs call libm; where they do not,
  * the caller passes numpy's [sin q, 1 - cos q] instead.
  * Built with -ffp-contract=off: no FMA but the fma() calls written here, which the fma target
@@ -55,25 +58,36 @@
         com[3 * b + 1] = w1 / mass;                                                              \
         com[3 * b + 2] = w2 / mass;                                                              \
         memcpy(top + 16 * b, frame, sizeof frame);                                               \
+        if (reference != NULL) {                                                                 \
+            double trace = 0.0;                                                                  \
+            for (int i = 0; i < 3; i++) {                                                        \
+                const double *r = reference + 3 * i, *f = frame + 4 * i;                         \
+                trace = trace + ((r[0] * f[0] + r[2] * f[2]) + r[1] * f[1]);                     \
+            }                                                                                    \
+            const double c = (trace - 1.0) / 2.0; /* np.clip's NaN stays NaN */                  \
+            cos_tilt[b] = c < -1.0 ? -1.0 : (c > 1.0 ? 1.0 : c);                                 \
+        }                                                                                        \
     }
 
 #define CHAIN_ARGS                                                                               \
     Py_ssize_t rows, int n, int own_trig, const double *x, const double *basis,                \
-        const double *levers, const double *base, double mass, double *com, double *top
+        const double *levers, const double *base, double mass, double *com, double *top,       \
+        const double *reference, double *cos_tilt
 
 /* The FMA instruction where the CPU has it: fma() inlined, the same bits as the call. */
 __attribute__((target("fma"))) static void chain_fma(CHAIN_ARGS) { CHAIN_BODY }
 static void chain_libm(CHAIN_ARGS) { CHAIN_BODY }
 
-/* chain(x, own_trig, basis, levers, base, mass, com, top): x = q [B, n] where own_trig (sin and
- * cos from libm here), else x = [sin q, 1 - cos q] [B, 2n] (the caller's); basis [n, 3, 16] =
- * joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 + sin q E1 + (1 - cos q) E2, row-major
+/* chain(x, own_trig, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]
+ * where own_trig (sin and cos from libm here), else x = [sin q, 1 - cos q] [B, 2n] (the
+ * caller's); basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 + sin q E1 + (1 - cos q) E2, row-major
  * 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the foot's m c, mass = M; writes com [B, 3]
- * and top [B, 16] (the last joint's world placement). */
+ * and top [B, 16] (the last joint's world placement); reference [9] (a row-major rotation) and
+ * cos_tilt [B] both None, or the cosine of the top rotation's angle from the reference. */
 static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 8) {
-        PyErr_Format(PyExc_TypeError, "chain takes 8 arguments (%zd given)", nargs);
+    if (nargs != 10) {
+        PyErr_Format(PyExc_TypeError, "chain takes 10 arguments (%zd given)", nargs);
         return NULL;
     }
     const int own_trig = PyObject_IsTrue(args[1]);
@@ -91,21 +105,27 @@ static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs
         PyErr_Format(PyExc_ValueError, "chain: levers must hold 1 to 64 joints (%zd)", n);
         return NULL;
     }
-    Py_buffer v[6];
+    const int tilt = args[8] != Py_None || args[9] != Py_None; /* both or neither */
+    Py_buffer v[8];
     int got = 0;
     PyObject *result = NULL;
-    const int index[6] = {0, 2, 3, 4, 6, 7};
-    const Py_ssize_t size[6] = {rows * (own_trig ? n : 2 * n), n * 48, n * 4, 3, rows * 3,
-                                rows * 16};
-    static const char *names[6] = {"x", "basis", "levers", "base", "com", "top"};
-    for (; got < 6; got++)
-        if (get_array(args[index[got]], &v[got], size[got], got >= 4, names[got]) < 0) goto done;
+    const int index[8] = {0, 2, 3, 4, 6, 7, 8, 9};
+    const Py_ssize_t size[8] = {rows * (own_trig ? n : 2 * n), n * 48, n * 4, 3, rows * 3,
+                                rows * 16, 9, rows};
+    static const char *names[8] = {"x", "basis", "levers", "base", "com", "top", "reference",
+                                   "cos_tilt"};
+    for (; got < (tilt ? 8 : 6); got++)
+        if (get_array(args[index[got]], &v[got], size[got], got == 4 || got == 5 || got == 7,
+                      names[got]) < 0)
+            goto done;
+    const double *reference = tilt ? v[6].buf : NULL;
+    double *cos_tilt = tilt ? v[7].buf : NULL;
     if (__builtin_cpu_supports("fma"))
         chain_fma(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
-                  v[4].buf, v[5].buf);
+                  v[4].buf, v[5].buf, reference, cos_tilt);
     else
         chain_libm(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
-                   v[4].buf, v[5].buf);
+                   v[4].buf, v[5].buf, reference, cos_tilt);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -115,7 +135,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"chain", (PyCFunction)(void (*)(void))chain, METH_FASTCALL,
-     "chain(x, own_trig, basis, levers, base, mass, com, top)"},
+     "chain(x, own_trig, basis, levers, base, mass, com, top, reference, cos_tilt)"},
     {NULL, NULL, 0, NULL},
 };
 

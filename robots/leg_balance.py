@@ -34,6 +34,7 @@ import torch
 from framework.dynamics import MANY_THREADS_FROM, Dynamics
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, RobotLoadError, state_version
+from robots.ground_wrench import GroundWrench
 from robots.leg_chain import (
     LegChainConfig,
     check_state,
@@ -48,29 +49,7 @@ from robots.one_leg import one_leg_posture
 from robots.reroot import joint_axis, reroot, reroot_geometry
 
 BATCHED_FROM = 2
-"""From this batch size on the sensors make one pin.abaInParallel and one pin.rneaInParallel
-call; below, a per-member loop of pin.aba and pin.rnea."""
-
-
-def free_foot_model(model: pin.Model, foot: pin.Inertia) -> pin.Model:
-    """``model`` (its root welded to the ground) with the root on a free flyer carrying ``foot``.
-
-    At the base's identity pose, with zero base velocity and acceleration, RNEA's first six τ
-    are the wrench (f, n) the ground applies to the foot (Featherstone's RNEA: the root joint
-    transmits the whole tree's momentum rate less its weight, the foot's included), in the world
-    frame, n about the world origin.
-    """
-    free = pin.Model()
-    free.name = f"{model.name}_free_foot"
-    free.gravity = model.gravity
-    base = free.addJoint(0, pin.JointModelFreeFlyer(), pin.SE3.Identity(), "foot_free_flyer")
-    free.appendBodyToJoint(base, foot, pin.SE3.Identity())  # the foot's inertia, world frame
-    for j in range(1, model.njoints):  # the chain, its parents shifted onto the base
-        added = free.addJoint(
-            base + model.parents[j], model.joints[j], model.jointPlacements[j], model.names[j]
-        )
-        free.appendBodyToJoint(added, model.inertias[j], pin.SE3.Identity())
-    return free
+"""From this batch size on the sensors' ABA is one pin.abaInParallel call; below, pin.aba."""
 
 
 @dataclass
@@ -156,9 +135,9 @@ class LegBalance(Robot):
         q0, v0 = self.q_up + off[:n], off[n:]
         check_state(m, "robot.reinit_offset", cfg.reinit_offset, q0, v0, cfg.limit_margin)
         self._reinit = np.concatenate((q0, v0))
-        self._free = free_foot_model(m, self.foot)
-        self._free_data = self._free.createData()
-        self._pools: dict[int, tuple[pin.ModelPool, pin.ModelPool]] = {}  # threads → pools
+        self.ground_wrench = GroundWrench(m, axes, self.kinematics.basis, self.foot)
+        """The ground's wrench on the foot at (q, v, a) (:class:`GroundWrench`)."""
+        self._pools: dict[int, pin.ModelPool] = {}  # threads → the chain's pool
         self._last_aba: tuple | None = None  # (key(q, v, τ), a) of the last batched sensors
 
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64) -> Dynamics:
@@ -208,10 +187,7 @@ class LegBalance(Robot):
 
     def _tilt_and_com(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(cos tilt [B], CoM [B, 3]) at q [B, n], computed."""
-        com, top = self.kinematics.com_and_top(q)
-        rot = top[:, :3, :3]
-        cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, rot) - 1.0) / 2.0, -1.0, 1.0)
-        return cos_tilt, com
+        return self.kinematics.cos_tilt_and_com(q, self._r_up)
 
     def _patched(self, q: np.ndarray, q_before: np.ndarray, before: tuple) -> tuple | None:
         """The results at ``before``'s state ``q_before`` with the rows where q differs taken
@@ -291,13 +267,12 @@ class LegBalance(Robot):
     def sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor) -> torch.Tensor:
         """CoM, and the ZMP of the ground's wrench on the foot under τ.
 
-        a = ABA(q, v, τ) on the welded chain; RNEA on the same chain on a free-flyer foot at the
-        ground's pose, the base at rest, gives as its first six τ the ground's wrench (f, n) on
-        the foot, in the world, about the origin, the foot's weight included
-        (:func:`free_foot_model`). On the plane z = 0 the moment about (p_x, 0, 0) has no y part
-        where n_y + p_x f_z = 0: ZMP x = −n_y / f_z. The wrench is the bodies' momentum rate
-        less their weight; the motor rotors' own momentum (armature / gear ratio) is neglected,
-        and with armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
+        a = ABA(q, v, τ) on the welded chain; the ground's wrench (f, n) on the foot, in the
+        world, about the origin, the foot's weight included, is the bodies' momentum rate less
+        their weight (:class:`GroundWrench`: RNEA's forward pass from the foot at rest). On the
+        plane z = 0 the moment about (p_x, 0, 0) has no y part where n_y + p_x f_z = 0: ZMP x =
+        −n_y / f_z. The motor rotors' own momentum (armature / gear ratio) is neglected, and with
+        armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
         """
         _, com = self._state_kinematics(q)
         wrench = self._ground_wrench(q.numpy(), v.numpy(), tau.numpy())
@@ -310,34 +285,26 @@ class LegBalance(Robot):
 
         Batched, keeps (key(q, v, τ), a) for the dynamics' next ABA (:class:`_SensedDynamics`).
         """
-        model, free = self.model, self._free
+        model = self.model
         q, v, tau = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, v, tau))
         b = q.shape[0]
-        a = np.empty((b, model.nv))
-        q_free = np.zeros((b, free.nq))  # the base at the ground's pose: (0, 0, 0; quat 0 0 0 1)
-        q_free[:, 6], q_free[:, 7:] = 1.0, q
-        v_free, a_free = np.zeros((b, free.nv)), np.zeros((b, free.nv))
-        v_free[:, 6:] = v
-        tau_free = np.empty((b, free.nv))
         batched = b >= BATCHED_FROM
+        threads = 1
         if not batched:
-            data, free_data = self._data, self._free_data
-            for i in range(b):
-                a_free[i, 6:] = a[i] = pin.aba(model, data, q[i], v[i], tau[i])
-                tau_free[i] = pin.rnea(free, free_data, q_free[i], v_free[i], a_free[i])
+            a = np.stack([pin.aba(model, self._data, q[i], v[i], tau[i]) for i in range(b)])
         else:
             threads_now = torch.get_num_threads()
             threads = max(1, threads_now) if b >= MANY_THREADS_FROM else 1  # as Dynamics
             if threads not in self._pools:
-                self._pools[threads] = (pin.ModelPool(model, threads), pin.ModelPool(free, threads))
-            pool, free_pool = self._pools[threads]
+                self._pools[threads] = pin.ModelPool(model, threads)
+            a = np.empty((b, model.nv))
             # Pinocchio's parallel calls write only into Fortran-ordered (n, B): [B, n] C arrays .T
-            pin.abaInParallel(threads, pool, q.T, v.T, tau.T, a.T)
-            a_free[:, 6:] = a
-            pin.rneaInParallel(threads, free_pool, q_free.T, v_free.T, a_free.T, tau_free.T)
+            pin.abaInParallel(threads, self._pools[threads], q.T, v.T, tau.T, a.T)
+        wrench = self.ground_wrench(q, v, a, threads)
+        if batched:
             torch.set_num_threads(threads_now)  # Pinocchio's OpenMP shares torch's libgomp
         self._last_aba = (_aba_key(q, v, tau), a) if batched else None  # abaInParallel's only
-        return tau_free[:, :6]
+        return wrench
 
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
         """The ZMP off the foot's [heel, toe] or the foot lifting (normal force ≤ 0)."""

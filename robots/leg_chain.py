@@ -198,4 +198,4 @@ def rows_any(mask: np.ndarray) -> np.ndarray:
 def limit_failure(model: pin.Model, q: np.ndarray, v: np.ndarray, margin: float) -> np.ndarray:
     """Bool [B]: some q outside [lower + margin, upper − margin] or some |v| above its limit."""
     low, high = model.lowerPositionLimit + margin, model.upperPositionLimit - margin
-    return rows_any((q < low) | (q > high)) | rows_any(np.abs(v) > model.upperVelocityLimit)
+    return rows_any((q < low) | (q > high) | (np.abs(v) > model.upperVelocityLimit))

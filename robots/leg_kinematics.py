@@ -6,7 +6,8 @@ Joint k's placement·exp(q_k [a_k]×) = E0 + sin q_k·E1 + (1 − cos q_k)·E2 (
 [sin q, 1 − cos q] @ trig, one BLAS call. The frames follow by stacked 4 × 4 products, the CoM
 by Σ m_k frames_k (c_k, 1) over the bodies and the foot's fixed m c, divided by M.
 
-:meth:`ChainKinematics.com_and_top` gives the CoM and the last frame from one C call
+:meth:`ChainKinematics.com_and_top` gives the CoM and the last frame from one C call, and
+:meth:`ChainKinematics.cos_tilt_and_com` the CoM and the top body's tilt
 (``robots/_leg_kinematics.c``), without numpy's ~20 calls and temporaries: at B = 1024, 0.19 ms
 against 0.72 ms, its sin and cos included (AMD EPYC, one thread). Its roundings are those this
 machine's BLAS gives the numpy lines; it is used for a batch size only once it has given their
@@ -59,8 +60,10 @@ class ChainKinematics:
             self.levers.append(y.mass * np.append(y.lever, 1.0))
         self.base = base_mass * base_lever  # Σ m c starts at the base's
         self.mass = np.array([y.mass for y in model.inertias[1:]]).sum() + base_mass
-        self._basis, self._lever_rows = basis, np.array(self.levers).reshape(n, 4)
-        self._calls: dict[int, str | None] = {}  # batch size → its C call (c_call)
+        self.basis, self._lever_rows = basis, np.array(self.levers).reshape(n, 4)
+        """[n, 3, 16]: joint k's (E0, E1, E2), its placement·exp(q [a]×) = E0 + sin q·E1 +
+        (1 − cos q)·E2, row-major 4 × 4."""
+        self._calls: dict = {}  # batch size (and reference) → its C call (c_call)
 
     def trig_rows(self, q: np.ndarray) -> np.ndarray:
         """[sin q, 1 − cos q] [B, 2n], written in place (half the time of a concatenate of new
@@ -90,35 +93,60 @@ class ChainKinematics:
         where it is proven for this B (:meth:`c_call`), else :meth:`frames`."""
         call = self.c_call(len(q))
         if call is not None:
-            return self._chain(q, call)
+            return self._chain(q, call)[:2]
         com, frames = self.frames(q)
         return com, frames[-1]
 
-    def c_call(self, batch: int) -> str | None:
-        """How the C call gives :meth:`frames`' bits at this batch size: ``"libm"`` (its own sin
-        and cos), ``"numpy"`` (numpy's, passed in) or None (it does not, or is not built).
-        Tried once per size on random states (each angle uniform in ±π), every number of the
-        CoM and the top placement compared."""
-        if batch not in self._calls:
-            self._calls[batch] = None
+    def cos_tilt_and_com(self, q: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, ...]:
+        """(cos tilt [B], CoM [B, 3]) at q [B, n]: the top body's :func:`tilt_cosine` from the
+        rotation ``reference`` [3, 3] and the CoM; the C call where it is proven for this B and
+        this reference (:meth:`c_call`), else :meth:`frames`."""
+        call = self.c_call(len(q), reference)
+        if call is not None:
+            com, _, cos = self._chain(q, call, reference)
+            return cos, com
+        com, frames = self.frames(q)
+        return tilt_cosine(reference, frames[-1][:, :3, :3]), com
+
+    def c_call(self, batch: int, reference: np.ndarray | None = None) -> str | None:
+        """How the C call gives the numpy lines' bits at this batch size (and, given, for the
+        tilt from this reference rotation): ``"libm"`` (its own sin and cos), ``"numpy"``
+        (numpy's, passed in) or None (it does not, or is not built). Tried once per size and
+        reference on random states (each angle uniform in ±π), every number of the CoM, the
+        top placement and the tilt compared."""
+        key = batch if reference is None else (batch, reference.tobytes(), reference.strides)
+        if key not in self._calls:
+            self._calls[key] = None
             if _leg_kinematics is not None and batch > 0:
                 rng = np.random.default_rng([PROOF_SEED, batch])
                 q = rng.uniform(-np.pi, np.pi, (batch, self.n))
                 com, frames = self.frames(q)
-                want = com.tobytes() + frames[-1].tobytes()
+                want = [com, frames[-1]]
+                if reference is not None:  # the einsum on the caller's array, its strides
+                    want.append(tilt_cosine(reference, frames[-1][:, :3, :3]))
                 for call in CALLS:
-                    c_com, c_top = self._chain(q, call)
-                    if c_com.tobytes() + c_top.tobytes() == want:
-                        self._calls[batch] = call
+                    got = self._chain(q, call, reference)
+                    if all(x.tobytes() == y.tobytes() for x, y in zip(want, got, strict=False)):
+                        self._calls[key] = call
                         break
-        return self._calls[batch]
+        return self._calls[key]
 
-    def _chain(self, q: np.ndarray, call: str) -> tuple[np.ndarray, np.ndarray]:
-        """The C call (robots/_leg_kinematics.c), its sin and cos libm's or numpy's."""
+    def _chain(self, q: np.ndarray, call: str, reference: np.ndarray | None = None) -> tuple:
+        """The C call (robots/_leg_kinematics.c), its sin and cos libm's or numpy's: (CoM, top
+        placement, cos tilt from ``reference`` or None)."""
         b = len(q)
         com, top = np.empty((b, 3)), np.empty((b, 4, 4))
         own = call == "libm"
         x = np.ascontiguousarray(q, dtype=np.float64) if own else self.trig_rows(q)
-        _leg_kinematics.chain(x, own, self._basis, self._lever_rows, self.base, self.mass, com,
-                              top)  # fmt: skip
-        return com, top
+        cos = None if reference is None else np.empty(b)
+        if reference is not None:
+            reference = np.ascontiguousarray(reference, dtype=np.float64)
+        _leg_kinematics.chain(x, own, self.basis, self._lever_rows, self.base, self.mass, com,
+                              top, reference, cos)  # fmt: skip
+        return com, top, cos
+
+
+def tilt_cosine(reference: np.ndarray, rotation: np.ndarray) -> np.ndarray:
+    """cos θ [B] of the angle θ of referenceᵀ·rotation [B, 3, 3]: (tr − 1) / 2, clipped to
+    [−1, 1] (the trace of a product of rotations rounds a little past them)."""
+    return np.clip((np.einsum("ij,bij->b", reference, rotation) - 1.0) / 2.0, -1.0, 1.0)

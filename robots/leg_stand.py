@@ -31,6 +31,7 @@ from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, state_version
 from robots.leg_balance import LegBalance, LegBalanceConfig, balance_reward
 from robots.leg_chain import DEFAULT_JOINTS, limit_failure
+from robots.leg_kinematics import tilt_cosine
 
 BASE = ("foot_x", "foot_z", "foot_pitch")
 """The planar base's joints (passive), in model order: the foot's pose in the x-z plane."""
@@ -161,7 +162,7 @@ class LegStand(Robot):
         pos = np.stack((qn[:, 0], np.zeros(b), qn[:, 1]), -1)
         com = np.einsum("bij,bj->bi", rot, com) + pos
         top = rot @ top[:, :3, :3]
-        cos_tilt = np.clip((np.einsum("ij,bij->b", self._r_up, top) - 1.0) / 2.0, -1.0, 1.0)
+        cos_tilt = tilt_cosine(self._r_up, top)
         px, pz = self._points[:, 0], self._points[:, 2]
         xs = qn[:, :1] + cos[:, None] * px + sin[:, None] * pz
         zs = qn[:, 1:2] - sin[:, None] * px + cos[:, None] * pz

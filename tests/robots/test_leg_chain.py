@@ -264,7 +264,8 @@ def _sensors_per_member(rob, q, v, tau):
 
 @pytest.mark.parametrize("batch", [1, 7, 300])
 def test_batched_sensors_equal_the_per_member_aba_and_rnea(balance, batch):
-    """B = 1 takes the per-member path, 7 and 300 the parallel ABA and free-foot RNEA."""
+    """B = 1 takes the per-member ABA, 7 and 300 the parallel one; all the ground wrench
+    of robots/ground_wrench.py (its C where built, else Pinocchio's free-foot RNEA)."""
     model = balance.model
     rng = np.random.default_rng(10 + batch)
     q = _random_chain_q(model, rng, batch)

@@ -32,7 +32,7 @@ def test_the_c_call_is_the_chains_kinematics_to_rounding(kinematics):
     robot = _robot().robot
     q = np.random.default_rng(0).uniform(-1.0, 1.0, (5, kinematics.n))
     for call in leg_kinematics.CALLS:
-        com, top = kinematics._chain(q, call)
+        com, top, _ = kinematics._chain(q, call)
         for i in range(len(q)):
             assert np.allclose(com[i], _whole_com(robot, q[i]), rtol=0, atol=1e-14)
             pin.forwardKinematics(robot.model, robot._data, q[i])
@@ -58,12 +58,32 @@ def test_where_proven_the_c_call_gives_numpys_bits_on_other_states(kinematics, b
     q[-1] = 0.0  # every sine 0: the exact zeros of the basis
     com, frames = kinematics.frames(q)
     for way in leg_kinematics.CALLS[leg_kinematics.CALLS.index(call) :]:
-        c_com, c_top = kinematics._chain(q, way)
+        c_com, c_top, _ = kinematics._chain(q, way)
         assert np.array_equal(c_com, com, equal_nan=True)
         assert np.array_equal(c_top, frames[-1], equal_nan=True)
     assert np.isnan(com[0]).all() and np.isfinite(com[1:]).all()
     got = kinematics.com_and_top(q)
     assert np.array_equal(got[0], com, equal_nan=True)
+
+
+@pytest.mark.parametrize("batch", [2, 7, 1024])
+def test_where_proven_the_c_calls_tilt_gives_the_einsums_bits(kinematics, batch):
+    robot = _robot().robot
+    reference = robot._r_up  # a strided view, as the robot passes it
+    if kinematics.c_call(batch, reference) is None:
+        pytest.skip(f"this machine's einsum rounds otherwise at B = {batch}: numpy's lines run")
+    rng = np.random.default_rng(batch + 1)
+    q = rng.uniform(-3.0, 3.0, (batch, kinematics.n))
+    q[-1, 0] = np.nan
+    cos, com = kinematics.cos_tilt_and_com(q, reference)
+    expected, frames = kinematics.frames(q)
+    want = leg_kinematics.tilt_cosine(reference, frames[-1][:, :3, :3])
+    assert np.array_equal(cos, want, equal_nan=True)
+    assert np.array_equal(com, expected, equal_nan=True)
+    assert np.isnan(cos[-1]) and (np.abs(cos[:-1]) <= 1).all()
+    # the cosine of the angle of R_refᵀ R_top, which Pinocchio's log3 gives
+    angle = [np.linalg.norm(pin.log3(reference.T @ top[:3, :3])) for top in frames[-1][:3]]
+    np.testing.assert_allclose(cos[:3], np.cos(angle), rtol=0, atol=1e-12)
 
 
 def test_unproven_sizes_run_numpys_lines(kinematics, monkeypatch):
@@ -75,6 +95,10 @@ def test_unproven_sizes_run_numpys_lines(kinematics, monkeypatch):
     com, top = fresh.com_and_top(q)
     expected, frames = kinematics.frames(q)
     assert np.array_equal(com, expected) and np.array_equal(top, frames[-1])
+    reference = pin.exp3(np.array([0.1, -0.2, 0.3]))
+    cos, com = fresh.cos_tilt_and_com(q, reference)
+    want = leg_kinematics.tilt_cosine(reference, frames[-1][:, :3, :3])
+    assert np.array_equal(cos, want) and np.array_equal(com, expected)
 
 
 def _trajectory(name: str, batch: int, steps: int = 80) -> list[np.ndarray]:
@@ -102,10 +126,15 @@ def test_the_loop_is_the_same_bit_for_bit_with_or_without_the_c(name, batch, mon
 
 def test_bad_buffers_are_refused_in_words(kinematics):
     q = np.zeros((4, kinematics.n))
-    args = (kinematics._basis, kinematics._lever_rows, kinematics.base, kinematics.mass)
+    args = (kinematics.basis, kinematics._lever_rows, kinematics.base, kinematics.mass)
+    out = (np.empty((4, 3)), np.empty((4, 16)))
     with pytest.raises(TypeError, match="com must be a C-contiguous, writable float64 array"):
-        c_kinematics.chain(q, True, *args, np.zeros((4, 3), dtype=np.float32), np.empty((4, 16)))
+        c_kinematics.chain(q, True, *args, out[0].astype(np.float32), out[1], None, None)
     with pytest.raises(TypeError, match="x must be"):  # numpy's trig has 2n columns
-        c_kinematics.chain(q, False, *args, np.empty((4, 3)), np.empty((4, 16)))
-    with pytest.raises(TypeError, match="chain takes 8 arguments"):
+        c_kinematics.chain(q, False, *args, *out, None, None)
+    with pytest.raises(TypeError, match="reference must be a C-contiguous float64 array of 9"):
+        c_kinematics.chain(q, True, *args, *out, np.eye(3)[:, :2].copy(), np.empty(4))
+    with pytest.raises(TypeError, match="cos_tilt must be a C-contiguous, writable float64"):
+        c_kinematics.chain(q, True, *args, *out, np.eye(3), None)
+    with pytest.raises(TypeError, match="chain takes 10 arguments"):
         c_kinematics.chain(q)
