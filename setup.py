@@ -5,7 +5,8 @@ the torch kernel runs where they are built and proven identical, and does withou
 RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), which the
 dynamics use where it is built; the leg chain's CoM and top placement in one call
 (robots/_leg_kinematics.c), which the leg robots use where it is built and proven bit for bit
-the numpy lines'.
+the numpy lines'; the ground's wrench on the leg's foot (robots/_ground_wrench.c), which
+leg_balance's sensors use where it is built, Pinocchio's RNEA otherwise (equal to rounding).
 
 Everything else is in pyproject.toml.
 """

@@ -32,7 +32,8 @@ static inline void rotate(const lane *frame, const lane *x, lane *out) {
         out[i] = frame[4 * i] * x[0] + frame[4 * i + 1] * x[1] + frame[4 * i + 2] * x[2];
 }
 static inline void rotate_back(const lane *frame, const lane *x, lane *out) {
-    for (int i = 0; i < 3; i++) out[i] = frame[i] * x[0] + frame[4 + i] * x[1] + frame[8 + i] * x[2];
+    for (int i = 0; i < 3; i++)
+        out[i] = frame[i] * x[0] + frame[4 + i] * x[1] + frame[8 + i] * x[2];
 }
 
 /* I_c w in the world: R (I (R^T w)), I the body's rotational inertia about its CoM, own frame. */
@@ -41,7 +42,8 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
     lane local[3], y[3];
     rotate_back(frame, w, local);
     for (int i = 0; i < 3; i++)
-        y[i] = inertia[3 * i] * local[0] + inertia[3 * i + 1] * local[1] + inertia[3 * i + 2] * local[2];
+        y[i] = inertia[3 * i] * local[0] + inertia[3 * i + 1] * local[1]
+               + inertia[3 * i + 2] * local[2];
     rotate(frame, y, out);
 }
 
@@ -73,24 +75,25 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
             else {                                                                               \
                 for (int i = 0; i < 3; i++)                                                      \
                     for (int j = 0; j < 4; j++) {                                                \
-                        next[4 * i + j] = frame[4 * i] * local[j] + frame[4 * i + 1] * local[4 + j] \
+                        next[4 * i + j] = frame[4 * i] * local[j]                                \
+                                          + frame[4 * i + 1] * local[4 + j]                      \
                                           + frame[4 * i + 2] * local[8 + j];                     \
                         if (j == 3) next[4 * i + j] += frame[4 * i + 3];                         \
                     }                                                                            \
                 memcpy(frame, next, sizeof frame);                                               \
             }                                                                                    \
             const lane p[3] = {frame[3], frame[7], frame[11]};                                   \
-            /* S = (s, p x s): the joint's motion subspace in the world (Featherstone eq. 3.33) */ \
+            /* S = (s, p x s): the joint's motion subspace in the world, about the origin */      \
             lane axis[3], moment[3];                                                             \
             const lane axis_k[3] = {(lane){0} + axes[3 * k], (lane){0} + axes[3 * k + 1],        \
                                     (lane){0} + axes[3 * k + 2]};                                \
             rotate(frame, axis_k, axis);                                                         \
             cross(p, axis, moment);                                                              \
-            for (int i = 0; i < 3; i++) { /* V_k = V_k-1 + S qd (eq. 5.7, world form) */         \
+            for (int i = 0; i < 3; i++) { /* V_k = V_k-1 + S qd (table 5.1) */                    \
                 w[i] += axis[i] * qd_k;                                                          \
                 vo[i] += moment[i] * qd_k;                                                       \
             }                                                                                    \
-            /* A_k = A_k-1 + S qdd + V_k x (S qd) (eq. 5.8) */                                   \
+            /* A_k = A_k-1 + S qdd + V_k x (S qd) (table 5.1) */                                 \
             lane t0[3], t1[3], t2[3];                                                            \
             cross(w, axis, t0);                                                                  \
             cross(w, moment, t1);                                                                \
@@ -116,7 +119,7 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
             for (int i = 0; i < 3; i++) h[i] = iw[i] + tmp[i];                                   \
             cross(com, lin_a, tmp); /* (I A)_ang = I_c dw + c x (I A)_lin */                     \
             for (int i = 0; i < 3; i++) ang[i] = idw[i] + tmp[i];                                \
-            /* F_k = I A + V x* (I V): (I A)_lin + w x L, (I A)_ang + w x H + v_O x L (eq. 2.39) */ \
+            /* F_k = I A + V x* I V (table 5.1): (IA)_lin + w x L, (IA)_ang + w x H + v_O x L */   \
             lane wl[3], wh[3], vl[3];                                                            \
             cross(w, lin, wl);                                                                   \
             cross(w, h, wh);                                                                     \
@@ -155,21 +158,19 @@ static PyObject *wrench(PyObject *module, PyObject *const *args, Py_ssize_t narg
         PyErr_Format(PyExc_TypeError, "wrench takes 9 arguments (%zd given)", nargs);
         return NULL;
     }
-    Py_buffer probe;
-    if (PyObject_GetBuffer(args[4], &probe, PyBUF_SIMPLE) < 0) return NULL;
-    const Py_ssize_t n = probe.len / 24; /* axes' bytes / (3 numbers of 8 bytes) */
-    PyBuffer_Release(&probe);
+    const Py_ssize_t n = float64_groups(args[4], 3); /* axes: 3 numbers a joint */
+    if (n < 0) return NULL;
     if (n < 1 || n > 64) {
         PyErr_Format(PyExc_ValueError, "wrench: axes must hold 1 to 64 joints (%zd)", n);
         return NULL;
     }
-    if (PyObject_GetBuffer(args[0], &probe, PyBUF_SIMPLE) < 0) return NULL;
-    const Py_ssize_t rows = probe.len / (8 * n); /* q's bytes / (n numbers of 8 bytes) */
-    PyBuffer_Release(&probe);
+    const Py_ssize_t rows = float64_groups(args[0], n); /* q: n numbers a member */
+    if (rows < 0) return NULL;
     Py_buffer v[9];
     int got = 0;
     PyObject *result = NULL;
-    const Py_ssize_t size[9] = {rows * n, rows * n, rows * n, n * 48, n * 3, n * 13, 4, 3, rows * 6};
+    const Py_ssize_t size[9] = {rows * n, rows * n, rows * n, n * 48, n * 3, n * 13, 4, 3,
+                                rows * 6};
     static const char *names[9] = {"q", "qd", "qdd", "basis", "axes", "bodies", "foot",
                                    "gravity", "out"};
     for (; got < 9; got++)

@@ -80,10 +80,11 @@ static void chain_libm(CHAIN_ARGS) { CHAIN_BODY }
 
 /* chain(x, own_trig, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]
  * where own_trig (sin and cos from libm here), else x = [sin q, 1 - cos q] [B, 2n] (the
- * caller's); basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 + sin q E1 + (1 - cos q) E2, row-major
- * 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the foot's m c, mass = M; writes com [B, 3]
- * and top [B, 16] (the last joint's world placement); reference [9] (a row-major rotation) and
- * cos_tilt [B] both None, or the cosine of the top rotation's angle from the reference. */
+ * caller's); basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 +
+ * sin q E1 + (1 - cos q) E2, row-major 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the
+ * foot's m c, mass = M; writes com [B, 3] and top [B, 16] (the last joint's world placement);
+ * reference [9] (a row-major rotation) and cos_tilt [B] both None, or the cosine of the top
+ * rotation's angle from the reference. */
 static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
     if (nargs != 10) {
@@ -92,13 +93,9 @@ static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs
     }
     const int own_trig = PyObject_IsTrue(args[1]);
     if (own_trig < 0) return NULL;
-    Py_buffer probe;
-    if (PyObject_GetBuffer(args[3], &probe, PyBUF_SIMPLE) < 0) return NULL;
-    const Py_ssize_t n = probe.len / 32; /* levers' bytes / (4 numbers of 8 bytes) */
-    PyBuffer_Release(&probe);
-    if (PyObject_GetBuffer(args[7], &probe, PyBUF_SIMPLE) < 0) return NULL;
-    const Py_ssize_t rows = probe.len / 128; /* top's bytes / (16 numbers of 8 bytes) */
-    PyBuffer_Release(&probe);
+    const Py_ssize_t n = float64_groups(args[3], 4);     /* levers: 4 numbers a joint */
+    const Py_ssize_t rows = float64_groups(args[7], 16); /* top: 16 numbers a member */
+    if (n < 0 || rows < 0) return NULL;
     const double mass = PyFloat_AsDouble(args[5]);
     if (mass == -1.0 && PyErr_Occurred()) return NULL;
     if (n < 1 || n > 64) {

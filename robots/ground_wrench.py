@@ -9,12 +9,13 @@ with the base's acceleration −g,
 
 Two ways give it:
 
-- ``robots/_ground_wrench.c`` runs that sum in world coordinates in one call: at B = 1024,
-  0.43–0.46 ms against Pinocchio's 1.14–1.21 ms (AMD EPYC, one thread, same run).
+- ``robots/_ground_wrench.c`` runs that sum in world coordinates in one call, four members at a
+  time (GCC's vector lanes: each lane the scalar arithmetic, the same bits with AVX or SSE2): at
+  B = 1024, 0.22–0.25 ms against Pinocchio's 1.11–1.25 ms (AMD EPYC, one thread, same process).
 - :func:`free_foot_model` puts the chain on a free-flyer foot: Pinocchio's RNEA of it, the base
   at rest at the ground's pose, has the wrench as its first six τ. It is the reference the C is
-  tested against (the same wrench up to rounding: ≤ 3e-15 of each component's scale, 2e-14 for
-  n_y, measured) and what runs where the C is not built.
+  tested against (the same wrench up to rounding: ≤ 4.5e-15 of each component's largest value,
+  1.5e-14 for n_y, on random states; measured) and what runs where the C is not built.
 """
 
 from __future__ import annotations
