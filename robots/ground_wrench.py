@@ -93,7 +93,7 @@ class GroundWrench:
     def pinocchio(
         self, q: np.ndarray, v: np.ndarray, a: np.ndarray, threads: int = 1
     ) -> np.ndarray:
-        """The wrench from Pinocchio's RNEA of :attr:`free`: per member at B = 1, else one
+        """The wrench from Pinocchio's RNEA of :attr:`free`: per member below B = 2, else one
         ``pin.rneaInParallel`` call on ``threads``."""
         free, b = self.free, len(q)
         q_free = np.zeros((b, free.nq))  # the base at the ground's pose: (0, 0, 0; quat 0 0 0 1)
@@ -101,8 +101,9 @@ class GroundWrench:
         v_free, a_free = np.zeros((b, free.nv)), np.zeros((b, free.nv))
         v_free[:, 6:], a_free[:, 6:] = v, a
         tau_free = np.empty((b, free.nv))
-        if b == 1:
-            tau_free[0] = pin.rnea(free, self._free_data, q_free[0], v_free[0], a_free[0])
+        if b < 2:
+            for i in range(b):
+                tau_free[i] = pin.rnea(free, self._free_data, q_free[i], v_free[i], a_free[i])
         else:
             if threads not in self._pools:
                 self._pools[threads] = pin.ModelPool(free, threads)

@@ -291,7 +291,9 @@ class LegBalance(Robot):
         batched = b >= BATCHED_FROM
         threads = 1
         if not batched:
-            a = np.stack([pin.aba(model, self._data, q[i], v[i], tau[i]) for i in range(b)])
+            a = np.empty((b, model.nv))
+            for i in range(b):
+                a[i] = pin.aba(model, self._data, q[i], v[i], tau[i])
         else:
             threads_now = torch.get_num_threads()
             threads = max(1, threads_now) if b >= MANY_THREADS_FROM else 1  # as Dynamics

@@ -40,7 +40,8 @@ def test_the_c_call_is_pinocchios_free_foot_rnea_to_rounding(wrench, batch):
     assert wrench.compiled and got.shape == want.shape == (batch, 6)
     scale = np.abs(want).max(0) + np.abs(want).max()  # each component's, the largest's
     assert (np.abs(got - want) <= 1e-13 * scale).all()  # measured ≤ 2e-14
-    assert not np.array_equal(got, want) or batch == 1  # another order of the same sums
+    if batch == 1024:  # another order of the same sums: other last bits somewhere
+        assert not np.array_equal(got, want)
 
 
 def test_the_wrench_is_newtons_and_eulers_laws_at_rest(wrench):
@@ -98,3 +99,13 @@ def test_bad_buffers_are_refused_in_words(wrench):
         c_wrench.wrench(q, v[:, :2].copy(), a, *args, np.empty((4, 6)))
     with pytest.raises(TypeError, match="wrench takes 9 arguments"):
         c_wrench.wrench(q)
+
+
+def test_an_empty_batch_gives_an_empty_wrench(wrench, monkeypatch):
+    none = np.zeros((0, 3))
+    assert wrench(none, none, none).shape == (0, 6)
+    monkeypatch.setattr(ground_wrench, "_ground_wrench", None)
+    assert wrench(none, none, none).shape == (0, 6)
+    robot = _env(2).robot
+    empty = torch.zeros(0, 3, dtype=torch.float64)
+    assert robot.sensors(empty, empty, empty).shape == (0, 4)
