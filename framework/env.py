@@ -77,7 +77,6 @@ class PinocchioEnv(EnvBase):
         """Sensor outputs of the last :meth:`transition` ``[B, S]`` (at its start state)."""
         self._q, self._v = self.starts.initial()
         self._make_specs(batch_size)
-        self.rng = torch.Generator()
 
     def _make_specs(self, b: int) -> None:
         f64 = torch.float64
@@ -205,6 +204,9 @@ class PinocchioEnv(EnvBase):
         return out
 
     def _set_seed(self, seed: int | None) -> None:
-        """The dynamics are deterministic; the generator is kept for robots with random resets."""
+        """Member i's starts and pushes are drawn from seed + i from now on (the dynamics are
+        deterministic); the next ``reset`` draws its initial states from these streams."""
         if seed is not None:
-            self.rng.manual_seed(seed)
+            members = range(len(self.starts.seeds))
+            self.starts.reseed([seed + i for i in members])
+            self.pushes.reseed([seed + i for i in members])

@@ -103,9 +103,7 @@ class Episodes:
         """Reseed sub-env i with seed + i (its own start generator); None keeps the streams."""
         n = self.env.batch_size[0]
         if seed is not None:
-            env = self.env
-            env.starts = StartDistribution(StartConfig(mode=self.mode), env.robot,
-                                           [seed + i for i in range(n)])  # fmt: skip
+            self.env.starts.reseed([seed + i for i in range(n)])
             self.fresh[:] = True
 
     def start(self, mask: np.ndarray, q: torch.Tensor, v: torch.Tensor):

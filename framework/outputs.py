@@ -52,7 +52,8 @@ def task_summary(result: RunResult) -> dict:
 
 
 SUCCESS_RULE = (
-    "a member succeeds if none of its num_envs robots fails at t >= sim_time/2, acting as the "
+    "a member succeeds if none of its num_envs robots fails in the last half of the run's "
+    "control steps (a failure at step k, of x_{k+1}, counts if 2(k + 1) >= steps), acting as the "
     "learner acted there (sampled actions while it explores; its mean action after "
     "learner.explore_until); failures, diverged and final_value count over its num_envs robots"
 )

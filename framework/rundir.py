@@ -17,8 +17,17 @@ from framework.checkpoint import NAME, CheckpointError, load_checkpoint
 
 LOCK = ".pinrl.lock"
 RESULTS = ("summary.json", "metrics.csv", NAME)
-RESUME_KEEPS = ("log.", "debug=")
-"""Overrides that may change on resume (they do not change the run's numbers)."""
+RESUME_MAY_CHANGE = ("log.figures", "log.lqr_reference", "log.progress", "log.backend",
+                     "log.scalars_every", "debug")  # fmt: skip
+"""The fields that may change on resume: they change what is drawn or shown, not the run's
+numbers nor the shape of what it records (log.members, log.stats_every and log.td_gram_every
+size the arrays a checkpoint continues, so they may not)."""
+
+
+def may_change_on_resume(override: str) -> bool:
+    """Whether the override ``key=value`` (``+``/``~`` prefixes aside) sets a field of
+    :data:`RESUME_MAY_CHANGE`."""
+    return override.split("=", 1)[0].lstrip("+~") in RESUME_MAY_CHANGE
 
 
 class RunDirError(RuntimeError):
@@ -95,20 +104,20 @@ def resume_argv(argv: list[str]) -> list[str]:
     saved = [
         str(o)
         for o in OmegaConf.load(overrides_file)
-        if not str(o).startswith(("resume=", "hydra.run.dir=", *RESUME_KEEPS))
+        if not (str(o).startswith(("resume=", "hydra.run.dir=")) or may_change_on_resume(str(o)))
     ]
     others = [a for a in argv if not a.startswith("resume=")]
     same_dir = [a for a in others if a.startswith("hydra.run.dir=")
                 and Path(a.split("=", 1)[1]).expanduser().resolve() == run_dir]  # fmt: skip
     others = [a for a in others if a not in same_dir]
-    changed = differing(saved, [a for a in others if not a.startswith(RESUME_KEEPS)])
+    changed = differing(saved, [a for a in others if not may_change_on_resume(a)])
     if changed:
         raise RunDirError(
             f"resume={run_dir} continues the run with its own config; "
-            f"remove {' '.join(changed)} (only log.* and debug may change; the run's own "
-            "values may be repeated)"
+            f"remove {' '.join(changed)} (only {', '.join(RESUME_MAY_CHANGE)} may change; "
+            "the run's own values may be repeated)"
         )
-    kept = [a for a in others if a.startswith(RESUME_KEEPS)]
+    kept = [a for a in others if may_change_on_resume(a)]
     return [*saved, *kept, f"resume={run_dir}", f"hydra.run.dir={run_dir}"]
 
 

@@ -126,7 +126,7 @@ class StartDistribution:
 
     def __init__(self, cfg: StartConfig, robot, seeds: list[int], num_envs: int = 1):
         cfg.validate()
-        self.cfg, self.robot, self.seeds = cfg, robot, list(seeds)
+        self.cfg, self.robot, self.seeds, self.num_envs = cfg, robot, list(seeds), num_envs
         self.nq, b = robot.model.nq, len(self.seeds) * num_envs
         q0, v0 = robot.initial_state()
         self.q_init, self.v_init = q0.expand(b, -1), v0.expand(b, -1)
@@ -142,10 +142,19 @@ class StartDistribution:
         if (self.std < 0).any():
             raise ConfigError("starts.std", self.std.tolist(), f"{n} finite numbers ≥ 0, or null")
         self.space = ConfigurationSpace(robot.model)
-        self.generators = row_generators(self.seeds, num_envs, START_STREAM)
+        self.reseed(self.seeds)
         state = self.generators[0].get_state()
         self.draw(0)  # a box whose every start already fails is refused before the run
         self.generators[0].set_state(state)
+
+    def reseed(self, seeds: list[int]) -> None:
+        """Member i draws from seed ``seeds[i]`` from now on (TorchRL's ``set_seed``, Gymnasium's
+        ``reset(seed=)``); fixed starts draw nothing."""
+        if len(seeds) != len(self.seeds):
+            raise ValueError(f"{len(seeds)} seeds for {len(self.seeds)} members")
+        self.seeds = list(seeds)
+        if self.cfg.mode != "fixed":
+            self.generators = row_generators(self.seeds, self.num_envs, START_STREAM)
 
     def draw(self, member: int) -> torch.Tensor:
         """One start x = (q, v) [nq + nv] of ``member``, redrawn while it already fails."""
@@ -207,11 +216,19 @@ class Pushes:
         self.size = torch.tensor(sizes, dtype=torch.float64).expand(nv).clone()
         self.probability = 1.0 - math.exp(-cfg.rate * dt)  # P(≥ 1 event of the process in dt)
         self.active = cfg.rate > 0 and bool((self.size > 0).any())
-        rows = row_generators(seeds, num_envs, PUSH_STREAM)
-        self.generators = rows if self.active else []
-        self._table = torch.zeros(len(rows), chunk, nv, dtype=torch.float64)
+        self.num_envs, self.generators = num_envs, []
+        rows = len(seeds) * num_envs
+        # the table of draws only where pushes are on (off: one row of zeros per robot)
+        self._table = torch.zeros(rows, chunk if self.active else 1, nv, dtype=torch.float64)
         self._pos = chunk
         self._data = model.createData()
+        self.reseed(seeds)
+
+    def reseed(self, seeds: list[int]) -> None:
+        """Member i's pushes are drawn from seed ``seeds[i]`` from now on (no-op when off)."""
+        if self.active:
+            self.generators = row_generators(list(seeds), self.num_envs, PUSH_STREAM)
+            self._pos = self.chunk
 
     def _refill(self) -> None:
         for i, g in enumerate(self.generators):
@@ -242,15 +259,17 @@ class Pushes:
 
     def state_dict(self) -> dict:
         """Generator states, table and position (a resumed run draws the same pushes)."""
+        table = self._table.clone() if self.active else None
         return {"generators": [g.get_state() for g in self.generators], "pos": self._pos,
-                "table": self._table.clone()}  # fmt: skip
+                "table": table}  # fmt: skip
 
     def load_state_dict(self, state: dict) -> None:
         """Inverse of :meth:`state_dict`."""
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
         self._pos = state["pos"]
-        self._table.copy_(state["table"])
+        if self.active:
+            self._table.copy_(state["table"])
 
 
 EVAL_STARTS = ("auto", "grid", "sample")
@@ -279,14 +298,41 @@ class TestStarts:
         return self.kick == 0
 
 
+def _is_grid(cfg, robot) -> bool:
+    return cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
+
+
+def check_evaluation_size(cfg, robot, controllers: int) -> int:
+    """The number S of test starts of ``cfg`` (before those that already fail are left out),
+    counted without building them; ConfigError if S × ``controllers`` closed loops exceed
+    ``cfg.max_rollouts``."""
+    lo, hi = box(robot, cfg.low, cfg.high, "eval")
+    spanned = int((hi > lo).sum())
+    kicks = 2 * robot.model.nv * len(cfg.kicks)
+    grid = _is_grid(cfg, robot)
+    count = (cfg.grid_points**spanned if grid else cfg.samples) + kicks
+    if count * controllers > cfg.max_rollouts:
+        what = (f"a grid of {cfg.grid_points} points on {spanned} entries" if grid
+                else f"{cfg.samples} samples")  # fmt: skip
+        raise ConfigError(
+            "eval.starts", cfg.starts,
+            f"at most eval.max_rollouts={cfg.max_rollouts:,} closed loops, here {what}: "
+            f"{count:,} starts × {controllers} controllers = {count * controllers:,} (fewer "
+            "eval.grid_points, eval.starts=sample, fewer num_seeds, or a larger eval.max_rollouts)",
+        )  # fmt: skip
+    return count
+
+
 def test_starts(cfg, robot) -> TestStarts:
     """The starts of ``cfg`` (an :class:`~framework.config.EvalConfig`) for ``robot``.
 
-    Box starts that already fail are left out; a set left empty is refused (ConfigError).
+    Box starts that already fail are left out; a set left empty, or one over
+    ``cfg.max_rollouts``, is refused (ConfigError).
     """
+    check_evaluation_size(cfg, robot, 1)
     lo, hi = box(robot, cfg.low, cfg.high, "eval")
     n, nq, nv = len(lo), robot.model.nq, robot.model.nv
-    grid = cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
+    grid = _is_grid(cfg, robot)
     if grid:
         axes = [torch.linspace(a, b, cfg.grid_points if b > a else 1, dtype=torch.float64)
                 for a, b in zip(lo, hi)]  # fmt: skip

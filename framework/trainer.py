@@ -11,6 +11,7 @@ import dataclasses
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 import torch
@@ -19,12 +20,14 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from framework.config import TrainConfig
+from framework.control.horizon import check_horizon
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
+from framework.record import LOG_NAME, STATS_NAME, open_record, sync
 from framework.robot import make_robot
 from framework.stages import StageTimer
-from framework.starts import Pushes, StartDistribution, test_starts
+from framework.starts import Pushes, StartDistribution, check_evaluation_size, test_starts
 from framework.step_log import StepLog
 
 
@@ -65,13 +68,20 @@ class RunResult:
         return [round((s[-1] + 1) * self.env.dt, 9) if s else None for s in self.failure_steps]
 
     def success(self) -> list[bool]:
-        """Per member: no failure of any of its K robots in the last half of sim_time."""
-        half = self.cfg.sim_time / 2
-        return [t is None or t < half for t in self.last_failure_time()]
+        """Per member: no failure of any of its K robots in the last half of the run
+        (:func:`succeeded`)."""
+        return [succeeded(s[-1] if s else None, self.cfg.steps) for s in self.failure_steps]
 
 
-CHECKPOINT_FORMAT = 1
-"""Version of the checkpoint layout; a checkpoint of another version is refused."""
+def succeeded(last_failure_step: int | None, steps: int) -> bool:
+    """The success rule, counted in control steps: no failure in the last half of ``steps``.
+    A failure at step k is of x_{k+1}; it lies in the first half if 2(k + 1) < steps."""
+    return last_failure_step is None or 2 * (last_failure_step + 1) < steps
+
+
+CHECKPOINT_FORMAT = 2
+"""Version of the checkpoint layout; a checkpoint of another version is refused (2: the
+per-step log and the stats are no longer inside it, :mod:`framework.record`)."""
 
 STAT_SIGNALS = ("value", "abs_q", "u", "td_error", "noise_std")
 """Signals whose quantiles over members are recorded: V̂, ‖q‖, u (‖u‖ if several joints), δ, σ."""
@@ -135,8 +145,11 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     seeds = [cfg.seed + i for i in range(b)]
     starts = StartDistribution(cfg.starts, robot, seeds, k)
     pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt, k)
-    if cfg.eval.enabled:
-        test_starts(cfg.eval, robot)  # a box that does not fit the robot stops here
+    if cfg.eval.enabled:  # a box that does not fit the robot, a horizon too short for it, or
+        # an evaluation too large stops here, before training
+        check_evaluation_size(cfg.eval, robot, b + 1)
+        check_horizon(cfg.eval.seconds, robot, e.dt)
+        test_starts(cfg.eval, robot)
     env = PinocchioEnv(
         robot, b * k, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,
         starts, pushes,
@@ -159,19 +172,18 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
 
 @dataclass
 class LoopState:
-    """What the loop carries from step to step; a checkpoint holds exactly this and the learner."""
+    """What the loop carries from step to step; a checkpoint holds exactly this and the learner
+    (the per-step log and the stats are streamed to their files, :mod:`framework.record`)."""
 
     step: int
-    """Next control step to run."""
+    """Next control step to run (also the number of the record's rows written)."""
     q: torch.Tensor
     v: torch.Tensor
-    log: torch.Tensor
     failures: torch.Tensor
     diverged: torch.Tensor
     """[B] number of diverged transitions per member (NaN/inf or acceleration over the bound)."""
     failure_steps: list[list[int]]
     value_sum: torch.Tensor
-    stats: torch.Tensor | None
     moments: TDMoments | None
     wall_time: float
     task_error_sum: torch.Tensor | None = None
@@ -180,20 +192,16 @@ class LoopState:
     @classmethod
     def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
         """The state before step 0."""
-        b, steps = cfg.num_seeds, cfg.steps
-        m = min(b, cfg.log.members)  # the log holds robot 0 of members 0 … m − 1
-        every = cfg.log.stats_every
+        b = cfg.num_seeds
         q, v = env.starts.initial()
         return cls(
             step=0,
             q=q,
             v=v,
-            log=torch.zeros(steps, m, len(log_columns(env)), dtype=torch.float64),
             failures=torch.zeros(b, dtype=torch.long),
             diverged=torch.zeros(b, dtype=torch.long),
             failure_steps=[[] for _ in range(b)],
             value_sum=torch.zeros(b, dtype=torch.float64),
-            stats=torch.zeros(steps // every, 5, 3, dtype=torch.float64) if b > 1 else None,
             moments=None,
             wall_time=0.0,
             task_error_sum=(
@@ -217,16 +225,28 @@ class LoopState:
         return cls(**d)
 
 
+def record_shapes(cfg: TrainConfig, env: PinocchioEnv) -> tuple[tuple, tuple | None]:
+    """Shapes of the per-step log [steps, m, columns] (robot 0 of members 0 … m − 1) and of
+    the stats [steps // stats_every, 5, 3] (None for a single member)."""
+    b, steps, every = cfg.num_seeds, cfg.steps, cfg.log.stats_every
+    log = (steps, min(b, cfg.log.members), len(log_columns(env)))
+    return log, ((steps // every, len(STAT_SIGNALS), len(STAT_QUANTILES)) if b > 1 else None)
+
+
 def train(
     cfg: TrainConfig,
     resume: dict | None = None,
     on_checkpoint: Callable[[dict], None] | None = None,
     monitor=None,
     timer: StageTimer | None = None,
+    record_dir: Path | None = None,
 ) -> RunResult:
-    """Run the control steps of ``cfg`` (from a checkpoint if ``resume`` is one); writes nothing.
+    """Run the control steps of ``cfg`` (from a checkpoint if ``resume`` is one).
 
-    ``timer`` (optional) gets the loop's wall time per stage (:data:`framework.stages.STAGES`).
+    ``record_dir``: where the per-step log and the stats are streamed (metrics.npy and
+    stats.npy, :mod:`framework.record`; on resume, the run's own); None: in memory, and
+    nothing is written. ``timer`` (optional) gets the loop's wall time per stage
+    (:data:`framework.stages.STAGES`).
 
     Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run;
     every ``monitor.every`` steps a :class:`framework.monitor.Monitor` records the signals.
@@ -241,18 +261,26 @@ def train(
         torch.set_rng_state(resume["torch_rng_state"])
         env.starts.load_state_dict(resume["starts"])
         env.pushes.load_state_dict(resume["pushes"])
-    _loop(cfg, env, learner, state, on_checkpoint, monitor, timer)
+    log_shape, stats_shape = record_shapes(cfg, env)
+    path = (lambda name: None) if record_dir is None else (lambda name: Path(record_dir) / name)
+    records = [open_record(path(LOG_NAME), log_shape, resume is not None)]
+    if stats_shape is not None:
+        records.append(open_record(path(STATS_NAME), stats_shape, resume is not None))
+    log, stats = torch.from_numpy(records[0]), None
+    if stats_shape is not None:
+        stats = torch.from_numpy(records[1])
+    _loop(cfg, env, learner, state, records, on_checkpoint, monitor, timer)
     window = min(cfg.steps, round(5.0 / env.dt))
     return RunResult(
         cfg=cfg,
         env=env,
         learner=learner,
-        log=state.log,
+        log=log,
         failures=state.failures,
         failure_steps=state.failure_steps,
         final_value=state.value_sum / window,
         final_task_error=None if state.task_error_sum is None else state.task_error_sum / window,
-        stats=state.stats,
+        stats=stats,
         td_moments=state.moments,
         wall_time=state.wall_time,
         q=state.q,
@@ -285,14 +313,17 @@ def per_member(x: torch.Tensor, k: int, reduce: str = "sum") -> torch.Tensor:
     return x.sum(1) if reduce == "sum" else x.mean(1)
 
 
-def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, timer=None) -> None:
-    """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` in place."""
+def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_checkpoint,
+          monitor=None, timer=None) -> None:  # fmt: skip
+    """Steps ``state.step`` … ``cfg.steps − 1``, updating ``state`` and the ``records`` (the
+    per-step log, then the stats if there are several members) in place."""
     b, steps, robot, pushes = cfg.num_seeds, cfg.steps, env.robot, env.pushes
     k_envs, n = cfg.num_envs, cfg.num_seeds * cfg.num_envs
-    step_log = StepLog(state.log.numpy(), n, k_envs)  # a view: written in place
+    step_log = StepLog(records[0], n, k_envs)  # written in place
+    stats = torch.from_numpy(records[1]) if len(records) > 1 else None
     failures = state.failures.numpy()
     window_start = max(0, steps - round(5.0 / env.dt))
-    every, stats = cfg.log.stats_every, state.stats
+    every = cfg.log.stats_every
     quantiles = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
     gram_every, gamma = cfg.log.td_gram_every, learner.gamma
     learner.wants_td_direction = bool(gram_every and gamma)
@@ -382,12 +413,16 @@ def _loop(cfg, env, learner, state: LoopState, on_checkpoint, monitor=None, time
             if lap:
                 lap("loop")
             if on_checkpoint and ckpt_every and (k + 1) % ckpt_every == 0 and k + 1 < steps:
-                step_log.flush()
+                step_log.flush()  # the record's rows before k + 1, on disk before the checkpoint
+                for record in records:
+                    sync(record)
                 state.step, state.q, state.v = k + 1, q, v
                 state.wall_time += time.perf_counter() - t0
                 on_checkpoint(checkpoint(cfg, env, learner, state))
                 t0 = time.perf_counter()
     step_log.flush()
+    for record in records:
+        sync(record)
     bar.close()
     state.step, state.q, state.v = steps, q, v
     state.wall_time += time.perf_counter() - t0

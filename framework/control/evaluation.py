@@ -3,11 +3,17 @@
 After learning, each member's deterministic policy (:meth:`~framework.learner.Learner.policy`:
 no noise, no learning) is run from every start of a fixed set (:func:`framework.starts.test_starts`:
 a grid or a seeded sample over a box of offsets around the robot's equilibrium, plus kicks)
-for ``eval.seconds``. A start is *held* if the closed loop does not fail within that time.
-All B members × S starts run as one batched env of B·S robots; the LQR reference runs on the
-same S starts.
+for ``eval.seconds``. A start is *held* if the closed loop does not fail within that time; a
+held start has *settled* if the closed loop ends near the equilibrium: each entry i of its
+offset δx = (q ⊖ q_eq, v − v_eq) within ``eval.settle_fraction`` of the box's half-width,
+|δx_i| ≤ f (high_i − low_i) / 2 (entries the box does not span are not tested). A controller
+that drifts, or keeps the robot swinging, without failing holds a start but does not settle it.
+The horizon must span the robot's own time scale (:mod:`framework.control.horizon`). All B
+members × S starts run as one batched env of B·S robots; the LQR reference runs on the same
+S starts.
 
 - ``basin`` (per member): the fraction of the box's starts held;
+- ``basin_settled`` (per member): the fraction of the box's starts held and settled;
 - ``basin_lqr``: the same for the LQR (Q = I, R = I, saturated at the effort limit);
 - ``basin_vs_lqr`` (per member): the fraction of the LQR-held starts the policy holds;
 - ``kick_recovered`` (per member and kick k): every ±k velocity kick from the equilibrium held.
@@ -20,13 +26,16 @@ from pathlib import Path
 
 import torch
 
+from framework.configuration import ConfigurationSpace
+from framework.control.horizon import check_horizon
+from framework.control.linearize import state_offset
 from framework.control.lqr import lqr_controller
 from framework.control.rollout import Controller, closed_loop
 from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
 from framework.learner import Learner
 from framework.outputs import quantiles
-from framework.starts import TestStarts, test_starts
+from framework.starts import TestStarts, check_evaluation_size, equilibrium_state, test_starts
 
 
 @dataclass
@@ -40,6 +49,12 @@ class Basin:
     """[S] bool; None if the robot has no LQR reference."""
     kicks: list[float]
     seconds: float
+    """The horizon simulated: steps × dt."""
+    steps: int
+    settled: torch.Tensor
+    """[B, S] bool: held, and ended within the settling tolerance of the equilibrium."""
+    settled_lqr: torch.Tensor | None
+    settle_fraction: float
 
     @property
     def basin(self) -> torch.Tensor:
@@ -65,6 +80,18 @@ class Basin:
             return None
         return self.held[:, ref].double().mean(-1)
 
+    @property
+    def basin_settled(self) -> torch.Tensor:
+        """[B] fraction of the box's starts held and settled."""
+        return self.settled[:, self.starts.in_box].double().mean(-1)
+
+    @property
+    def basin_settled_lqr(self) -> float | None:
+        """Fraction of the box's starts the LQR holds and settles."""
+        if self.settled_lqr is None:
+            return None
+        return float(self.settled_lqr[self.starts.in_box].double().mean())
+
     def kick_recovered(self, held: torch.Tensor) -> torch.Tensor:
         """[..., K] bool: every start of kick k (both signs, every joint) held."""
         cols = [held[..., self.starts.kick == k].all(-1) for k in self.kicks]
@@ -73,9 +100,11 @@ class Basin:
     def summary(self) -> dict:
         """The summary.json fields of the evaluation."""
         basin, vs = self.basin.tolist(), self.basin_vs_lqr
+        settled = self.basin_settled.tolist()
         kicks = self.kick_recovered(self.held)
         out = {
             "eval_seconds": self.seconds,
+            "eval_steps": self.steps,
             "eval_starts": int(self.starts.in_box.sum()),
             "eval_box_low": self.starts.box_low.tolist(),
             "eval_box_high": self.starts.box_high.tolist(),
@@ -84,6 +113,10 @@ class Basin:
             "basin_lqr": self.basin_lqr,
             "basin_vs_lqr": None if vs is None else vs.tolist(),
             **(quantiles(vs.tolist(), "basin_vs_lqr") if vs is not None else {}),
+            "eval_settle_fraction": self.settle_fraction,
+            "basin_settled": settled,
+            **quantiles(settled, "basin_settled"),
+            "basin_settled_lqr": self.basin_settled_lqr,
             "eval_kicks": list(self.kicks),
             "kick_recovered": kicks.tolist(),
             "kick_recovered_rate": kicks.double().mean(0).tolist(),
@@ -113,7 +146,27 @@ def evaluation_env(src: PinocchioEnv, n: int) -> PinocchioEnv:
 
 def held_from(env_src: PinocchioEnv, controllers: list[tuple[Controller, int]],
               starts: TestStarts, seconds: float) -> list[torch.Tensor]:  # fmt: skip
-    """Per (controller, copies): [copies, S] bool, each start held for ``seconds``.
+    """Per (controller, copies): [copies, S] bool, each start held for ``seconds``."""
+    return [held for held, _ in closed_loops(env_src, controllers, starts, seconds)]
+
+
+def settle_tolerance(starts: TestStarts, fraction: float) -> torch.Tensor:
+    """[2 nv] the largest |δx_i| of a settled end state: ``fraction`` of the box's half-width
+    (inf where the box does not span entry i)."""
+    half = (starts.box_high - starts.box_low) / 2
+    return torch.where(half > 0, fraction * half, torch.inf)
+
+
+def closed_loops(
+    env_src: PinocchioEnv,
+    controllers: list[tuple[Controller, int]],
+    starts: TestStarts,
+    seconds: float,
+    tolerance: torch.Tensor | None = None,
+) -> list[tuple[torch.Tensor, torch.Tensor]]:
+    """Per (controller, copies): (held, settled) [copies, S] bool: each start held for
+    ``seconds``, and held with every |δx_i| ≤ ``tolerance`` [2 nv] at the end (settled is
+    held where ``tolerance`` is None).
 
     All controllers' robots (copies × S each, copy-major) run as one batched env.
     """
@@ -130,7 +183,14 @@ def held_from(env_src: PinocchioEnv, controllers: list[tuple[Controller, int]],
         return torch.cat([f(x) for (f, _), x in zip(controllers, parts)])
 
     roll = closed_loop(env, controller, q0, v0, steps, reinit=False, record=False)
-    return [h.reshape(c, s) for h, (_, c) in zip(roll.held.split(sizes), controllers)]
+    settled = roll.held
+    if tolerance is not None:
+        x_eq = torch.cat(equilibrium_state(env.robot))
+        end = torch.cat((roll.q_last, roll.v_last), -1)
+        offset = state_offset(ConfigurationSpace(env.robot.model), end, x_eq)
+        settled = settled & (offset.abs() <= tolerance).all(-1)
+    parts = zip(roll.held.split(sizes), settled.split(sizes), controllers)
+    return [(h.reshape(c, s), z.reshape(c, s)) for h, z, (_, c) in parts]
 
 
 def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basin:
@@ -140,6 +200,7 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
     """
     b = learner.env_info.batch_size
     learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
+    check_evaluation_size(cfg, env.robot, b + int(lqr))
     starts = test_starts(cfg, env.robot)
     return _basin(env, [(member_controller(learner, len(starts.q)), b)], starts, cfg, lqr)
 
@@ -148,12 +209,15 @@ def evaluate_controllers(env: PinocchioEnv, controllers: list[Controller], cfg,
                          lqr: bool = True) -> Basin:  # fmt: skip
     """Basin of B deterministic controllers, one per member (e.g. another library's learned
     policies, obs [S, d] → u [S, nu]), from the same starts as :func:`evaluate`'s."""
+    check_evaluation_size(cfg, env.robot, len(controllers) + int(lqr))
     starts = test_starts(cfg, env.robot)
     return _basin(env, [(c, 1) for c in controllers], starts, cfg, lqr)
 
 
 def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: bool) -> Basin:
-    """Run the members' controllers (and the LQR reference) from ``starts`` as one batch."""
+    """Run the members' controllers (and the LQR reference) from ``starts`` as one batch
+    (ConfigError naming eval.seconds if the horizon is too short for the robot)."""
+    steps = check_horizon(cfg.seconds, env.robot, env.dt)
     b, s = sum(c for _, c in controllers), len(starts.q)
     reference = lqr_controller(env.robot, env.dt) if lqr else None
     if reference is not None:
@@ -162,12 +226,17 @@ def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: boo
     if b * s < MANY_THREADS_FROM:  # small ops: waking a passive OpenMP team costs more
         torch.set_num_threads(1)
     try:
-        held = held_from(env, controllers, starts, cfg.seconds)
+        tolerance = settle_tolerance(starts, cfg.settle_fraction)
+        runs = closed_loops(env, controllers, starts, steps * env.dt, tolerance)
     finally:
         torch.set_num_threads(threads)
-    held_lqr = held[-1][0] if reference is not None else None
-    members = torch.cat(held[:-1] if reference is not None else held)
-    return Basin(starts, members, held_lqr, list(cfg.kicks), float(cfg.seconds))
+    ref = runs.pop() if reference is not None else None
+    held, settled = (torch.cat(parts) for parts in zip(*runs))
+    return Basin(
+        starts, held, None if ref is None else ref[0][0], list(cfg.kicks),
+        round(steps * env.dt, 9), steps, settled, None if ref is None else ref[1][0],
+        float(cfg.settle_fraction),
+    )  # fmt: skip
 
 
 def evaluate_run(result, figures: Path | None = None) -> dict:

@@ -47,6 +47,11 @@ class Rollout:
     dt: float
     first_failure: torch.Tensor
     """[N] the first step whose next state failed, −1 if none did."""
+    q_last: torch.Tensor
+    """[N, nq] each robot's state at the end: after the last step, or (``reinit`` False) the
+    state it was held at when it failed."""
+    v_last: torch.Tensor
+    """[N, nv]."""
     q: torch.Tensor | None = None
     """[S + 1, N, nq]."""
     v: torch.Tensor | None = None
@@ -130,8 +135,8 @@ def closed_loop(
             if k + 1 >= end:
                 break
     if not record:
-        return Rollout(env.dt, first)
-    return Rollout(env.dt, first, torch.stack(qs), torch.stack(vs), torch.stack(us),
+        return Rollout(env.dt, first, q, v)
+    return Rollout(env.dt, first, q, v, torch.stack(qs), torch.stack(vs), torch.stack(us),
                    torch.stack(fs))  # fmt: skip
 
 
@@ -155,4 +160,4 @@ def _until_failure(env: PinocchioEnv, controller: Controller, q0, v0, steps: int
             live = live[ok]
             if len(live) == 0:
                 break
-    return Rollout(env.dt, first)
+    return Rollout(env.dt, first, q, v)

@@ -36,6 +36,7 @@ from framework.config import TrainConfig, compose_train_config
 from framework.control.evaluation import evaluate_controllers
 from framework.outputs import SUCCESS_RULE, atomic_write, quantiles
 from framework.tools.cli import CommandParser, UsageError, positive_int, run_command
+from framework.trainer import succeeded
 
 PROG = "pinrl-baseline"
 ALGOS = ("ppo", "sac")
@@ -108,18 +109,25 @@ def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: 
         action, _ = model.predict(obs.numpy(), deterministic=True)
         return vec.policy_torque(action)
 
-    steps = vec.step_count
-    failures = [s for env in vec.failure_steps for s in env]
-    last = max(failures) if failures else None
     return {
-        "steps": steps,
-        "failures": len(failures),
-        "last_failure_time": None if last is None else round((last + 1) * cfg.env.dt, 9),
-        "success": last is None or last + 1 < steps / 2,
+        **outcome(vec.failure_steps, vec.step_count, cfg.env.dt),
         "wall_time": wall,
         "controller": controller,
         "env": vec.sim,
         "hyperparameters": _hyperparameters(model),
+    }
+
+
+def outcome(failure_steps: list[list[int]], steps: int, dt: float) -> dict:
+    """A member's steps, failures, last failure time and success (pinrl-train's rule,
+    :func:`framework.trainer.succeeded`) from its robots' failure steps."""
+    failures = [s for env in failure_steps for s in env]
+    last = max(failures) if failures else None
+    return {
+        "steps": steps,
+        "failures": len(failures),
+        "last_failure_time": None if last is None else round((last + 1) * dt, 9),
+        "success": succeeded(last, steps),
     }
 
 

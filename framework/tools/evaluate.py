@@ -26,6 +26,7 @@ from framework.tools.loaded_run import load_run
 PROG = "pinrl-eval"
 OPTIONS = {
     "seconds": "--seconds",
+    "settle_fraction": "--settle-fraction",
     "starts": "--starts",
     "grid_points": "--grid-points",
     "samples": "--samples",
@@ -42,6 +43,9 @@ def parser() -> CommandParser:
     p = CommandParser(prog=PROG, description=__doc__.splitlines()[0])
     p.add_argument("run_dir", type=Path, help="a run directory written by pinrl-train")
     p.add_argument("--seconds", type=float, help="hold time per start, s")
+    p.add_argument(
+        "--settle-fraction", type=float, help="settled: ends within this share of the box"
+    )
     p.add_argument("--starts", help=f"one of: {', '.join(EVAL_STARTS)}")
     p.add_argument("--grid-points", type=int, help="grid points per state entry")
     p.add_argument("--samples", type=int, help="number of uniform draws over the box")

@@ -5,6 +5,10 @@ multirun it reads every job directory of the sweep from disk (``summary.json`` a
 ``.hydra/overrides.yaml``), so it works whatever process or machine ran the jobs (basic,
 joblib, submitit). A job directory without a readable summary.json counts as failed.
 ``python -m framework.tools.sweep <sweep dir>`` writes the same files for an existing sweep.
+
+Member i of a job is seed + i: two jobs whose configs differ only in seed or num_seeds and
+whose member seeds intersect ran the same members twice. Such a sweep gets no summary (it
+would pool them as independent); pinrl-train refuses to launch one (framework/tools/train.py).
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import json
 import math
 import statistics
 import sys
+from collections.abc import Hashable, Iterable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +33,10 @@ METRIC_COLUMNS = [
     "status", "success_rate", "failures_median", "final_value_median", "num_seeds", "wall_time",
     "run_dir",
 ]  # fmt: skip
+
+MEMBER_KEYS = ("seed", "num_seeds")
+"""The overrides that choose a job's members: seed, seed + 1, …, seed + num_seeds − 1."""
+PROG = "python -m framework.tools.sweep"
 
 _pending: Path | None = None  # sweep dir of a multirun that started here and has no summary yet
 
@@ -73,9 +82,65 @@ def _read_summary(job_dir: Path) -> dict | None:
         return None
 
 
+class MemberOverlapError(ValueError):
+    """Two jobs of a sweep, equal besides seed and num_seeds, ran some of the same members."""
+
+
+def overlapping_members(
+    jobs: Sequence[tuple[Hashable, Iterable[int]]],
+) -> list[tuple[int, int, list[int]]]:
+    """``(i, j, shared seeds)`` for each pair of jobs i < j with the same config key (the job's
+    config without seed and num_seeds) whose member seeds intersect."""
+    groups: dict[Hashable, list[tuple[int, set[int]]]] = {}
+    pairs = []
+    for j, (key, seeds) in enumerate(jobs):
+        mine = set(seeds)
+        for i, theirs in groups.setdefault(key, []):
+            if shared := mine & theirs:
+                pairs.append((i, j, sorted(shared)))
+        groups[key].append((j, mine))
+    return sorted(pairs)
+
+
+def seed_ranges(seeds: Iterable[int]) -> str:
+    """Seeds as ``0…19`` or ``1, 4…6``: runs of consecutive seeds written first…last."""
+    runs: list[list[int]] = []
+    for s in sorted(set(seeds)):
+        if runs and s == runs[-1][1] + 1:
+            runs[-1][1] = s
+        else:
+            runs.append([s, s])
+    return ", ".join(str(a) if a == b else f"{a}…{b}" for a, b in runs)
+
+
+def _member_seeds(summary: dict) -> list[int]:
+    """A job's member seeds: summary.json's ``seeds`` (seed … seed + num_seeds − 1 if absent)."""
+    if "seeds" in summary:
+        return [int(s) for s in summary["seeds"]]
+    return list(range(summary.get("seed", 0), summary.get("seed", 0) + summary["num_seeds"]))
+
+
+def _refuse_overlaps(jobs: list[tuple[Any, tuple, list[int]]]) -> None:
+    """Raise MemberOverlapError for the first pair of (job, config key, seeds) that overlaps."""
+    pairs = overlapping_members([(key, seeds) for _, key, seeds in jobs])
+    if pairs:
+        i, j, shared = pairs[0]
+        (a, _, seeds_a), (b, _, seeds_b) = jobs[i], jobs[j]
+        raise MemberOverlapError(
+            f"jobs {a} and {b} differ only in seed/num_seeds and share member seeds "
+            f"{seed_ranges(shared)} (job {a}: {seed_ranges(seeds_a)}, job {b}: "
+            f"{seed_ranges(seeds_b)}); a summary would count those members twice"
+            + (f" ({len(pairs)} such pairs)" if len(pairs) > 1 else "")
+        )
+
+
 def collect(sweep_dir: Path) -> tuple[list[dict[str, Any]], list[str]]:
-    """One row per job of ``sweep_dir`` and the override keys, in order of first appearance."""
-    rows, keys = [], {}
+    """One row per job of ``sweep_dir`` and the override keys, in order of first appearance.
+
+    Raises MemberOverlapError if two finished jobs, equal besides seed and num_seeds, share a
+    member seed.
+    """
+    rows, keys, members = [], {}, []
     for num, job_dir in _job_dirs(sweep_dir):
         overrides_yaml = job_dir / ".hydra" / "overrides.yaml"
         lines = list(OmegaConf.load(overrides_yaml)) if overrides_yaml.exists() else []
@@ -94,10 +159,14 @@ def collect(sweep_dir: Path) -> tuple[list[dict[str, Any]], list[str]]:
             "wall_time": s["wall_time"] if ok else None,
             "run_dir": str(job_dir.relative_to(sweep_dir)),
         }
+        if ok:
+            key = tuple(sorted((k, v) for k, v in overrides.items() if k not in MEMBER_KEYS))
+            members.append((num if num is not None else job_dir.name, key, _member_seeds(s)))
         row = {"job": num, **overrides}
         # an override of num_seeds shares the outcome's column; a failed job keeps the override
         row.update({k: v for k, v in outcome.items() if v is not None or k not in row})
         rows.append(row)
+    _refuse_overlaps(members)
     return rows, list(keys)
 
 
@@ -188,7 +257,10 @@ def write_png(rows: list[dict[str, Any]], keys: list[str], path: Path) -> None:
 
 
 def write_sweep_summary(sweep_dir: Path) -> list[dict[str, Any]]:
-    """Write sweep_summary.csv and sweep_summary.png into ``sweep_dir``; returns the rows."""
+    """Write sweep_summary.csv and sweep_summary.png into ``sweep_dir``; returns the rows.
+
+    Raises MemberOverlapError, writing nothing, if jobs share members (:func:`collect`).
+    """
     sweep_dir = Path(sweep_dir)
     rows, keys = collect(sweep_dir)
     write_csv(rows, keys, sweep_dir / CSV_NAME)
@@ -197,13 +269,22 @@ def write_sweep_summary(sweep_dir: Path) -> list[dict[str, Any]]:
     return rows
 
 
-def _write_and_report(sweep_dir: Path) -> None:
-    """Write the summary files and print one line about them."""
-    if not sweep_dir.is_dir():
-        return
-    rows = write_sweep_summary(sweep_dir)
+def _report(rows: list[dict[str, Any]], sweep_dir: Path) -> None:
+    """Print the one line about a written summary."""
     failed = sum(r["status"] != "ok" for r in rows)
     print(f"sweep summary: {len(rows)} jobs, {failed} failed → {sweep_dir / CSV_NAME}")
+
+
+def _write_and_report(sweep_dir: Path) -> None:
+    """Write the summary files and print one line about them (or about why there are none)."""
+    if not sweep_dir.is_dir():
+        return
+    try:
+        rows = write_sweep_summary(sweep_dir)
+    except MemberOverlapError as exc:
+        print(f"sweep summary not written: {exc}")
+        return
+    _report(rows, sweep_dir)
 
 
 def write_pending() -> None:
@@ -229,7 +310,22 @@ class SweepSummary(Callback):
         _write_and_report(Path(str(config.hydra.sweep.dir)).absolute())
 
 
+def main(argv: list[str]) -> int:
+    """``python -m framework.tools.sweep <sweep dir>``: a refused sweep is one line, exit 2."""
+    from framework.tools.cli import UsageError, run_command
+
+    def body() -> None:
+        if len(argv) != 1 or not Path(argv[0]).is_dir():
+            raise UsageError(f"usage: {PROG} <sweep dir>")
+        sweep_dir = Path(argv[0]).absolute()
+        try:
+            rows = write_sweep_summary(sweep_dir)
+        except MemberOverlapError as exc:
+            raise UsageError(f"{exc}; nothing written") from exc
+        _report(rows, sweep_dir)
+
+    return run_command(PROG, body)
+
+
 if __name__ == "__main__":
-    if len(sys.argv) != 2 or not Path(sys.argv[1]).is_dir():
-        sys.exit("usage: python -m framework.tools.sweep <sweep dir>")
-    _write_and_report(Path(sys.argv[1]).absolute())
+    sys.exit(main(sys.argv[1:]))

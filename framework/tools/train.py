@@ -2,7 +2,8 @@
 
 Every config (each value of each swept field, too) is composed and validated first;
 a user mistake prints one line ``pinrl-train: error: <field>=<value> …; allowed: …`` and
-exits with status 2, without a traceback (``debug=true`` shows it).
+exits with status 2, without a traceback (``debug=true`` shows it). A multirun whose jobs,
+equal besides seed and num_seeds, would share member seeds (member i is seed + i) is refused.
 """
 
 from __future__ import annotations
@@ -25,9 +26,10 @@ from omegaconf.errors import (
 from framework.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
 from framework.config import register_configs, to_train_config
 from framework.errors import ConfigError
+from framework.record import RecordError
 from framework.registry import RegistryError
 from framework.robot import RobotLoadError
-from framework.rundir import RunDirError, hold, resume_argv
+from framework.rundir import RESUME_MAY_CHANGE, RunDirError, hold, resume_argv
 from framework.tools.cli import UsageError, explain, report, run_command
 
 PROG = "pinrl-train"
@@ -43,9 +45,12 @@ def _validate(overrides: list[str]) -> None:
         tc = to_train_config(cfg)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the run itself warns
+            from framework.starts import check_evaluation_size
             from framework.trainer import build
 
-            build(dataclasses.replace(tc, num_seeds=1))  # loads the robot, checks the learner
+            env, _ = build(dataclasses.replace(tc, num_seeds=1))  # the robot, the learner
+            if tc.eval.enabled:  # the evaluation's size with the run's own members
+                check_evaluation_size(tc.eval, env.robot, tc.num_seeds + 1)
     except (
         HydraException,
         OmegaConfBaseException,
@@ -96,6 +101,62 @@ def precheck(argv: list[str]) -> None:
     for o in sweeps:
         for value in o.sweep_string_iterator():
             _validate([*plain, f"{o.get_key_element()}={value}"])
+    check_member_overlap(parsed, plain, sweeps)
+
+
+def _member_seeds_of(plain: list[str], jobs: list[tuple[tuple[str, str], ...]]) -> list[tuple]:
+    """(seed, num_seeds) of each job, composing each distinct combination of the job's
+    top-level and group overrides (a dotted field such as learner.gamma cannot change them)."""
+    from framework.tools.sweep import MEMBER_KEYS
+
+    found: dict[tuple, tuple[int, int]] = {}
+    out = []
+    try:
+        with initialize_config_module(config_module="conf", version_base="1.3"):
+            for job in jobs:
+                shaping = tuple(kv for kv in job if "." not in kv[0] or kv[0] in MEMBER_KEYS)
+                if shaping not in found:
+                    cfg = compose("config", overrides=[*plain, *(f"{k}={v}" for k, v in shaping)])
+                    found[shaping] = (int(cfg.seed), int(cfg.num_seeds))
+                out.append(found[shaping])
+    except (HydraException, OmegaConfBaseException) as exc:
+        raise UsageError(explain(exc)) from exc
+    return out
+
+
+def check_member_overlap(parsed: list, plain: list[str], sweeps: list) -> None:
+    """Refuse a multirun sweeping seed or num_seeds whose jobs (Hydra's cartesian product of the
+    sweep values), equal in every other swept key, share member seeds (UsageError)."""
+    import itertools
+
+    from framework.tools.sweep import MEMBER_KEYS, overlapping_members, seed_ranges
+
+    if not any(o.get_key_element() in MEMBER_KEYS for o in sweeps):
+        return
+    axes = [[(o.get_key_element(), str(v)) for v in o.sweep_string_iterator()] for o in sweeps]
+    jobs = list(itertools.product(*axes))
+    members = _member_seeds_of(plain, jobs)
+    seeds = [range(seed, seed + n) for seed, n in members]
+    keys = [tuple(kv for kv in job if kv[0] not in MEMBER_KEYS) for job in jobs]
+    pairs = overlapping_members(list(zip(keys, seeds)))
+    if not pairs:
+        return
+    i, j, shared = pairs[0]
+
+    def name(k: int) -> str:
+        swept = [f"{key}={v}" for key, v in keys[k]]
+        return " ".join([*swept, f"seed={members[k][0]}", f"num_seeds={members[k][1]}"])
+
+    given = [o.input_line for o in parsed if o.get_key_element() in MEMBER_KEYS]
+    width = max(n for _, n in members)
+    first = min(seed for seed, _ in members)
+    count = max(2, len({seed for seed, _ in members}))
+    example = ",".join(str(first + width * m) for m in range(count))
+    raise UsageError(
+        f"{' '.join(given)}: jobs {name(i)} and {name(j)} share member seeds "
+        f"{seed_ranges(shared)} (a job's members are seed … seed+num_seeds−1); allowed: seeds "
+        f"num_seeds apart, e.g. seed={example}"
+    )
 
 
 def lqr_trace(result):
@@ -139,7 +200,7 @@ def _run(cfg: DictConfig) -> dict:
                 print(f"resuming {run_dir} from {path.name} at step {payload['step']}")
             monitor = open_monitor(tc, run_dir, make_robot(tc.robot).action_names())
             try:
-                result = train(tc, resume=payload, monitor=monitor,
+                result = train(tc, resume=payload, monitor=monitor, record_dir=run_dir,
                                on_checkpoint=lambda p: save_checkpoint(run_dir, p))  # fmt: skip
                 figures = run_dir / "figures" if tc.log.figures else None
                 extra = evaluate_run(result, figures)
@@ -150,7 +211,7 @@ def _run(cfg: DictConfig) -> dict:
                 raise
             if monitor is not None:
                 monitor.finish(summary, figures)
-    except (RunDirError, CheckpointError) as exc:
+    except (RunDirError, CheckpointError, RecordError) as exc:
         _fail(exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
     basin = summary.get("basin_vs_lqr_median")
@@ -165,14 +226,21 @@ def _run(cfg: DictConfig) -> dict:
 
 
 def same_config(tc, payload: dict, path: Path) -> None:
-    """Refuse to resume a checkpoint whose config differs from the run's (log.* aside)."""
+    """Refuse to resume a checkpoint whose config differs from the run's, besides the fields
+    that may change on resume (:data:`framework.rundir.RESUME_MAY_CHANGE`)."""
     import dataclasses
 
     from omegaconf import OmegaConf
 
     def normal(cfg) -> dict:
         d = OmegaConf.to_container(OmegaConf.create(cfg) if isinstance(cfg, str) else cfg)
-        d.pop("log", None), d.pop("resume", None), d.pop("debug", None)
+        d.pop("resume", None)
+        for field in RESUME_MAY_CHANGE:
+            *parents, name = field.split(".")
+            node = d
+            for p in parents:
+                node = node.get(p, {})
+            node.pop(name, None)
         return d
 
     now = normal(OmegaConf.structured(dataclasses.replace(tc, resume=None)))

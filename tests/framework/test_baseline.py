@@ -122,3 +122,21 @@ def test_an_action_offset_centres_the_actions_on_the_holding_torques():
         bare.step(zero), held.step(zero)
     assert sum(map(len, bare.failure_steps)) >= 2 and sum(map(len, held.failure_steps)) == 0
     np.testing.assert_array_equal(held.policy_torque(np.ones((1, 3)))[0], u_eq + [50, 100, 50])
+
+
+def test_pinrl_train_and_the_baseline_judge_success_by_one_rule():
+    # item 10 of issue 29: RunResult.success compared times (t < sim_time/2), the baseline step
+    # counts; with sim_time/dt not whole they disagreed
+    import dataclasses
+
+    from framework.trainer import succeeded, train
+    from tests.conftest import train_config
+
+    r = train(train_config("sim_time=1.005", "num_seeds=2"))
+    assert r.cfg.steps == 100  # round(100.5)
+    # a failure at step 49 is of x_50, at t = 0.5 s < 1.005/2 but not in the first 50 steps
+    judged = dataclasses.replace(r, failure_steps=[[49], [3, 48]])  # one list per member
+    assert judged.success() == [False, True] == [succeeded(49, 100), succeeded(48, 100)]
+    sb3 = [baseline.outcome([steps], 100, 0.01) for steps in judged.failure_steps]
+    assert [o["success"] for o in sb3] == [False, True]
+    assert [o["last_failure_time"] for o in sb3] == judged.last_failure_time() == [0.5, 0.49]

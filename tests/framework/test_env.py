@@ -102,3 +102,30 @@ def test_sensors_are_read_under_the_clipped_torque_and_can_fail_a_transition():
     check_env_specs(env)
     td = env.rand_step(env.reset())
     assert td["next", "sensors"].shape == (3, 1)
+
+
+def test_set_seed_seeds_the_starts_member_by_member():
+    # item 8 of issue 29: _set_seed seeded a generator nothing read
+    from framework.trainer import build
+    from tests.conftest import train_config
+
+    over = ("starts.mode=uniform", "pushes.rate=2.0", "pushes.size=[0.3]")
+    env, _ = build(train_config(*over, "num_seeds=3"))
+    check_env_specs(env)
+
+    def starts(seed: int) -> torch.Tensor:
+        env.set_seed(seed)
+        td = env.reset()
+        return torch.cat((td["q"], td["v"]), -1)
+
+    one, two = starts(1), starts(2)
+    assert not torch.equal(one, two)
+    assert torch.equal(starts(1), one)  # the same seed, the same starts
+    alone, _ = build(train_config(*over, "num_seeds=1"))
+    alone.set_seed(3)  # member 2 of set_seed(1) draws from seed 3
+    x = alone.reset()
+    assert torch.equal(one[2], torch.cat((x["q"], x["v"]), -1)[0])
+    env.set_seed(1)
+    p1 = torch.stack([env.pushes.next() for _ in range(200)])
+    env.set_seed(1)
+    assert torch.equal(torch.stack([env.pushes.next() for _ in range(200)]), p1) and p1.any()

@@ -169,3 +169,78 @@ def test_pinrl_eval_bad_input_is_one_line_and_writes_nothing(
     assert sorted(p.name for p in tmp_path.rglob("*")) == before
     reliability(f"`pinrl-eval` on {make} {' '.join(args)}".strip(), "exit 2, one line, nothing "
                 "written", f"exit 2: {lines[0]}")  # fmt: skip
+
+
+class HoldAt(Learner):
+    """Holds the pendulum at rest at x = x*, not at the equilibrium x = 0: gravity cancelled,
+    ẍ = −16(x − x*) − 8ẋ (a double pole at −4), so it never fails and never settles."""
+
+    def __init__(self, info, target: float):
+        super().__init__(None, info)
+        self.target = target
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        x, v = obs[..., 0], obs[..., 1]
+        return (-G * torch.sin(x) - 16.0 * (x - self.target) - 8.0 * v).unsqueeze(-1)
+
+
+def test_a_controller_that_drifts_without_failing_holds_but_does_not_settle():
+    # item 4 of issue 29: "held" meant only "did not fail"
+    env, info = pendulum_env(1)
+    cfg = EvalConfig(low=[-0.25, 0.0], high=[0.25, 0.0], starts="grid")  # 11 starts at rest
+    drift = evaluate(env, HoldAt(info, 0.15), cfg)
+    assert drift.basin.tolist() == [1.0]  # every start held: x → 0.15 without overshoot
+    assert drift.basin_settled.tolist() == [0.0]  # none within 0.1 × 0.25 rad of x = 0
+    assert drift.basin_settled_lqr == 1.0
+    near = evaluate(env, HoldAt(info, 0.02), cfg)  # ends inside the 0.025 rad tolerance
+    assert near.basin_settled.tolist() == [1.0]
+    held = evaluate(env, HoldWithin(info, [0.12]), cfg)  # it settles every start it holds
+    assert torch.equal(held.settled, held.held) and held.basin_settled.tolist() == [5 / 11]
+    s = drift.summary()
+    assert s["basin_settled"] == [0.0] and s["basin_settled_median"] == 0.0
+    assert s["eval_settle_fraction"] == 0.1 and s["basin_settled_lqr"] == 1.0
+
+
+def test_the_summary_records_the_horizon_simulated():
+    env, info = pendulum_env(1)
+    cfg = EvalConfig(low=[0.0, 0.0], high=[0.0, 0.0], seconds=1.004)
+    s = evaluate(env, HoldWithin(info, [0.1]), cfg).summary()
+    assert s["eval_steps"] == 100 and s["eval_seconds"] == 1.0  # 100 periods of 0.01 s
+
+
+def test_a_horizon_shorter_than_the_robots_time_scale_is_refused(tmp_path, reliability):
+    # item 4 of issue 29: eval.seconds=0.001 simulated one period and reported basin 1.0 for
+    # members that failed 8 and 5 times
+    from framework.control.horizon import min_horizon, time_scale
+    from framework.errors import ConfigError
+
+    env, info = pendulum_env(1)
+    assert time_scale(env.robot) == pytest.approx(1 / math.sqrt(G), rel=1e-3)  # √(l/g)
+    shortest, _ = min_horizon(env.robot, env.dt)
+    assert shortest == pytest.approx(3 / math.sqrt(G), rel=1e-3)  # 0.96 s
+    with pytest.raises(ConfigError, match="eval.seconds"):
+        evaluate(env, HoldWithin(info, [0.1]), EvalConfig(seconds=0.9))
+    evaluate(env, HoldWithin(info, [0.1]), EvalConfig(seconds=1.0, starts="sample", samples=4))
+    proc = run(tmp_path, "experiment=pendulum_mlp", "num_seeds=2", "eval.seconds=0.001",
+               "sim_time=1")  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr
+    assert lines[0].startswith("pinrl-train: error: eval.seconds=0.001") and "τ = 0.319" in lines[0]
+    assert not (tmp_path / "outputs").exists()  # refused before anything was written
+    reliability("`eval.seconds` shorter than the robot's time scale (0.001 s: one period)",
+                "refused before training: exit 2, one line stating the rule",
+                lines[0].split(": error: ")[1])  # fmt: skip
+
+
+def test_an_evaluation_too_large_is_refused_before_training(tmp_path, reliability):
+    # item 5 of issue 29: a grid over leg_balance's 6 entries, 11⁶ starts, was built after
+    # training and died with a traceback
+    proc = run(tmp_path, "experiment=leg_balance", "eval.starts=grid")
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr
+    assert lines[0].startswith("pinrl-train: error: eval.starts=")
+    assert "1,771,561 starts" in lines[0]
+    assert not (tmp_path / "outputs").exists()
+    reliability("`experiment=leg_balance eval.starts=grid` (11⁶ starts × members)",
+                "refused before training: exit 2, one line with the count and the bound",
+                lines[0].split(": error: ")[1])  # fmt: skip

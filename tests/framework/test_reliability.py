@@ -271,3 +271,27 @@ def test_robot_loading_errors_name_the_file_or_joint(tmp_path, reliability, case
     assert not (tmp_path / "outputs").exists()
     reliability(f"robot: {case}", "one-line error naming the file or joint, exit 2",
                 line.split(": error: ")[1])  # fmt: skip
+
+
+def test_resume_refuses_a_changed_record_interval_and_keeps_the_drawing_switches(
+    tmp_path, reliability
+):
+    # item 2 of issue 29: resume accepted any log.* change, and a changed log.stats_every left
+    # stats.csv sized by the old interval (5,500 of 12,000 rows zeros)
+    proc = run(tmp_path, "num_seeds=2", "sim_time=1", "log.figures=false", "checkpoint_every=50")
+    assert proc.returncode == 0, proc.stderr
+    (d,) = (tmp_path / "outputs" / "pendulum-rbf_actor_critic").iterdir()
+    (d / "summary.json").unlink()  # as a run killed after its last checkpoint
+    before = {p: p.stat().st_mtime_ns for p in d.rglob("*")}
+    line = one_line_error(run(tmp_path, f"resume={d}", "log.stats_every=5"))
+    assert "remove log.stats_every=5" in line and "log.figures" in line
+    for change in ("log.members=1", "log.td_gram_every=10"):
+        assert f"remove {change}" in one_line_error(run(tmp_path, f"resume={d}", change))
+    assert {p: p.stat().st_mtime_ns for p in d.rglob("*")} == before  # nothing touched
+    resumed = run(tmp_path, f"resume={d}", "log.lqr_reference=false", "debug=false")
+    assert resumed.returncode == 0, resumed.stderr
+    rows = (d / "stats.csv").read_text().splitlines()
+    assert len(rows) == 1 + 100 // 10  # header and one row per 10 steps, as the run began
+    reliability("resume with a changed `log.stats_every` (or log.members, log.td_gram_every)",
+                "refused, one line; log.figures, lqr_reference, progress, backend, "
+                "scalars_every and debug may change", line.split(": error: ")[1])  # fmt: skip

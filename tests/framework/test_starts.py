@@ -161,3 +161,15 @@ def test_bad_training_distribution_and_eval_exit_2_with_one_line(
     assert not (tmp_path / "outputs").exists()
     reliability(f"`pinrl-train {' '.join(args)}`", "exit 2, one line naming the field and the "
                 "allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
+
+
+def test_a_push_table_is_allocated_only_where_pushes_are_on():
+    # item 5 of issue 29: every env held a [rows, 1024, nv] table (0.95 GiB for a 1024-seed
+    # pendulum evaluation) even with pushes off
+    robot = pendulum()
+    off = Pushes(PushConfig(), robot.model, list(range(1024)), 0.01)
+    assert off._table.numel() == 1024 and not off.active  # one zero row per robot
+    assert torch.equal(off.next(), torch.zeros(1024, 1, dtype=torch.float64))
+    assert off.state_dict()["table"] is None
+    on = Pushes(PushConfig(2.0, [0.5]), robot.model, list(range(4)), 0.01)
+    assert on._table.shape == (4, 1024, 1) and on.state_dict()["table"].shape == (4, 1024, 1)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+
 import numpy as np
 import pytest
 import torch
@@ -43,15 +45,42 @@ def test_held_rows_are_the_rows_written_at_once(name, monkeypatch):
         assert held.diverged.sum() > 0
 
 
-def test_a_checkpoint_sees_every_step_before_it():
-    logs = []
+def checkpoint_bytes(payload: dict) -> int:
+    """The size of a checkpoint as torch.save writes it."""
+    buf = io.BytesIO()
+    torch.save(payload, buf)
+    return len(buf.getvalue())
+
+
+def test_a_checkpoint_sees_every_step_before_it_in_the_record_file(tmp_path):
+    from framework.record import LOG_NAME
+
+    logs, sizes = [], []
+
+    def on_checkpoint(c):
+        logs.append(np.load(tmp_path / LOG_NAME))  # the file as a killed run would leave it
+        sizes.append(checkpoint_bytes(c))
+
     cfg = train_config("sim_time=3", "num_seeds=2", "log.members=2", "checkpoint_every=100")
-    result = train(cfg, on_checkpoint=lambda c: logs.append(c["state"]["log"].clone()))
-    assert len(logs) == 2
+    result = train(cfg, on_checkpoint=on_checkpoint, record_dir=tmp_path)
+    assert len(logs) == 2 and "log" not in result.final_checkpoint["state"]
     for i, log in enumerate(logs):
         done = 100 * (i + 1)
-        assert torch.equal(log[:done], result.log[:done])  # each step it has taken, written
+        assert np.array_equal(log[:done], result.log[:done].numpy())  # each step taken, on disk
         assert not log[done:].any()  # and none after
+    assert np.array_equal(np.load(tmp_path / LOG_NAME), result.log.numpy())
+    assert sizes[0] == sizes[1]  # a checkpoint's size does not grow with the steps taken
+
+
+def test_checkpoint_size_does_not_grow_with_the_run_length():
+    # item 7 of issue 29: the per-step log was inside every checkpoint (24.6 MB for a 1200 s
+    # 3-seed run); now a checkpoint holds the loop's state and the number of rows written
+    def size(sim_time: str) -> int:
+        cfg = train_config(f"sim_time={sim_time}", "num_seeds=3", "log.members=3")
+        return checkpoint_bytes(train(cfg).final_checkpoint)
+
+    short, long = size("1"), size("8")
+    assert long < short * 1.05  # 8 times the steps: about the same bytes (not 8 times)
 
 
 def test_rows_of_some_robots_are_selected_before_they_are_written():

@@ -144,3 +144,43 @@ def test_launcher_presets_compose(launcher, target, fields):
     assert cfg.hydra.launcher._target_.endswith(f".{target}")
     assert {k: cfg.hydra.launcher[k] for k in fields} == fields
     assert cfg.hydra.callbacks.sweep_summary._target_ == "framework.tools.sweep.SweepSummary"
+
+
+def test_a_sweep_whose_jobs_share_members_is_refused_before_its_first_job(tmp_path, reliability):
+    # item 1 of issue 29: docs/guides/running.md's `seed=0,1 num_seeds=20` ran 19 of 20 members
+    # twice, and the sweep summary pooled them as independent
+    proc = run(tmp_path, "seed=0,1", "num_seeds=2", *SWEEP[1:])
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr
+    assert "share member seeds 1" in lines[0] and "e.g. seed=0,2" in lines[0]
+    assert not (tmp_path / "multirun").exists() and not (tmp_path / "outputs").exists()
+    reliability(
+        "`-m seed=0,1 num_seeds=2`: jobs sharing member seeds",
+        "refused before the first job: exit 2, one line",
+        lines[0].split(": error: ")[1],
+    )
+    # spaced num_seeds apart, or sharing seeds across another swept key: allowed
+    from framework.tools.train import precheck
+
+    precheck(["-m", "seed=0,2", "num_seeds=2", "sim_time=1"])
+    precheck(["-m", "learner.gamma=0.7,0.8", "seed=0", "num_seeds=2", "sim_time=1"])
+
+
+def test_the_sweep_summary_refuses_jobs_that_share_members(tmp_path, reliability):
+    done = {"success_rate": 1.0, "failures": [0, 0], "final_value": [1.0, 2.0], "num_seeds": 2,
+            "wall_time": 1.0}  # fmt: skip
+    for job, gamma in enumerate((0.7, 0.8)):
+        write_job(tmp_path, job, [f"learner.gamma={gamma}", "seed=0", "num_seeds=2"],
+                  {**done, "seeds": [0, 1]})  # fmt: skip
+    write_sweep_summary(tmp_path)  # another γ, the same seeds: a paired comparison
+    (tmp_path / "sweep_summary.csv").unlink(), (tmp_path / "sweep_summary.png").unlink()
+    write_job(tmp_path, 2, ["learner.gamma=0.8", "seed=1", "num_seeds=2"],
+              {**done, "seeds": [1, 2]})  # fmt: skip
+    proc = subprocess.run([sys.executable, "-m", "framework.tools.sweep", str(tmp_path)],
+                          capture_output=True, text=True, timeout=120)  # fmt: skip
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1 and "Traceback" not in proc.stderr
+    assert "jobs 1 and 2" in lines[0] and "share member seeds 1" in lines[0]
+    assert not (tmp_path / "sweep_summary.csv").exists()  # nothing written
+    reliability("sweep summary over jobs that share member seeds", "refused: exit 2, one line, "
+                "nothing written", lines[0].split(": error: ")[1])  # fmt: skip

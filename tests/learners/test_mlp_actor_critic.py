@@ -248,7 +248,8 @@ def test_pendulum_run_resumes_bit_for_bit_from_a_weights_only_checkpoint(k):
     assert ckpt["learner"]["_extra_state"]["critic_optimizer"]["state"]  # adam's moments
     resumed = train(train_config(*over), resume=ckpt)
     assert full.failure_steps == resumed.failure_steps
-    assert torch.equal(full.log, resumed.log)
+    step = ckpt["step"]  # in memory the resumed run writes the rows from its checkpoint on
+    assert torch.equal(full.log[step:], resumed.log[step:])
     for (name, p), q in zip(
         full.learner.state_dict().items(), resumed.learner.state_dict().values()
     ):

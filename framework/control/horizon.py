@@ -1,0 +1,61 @@
+"""The evaluation's horizon, held against the robot's own time scale.
+
+A start is *held* if the closed loop does not fail within ``eval.seconds``. A horizon shorter
+than the time a deviation takes to grow holds every start, whatever the controller: one
+control period of an inverted pendulum fails nothing. So the horizon must span at least
+:data:`MIN_PERIODS` control periods and :data:`MIN_TIME_SCALES` of the robot's time scale τ
+(:func:`time_scale`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from framework.errors import ConfigError
+
+MIN_PERIODS = 10
+"""The horizon spans at least this many control periods."""
+MIN_TIME_SCALES = 3
+"""… and at least this many time scales τ: a deviation along the slowest unstable mode grows
+e³ ≈ 20-fold."""
+
+
+def time_scale(robot) -> float | None:
+    """τ in s: 1/Re λ of the slowest unstable mode of the open-loop linearisation at the
+    robot's equilibrium (the time a small deviation along it takes to grow e-fold); without an
+    unstable mode, 1/|λ| of its slowest moving one; None where the robot cannot be linearised
+    (the LQR's design target is used for robots with a linear surrogate) or nothing moves."""
+    from framework.control.linearize import linearize
+    from framework.control.lqr import design_target
+
+    try:
+        eig = linearize(design_target(robot)[0]).eigenvalues()
+    except (ValueError, np.linalg.LinAlgError):
+        return None
+    growing = eig.real[eig.real > 1e-9]
+    if len(growing):
+        return float(1.0 / growing.min())
+    moving = np.abs(eig)[np.abs(eig) > 1e-9]
+    return float(1.0 / moving.min()) if len(moving) else None
+
+
+def min_horizon(robot, dt: float) -> tuple[float, str]:
+    """(the shortest horizon in s, the rule as words) for ``robot`` at control period ``dt``."""
+    tau = time_scale(robot)
+    periods = MIN_PERIODS * dt
+    if tau is None:
+        return periods, f"{MIN_PERIODS} control periods of {dt:g} s"
+    rule = (
+        f"{MIN_PERIODS} control periods of {dt:g} s and {MIN_TIME_SCALES} time scales "
+        f"τ = {tau:.3g} s of {robot.cfg.name} (its slowest unstable mode's e-folding time)"
+    )
+    return max(periods, MIN_TIME_SCALES * tau), rule
+
+
+def check_horizon(seconds: float, robot, dt: float) -> int:
+    """The horizon's control steps; ConfigError naming ``eval.seconds`` if it is too short."""
+    shortest, rule = min_horizon(robot, dt)
+    steps = max(1, round(seconds / dt))
+    if steps * dt < shortest * (1 - 1e-9):
+        raise ConfigError("eval.seconds", seconds, f"≥ {shortest:.3g} s ({rule})")
+    return steps
