@@ -71,7 +71,15 @@ class EvalConfig:
     enabled: bool = True
     """Evaluate every run (basin in summary.json, figures/basin.png)."""
     seconds: float = 5.0
-    """A start is held if the policy does not fail from it within this many s."""
+    """A start is held if the policy does not fail from it within this many s: at least 10
+    control periods and 3 time scales of the robot (framework/control/horizon.py)."""
+    settle_fraction: float = 0.1
+    """A held start has settled if at the horizon's end each entry of its offset (δq, δv) from
+    the equilibrium lies within this fraction of the test box's half-width (``basin_settled``;
+    entries the box does not span are not tested)."""
+    max_rollouts: int = 2_000_000
+    """Refuse, before training, an evaluation of more closed loops than this: test starts ×
+    (members + the LQR)."""
     starts: str = "auto"
     """grid (grid_points per state entry), sample (``samples`` uniform draws) or auto: a grid
     for a 1-joint robot, a sample otherwise."""
@@ -96,6 +104,10 @@ class EvalConfig:
             raise ConfigError("eval.seconds", self.seconds, "a finite number of seconds > 0")
         if self.starts not in EVAL_STARTS:
             raise ConfigError("eval.starts", self.starts, ", ".join(EVAL_STARTS))
+        if not (math.isfinite(self.settle_fraction) and self.settle_fraction > 0):
+            raise ConfigError("eval.settle_fraction", self.settle_fraction, "a finite number > 0")
+        if self.max_rollouts < 1:
+            raise ConfigError("eval.max_rollouts", self.max_rollouts, "an integer ≥ 1")
         if self.grid_points < 1:
             raise ConfigError("eval.grid_points", self.grid_points, "an integer ≥ 1")
         if self.samples < 1:
@@ -203,16 +215,18 @@ CONF_DIR = Path(__file__).resolve().parent.parent / "conf"
 def register_configs() -> None:
     """Put the top-level schema and every plugin's config schema into Hydra's ConfigStore.
 
-    A plugin with no ``conf/<group>/<name>.yaml`` (a third-party one, found through its entry
-    point) is also stored as ``<group>/<name>``: its dataclass defaults are its config, so
-    ``robot=<name>`` selects it with no file in this repo.
+    A plugin's schema is the top-level config ``schema_<group>_<name>``, outside every group so
+    that ``--help`` does not list it as a choice; ``conf/<group>/<name>.yaml`` extends it with
+    ``defaults: [/schema_<group>_<name>@_here_]``. A plugin with no such file (a third-party
+    one, found through its entry point) is stored as ``<group>/<name>`` itself: its dataclass
+    defaults are its config, so ``robot=<name>`` selects it with no file in this repo.
     """
     cs = ConfigStore.instance()
     cs.store(name="base_config", node=TrainConfig)
     for group, registry in (("robot", ROBOTS), ("learner", LEARNERS)):
         for name in registry.names():
             schema = registry.get(name).config_class
-            cs.store(group=group, name=f"{name}_schema", node=schema)
+            cs.store(name=f"schema_{group}_{name}", node=schema)
             if not (CONF_DIR / group / f"{name}.yaml").is_file():
                 cs.store(group=group, name=name, node=schema)
 

@@ -11,18 +11,24 @@ dimension) and reading/writing TorchRL keys of one TensorDict with batch size [B
 
 Learners register with ``@LEARNERS.register("<name>")`` or the ``pinrl.learners``
 entry-point group, and declare a config dataclass whose ``name`` is that key.
+:meth:`Learner.export_policy` returns an :class:`ExportedPolicy`, what ``pinrl-export`` writes.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
+import numpy as np
 import torch
 from tensordict import TensorDictBase
 from torch import nn
 
 from framework.errors import ConfigError
 from framework.registry import Registry
+
+if TYPE_CHECKING:
+    from framework.control.c_source import ExportInfo
 
 LEARNERS: Registry[type[Learner]] = Registry("learner", "pinrl.learners", "learners")
 
@@ -55,8 +61,33 @@ class EnvInfo:
     """Control steps the run takes (sim_time / dt); 0 if not known."""
 
 
+class ExportedPolicy(nn.Module):
+    """One member's deterministic controller, standalone and float64: ``forward`` maps obs
+    [N, d] to torque [N, nu]. TorchScript and ONNX export it as it is.
+
+    Hooks ``pinrl-export`` calls, each with a default: :meth:`c_sources` (``--format c``) and
+    :meth:`example_obs` (the states the export is checked at).
+    """
+
+    def c_sources(self, info: ExportInfo) -> dict[str, str]:
+        """{file name: text} of the controller as C99 (helpers in
+        :mod:`framework.control.c_source`). Default: NotImplementedError, there is no C form."""
+        raise NotImplementedError(f"{type(self).__name__} has no C form")
+
+    def example_obs(self) -> torch.Tensor | None:
+        """Observations [N, d] the export is checked at; None (the default): the run's
+        re-initial state and 8 points around it."""
+        return None
+
+
 class Learner(nn.Module):
-    """Base class of learner plugins."""
+    """Base class of learner plugins: implement :meth:`act` and :meth:`update`.
+
+    Every other hook the framework calls is declared below with a default: :meth:`bind`,
+    :meth:`policy` (evaluation, animation), :meth:`export_policy` (``pinrl-export``),
+    :meth:`closed_loop_eigenvalues` (``pinrl-linearize``), :meth:`learning_curves`, and the
+    attributes ``pools_envs``, ``without_autograd``, ``linear_feedback``, ``v_max``, ``gamma``.
+    """
 
     config_class: type[LearnerConfig] = LearnerConfig
     pools_envs: bool = False
@@ -64,6 +95,9 @@ class Learner(nn.Module):
     without_autograd: bool = False
     """True if act/update never differentiate: the trainer then runs its loop under
     ``torch.inference_mode`` (~20 % less per-op cost at B = 1 than ``no_grad``)."""
+    linear_feedback: bool = False
+    """True if the learner is a fixed linear law u = u_eq − K δx (``learner=lqr``): once bound it
+    has ``gain`` K [nu, 2 nv] and :meth:`closed_loop_eigenvalues`, which pinrl-linearize prints."""
 
     def __init__(self, cfg: LearnerConfig, env: EnvInfo):
         super().__init__()
@@ -109,15 +143,17 @@ class Learner(nn.Module):
         """
         raise NotImplementedError(f"learner {self.cfg.name!r} has no deterministic policy(obs)")
 
-    def export_policy(self, member: int, limit: torch.Tensor) -> nn.Module:
-        """Member ``member``'s deterministic controller as a standalone float64 ``nn.Module``,
-        obs [N, d] → torque [N, nu] within ±``limit`` [nu] (the robot's effort limit): what
-        ``pinrl-export`` writes. TorchScript and ONNX need nothing more; ``--format c`` also needs
-        a method ``c_sources(info: ExportInfo) -> {file name: text}``
-        (:mod:`framework.control.c_source`), and an optional ``example_obs()`` [N, d] names the
-        states the export is checked at. Raise :class:`~framework.errors.ConfigError` for a
+    def export_policy(self, member: int, limit: torch.Tensor) -> ExportedPolicy:
+        """Member ``member``'s deterministic controller, torque within ±``limit`` [nu] (the
+        robot's effort limit): what ``pinrl-export`` writes (``--format c`` needs its
+        :meth:`~ExportedPolicy.c_sources`). Raise :class:`~framework.errors.ConfigError` for a
         configuration that cannot be exported. Default: the learner is not exportable."""
         raise NotImplementedError(f"learner {self.cfg.name!r} has no export_policy")
+
+    def closed_loop_eigenvalues(self) -> np.ndarray:
+        """Eigenvalues of the loop a :attr:`linear_feedback` learner's gain closes on the
+        robot's linearisation. Default: NotImplementedError, the learner has no fixed gain."""
+        raise NotImplementedError(f"learner {self.cfg.name!r} has no fixed linear gain")
 
     def learning_curves(self) -> dict[str, torch.Tensor]:
         """Signals recorded once per learning update, name → [U, B] (``step``: the control

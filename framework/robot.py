@@ -145,7 +145,14 @@ def state_version(q: torch.Tensor) -> int | None:
 
 
 class Robot:
-    """Base class of robot plugins. Subclasses set ``config_class`` and implement the task."""
+    """Base class of robot plugins. Subclasses set ``config_class`` and implement the task
+    (:meth:`build_model`, :meth:`initial_state`, :meth:`reward`, :meth:`failure`).
+
+    Every other hook the framework calls is declared below with a default:
+    :meth:`reinit_state`, :meth:`equilibrium`, :meth:`start_box`, :attr:`linearizable` and
+    :meth:`linear_surrogate` (linearisation, LQR), :meth:`make_dynamics`, :meth:`observation`,
+    :meth:`task_error`, the sensors, :meth:`geometry_models` (animation) and the column names.
+    """
 
     config_class: type[RobotConfig] = RobotConfig
 

@@ -20,7 +20,6 @@ from tensordict import TensorDict
 from tqdm import tqdm
 
 from framework.config import TrainConfig
-from framework.control.horizon import check_horizon
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
@@ -145,10 +144,9 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     seeds = [cfg.seed + i for i in range(b)]
     starts = StartDistribution(cfg.starts, robot, seeds, k)
     pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt, k)
-    if cfg.eval.enabled:  # a box that does not fit the robot, a horizon too short for it, or
-        # an evaluation too large stops here, before training
+    if cfg.eval.enabled:  # a box that does not fit the robot or an evaluation too large stops
+        # here, before training (pinrl-train also checks the horizon, control/horizon.py)
         check_evaluation_size(cfg.eval, robot, b + 1)
-        check_horizon(cfg.eval.seconds, robot, e.dt)
         test_starts(cfg.eval, robot)
     env = PinocchioEnv(
         robot, b * k, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,

@@ -73,6 +73,7 @@ class LQR(Learner):
     config_class = LQRConfig
     pools_envs = True  # one gain for every robot
     without_autograd = True  # learns nothing
+    linear_feedback = True  # pinrl-linearize prints the gain and the closed loop
 
     def __init__(self, cfg: LQRConfig, env: EnvInfo):
         super().__init__(cfg, env)

@@ -13,6 +13,7 @@ from torch import nn
 
 from framework.control.c_source import c_double, c_header, c_rows
 from framework.errors import ConfigError
+from framework.learner import ExportedPolicy
 
 C_ACTIVATIONS = {
     "tanh": "tanh(h)",
@@ -24,7 +25,7 @@ C_ACTIVATIONS = {
 """The hidden-layer activations in C: the formulas of :meth:`MLPPolicy._act`."""
 
 
-class MLPPolicy(nn.Module):
+class MLPPolicy(ExportedPolicy):
     """One member's deterministic MLP actor, float64, obs [N, d] → torque [N, nu].
 
     The activations are written in elementary operations (exp, log, where), which TorchScript,

@@ -8,9 +8,10 @@ and learns from its own K robots (``num_envs``): the online loop hands it one tr
 robot per step; every ``rollout_steps`` steps it computes GAE over its K × T rollout and runs
 ``epochs`` passes of Adam over minibatches drawn per member without replacement.
 
-Member b's exploration noise and minibatch order come from its own generators, and its loss
-terms are its own (the loss is the sum over members of each member's mean), so a member does not
-learn from another. ``action_offset: lqr`` makes it a residual on the robot's LQR.
+Member b's exploration noise, minibatch order and entropy estimate come from its own
+generators, and its loss terms are its own (the loss is the sum over members of each member's
+mean), so a member does not learn from another. ``action_offset: lqr`` makes it a residual on the
+robot's LQR.
 """
 
 from __future__ import annotations
@@ -35,9 +36,8 @@ from learners.mlp import ACTIVATIONS, BatchedMLP, MemberScale, member_norm
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 from learners.residual import LQROffset
-from learners.tanh_normal import tanh_normal_log_prob
 
-ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM = 21, 22, 23
+ACTOR_STREAM, CRITIC_STREAM, SAMPLER_STREAM, ENTROPY_STREAM = 21, 22, 23, 24
 CURVES = ("step", "reward", "return", "scale", "loss_objective", "loss_critic")
 """Recorded per rollout: its last control step; per member its mean reward and mean GAE return
 (value target), σ, and its clipped objective and value losses over the last epoch (each
@@ -67,7 +67,8 @@ class PPOConfig(LearnerConfig):
     lr: float = 3e-4
     """Adam's learning rate (actor and critic)."""
     entropy_coef: float = 0.0
-    """Weight of the entropy bonus (0: none)."""
+    """Weight of the entropy bonus (0: none); TanhNormal has no closed-form entropy, so it is
+    TorchRL's one-sample estimate −log π(ã|x), ã drawn from the member's own generator."""
     critic_coef: float = 0.5
     """Weight of the value loss (½(V − V_target)²)."""
     max_grad_norm: float = 1.0
@@ -167,10 +168,10 @@ class PPO(Learner):
             self.norm, ValueOperator(critic_net, in_keys=["observation_norm"])
         )
         # reduction none: each loss term per member and row [B, mb]; _learn takes its mean (what
-        # reduction mean computes) and the curves their per-member means, at no extra pass
+        # reduction mean computes) and the curves their per-member means, at no extra pass. The
+        # entropy bonus is _learn's: ClipPPOLoss would draw its sample from the global generator
         self.loss = ClipPPOLoss(self.actor, self.critic, clip_epsilon=cfg.clip_epsilon,
-                                entropy_bonus=cfg.entropy_coef > 0,
-                                entropy_coeff=cfg.entropy_coef, critic_coeff=cfg.critic_coef,
+                                entropy_bonus=False, critic_coeff=cfg.critic_coef,
                                 loss_critic_type="l2", normalize_advantage=False,
                                 log_explained_variance=False, reduction="none")  # fmt: skip
         # GAE reads V(x) and V(x') stored as the rollout ran (act's and update's critic
@@ -187,6 +188,7 @@ class PPO(Learner):
         self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, foreach=True)
         self.noise = NoiseTable(env.seeds, nu * k)  # member b's draws for its K robots
         self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
+        self.entropy_noise = [member_generator(s, ENTROPY_STREAM) for s in env.seeds]
         self.buffer = self._empty_buffer(d)
         self.t = 0  # steps stored in the current rollout
         self.rollouts = 0  # rollouts learnt from so far
@@ -203,7 +205,7 @@ class PPO(Learner):
         b, k, t, nu, f64 = self.b, self.k, self.cfg.rollout_steps, self.nu, torch.float64
         z = lambda *s, dtype=f64: torch.zeros(b, k, t, *s, dtype=dtype)  # noqa: E731
         return TensorDict({
-            "observation": z(d), "action": z(nu), "action_log_prob": z(), "state_value": z(1),
+            "observation": z(d), "action": z(nu), "state_value": z(1),
             ("next", "observation"): z(d), ("next", "reward"): z(1), ("next", "state_value"): z(1),
             ("next", "terminated"): z(1, dtype=torch.bool),
             ("next", "done"): z(1, dtype=torch.bool),
@@ -232,6 +234,10 @@ class PPO(Learner):
         """τ_eq (0 unless action_offset is equilibrium), or u_LQR(x) with action_offset: lqr."""
         return self.tau_eq if self.prior is None else self.prior(obs)
 
+    def _normalise(self, obs: torch.Tensor) -> torch.Tensor:
+        """ObservationNorm's standard_normal map (x − loc)/scale on its public buffers."""
+        return (obs - self.norm.loc) / self.norm.scale  # its TensorDict call: ~4× as long
+
     def _dist(self, obs: torch.Tensor):
         td = TensorDict({"observation": obs}, batch_size=obs.shape[:-1])
         return self.actor.get_dist(td), td
@@ -252,19 +258,17 @@ class PPO(Learner):
         the mean action once exploration has ended (``explore_until``)."""
         obs = td.get("observation")
         params, critic_net = self._fast  # self.actor's and self.critic's modules, directly
-        x = self.norm._apply_transform(obs.view(self.b, self.k, -1))
+        x = self._normalise(obs.view(self.b, self.k, -1))
         loc, scale = params(x)
-        value, kw = critic_net(x), self.actor.module[-1].distribution_kwargs  # its low, high
+        value = critic_net(x)
         n = self.noise.next().view(self.b, self.k, self.nu)
         if not self.exploring:
             n = torch.zeros_like(n)
         a = self.u_max * torch.tanh(loc + scale * n)
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
-        log_prob = tanh_normal_log_prob(a, loc, scale, kw["low"], kw["high"])
         td.update({
             "action": (a.reshape(-1, self.nu) + self._offset(obs)),
             "ppo_action": a.reshape(-1, self.nu),
-            "action_log_prob": log_prob.reshape(-1),
             "state_value": value.reshape(-1),
             "noise": n.reshape(-1, self.nu),
             "noise_std": scale.mean(-1).reshape(-1) * self.exploring,
@@ -285,7 +289,7 @@ class PPO(Learner):
         nxt = td.get(("next", "observation"))
         x_next = nxt.view(b, k, -1)
         with torch.no_grad():
-            v_next = self._fast[1](self.norm._apply_transform(x_next))
+            v_next = self._fast[1](self._normalise(x_next))
         v_next = v_next.reshape(-1)
         delta = reward + self.cfg.gamma * v_next * (~failed) - td.get("state_value")
         td.set("td_error", torch.where(finite, delta, torch.nan))
@@ -293,7 +297,6 @@ class PPO(Learner):
             return td
         self.steps += 1
         for key, v in (("observation", td.get("observation")), ("action", td.get("ppo_action")),
-                       ("action_log_prob", td.get("action_log_prob")),
                        ("state_value", td.get("state_value")), (("next", "observation"), nxt),
                        # V(x') of a diverged robot (NaN x') is masked by its termination in GAE
                        (("next", "state_value"), torch.where(torch.isfinite(v_next), v_next, 0.0)),
@@ -308,14 +311,14 @@ class PPO(Learner):
         return td
 
     def _learn(self) -> None:
-        """GAE over the rollout, advantages standardised per member, then the PPO epochs."""
+        """The rollout's log-probabilities and advantages, then the PPO epochs."""
         cfg, b = self.cfg, self.b
         if cfg.anneal_lr:  # lr0 · (1 − i/N) for rollout i of the run's N
             frac = max(0.0, 1.0 - self.rollouts / self.total_rollouts)
             for group in self.optimizer.param_groups:
                 group["lr"] = cfg.lr * frac
         self.rollouts += 1
-        data = self._advantages(self.buffer.clone())
+        data = self._learning_batch()
         flat = data.view(b, -1)  # [B, K·T]
         n, mb = flat.shape[1], cfg.minibatch_size
         last: dict[str, torch.Tensor] = {}  # the last minibatch's loss terms
@@ -325,12 +328,18 @@ class PPO(Learner):
         columns = [(k, flat.get(k).flatten(0, 1)) for k in LOSS_KEYS]
         for epoch in range(cfg.epochs):
             order = torch.stack([torch.randperm(n, generator=g) for g in self.samplers])
+            if cfg.entropy_coef > 0:  # the entropy estimate's ε [B, n, nu], member b's its own
+                eps = torch.stack([torch.randn(n, self.nu, generator=g, dtype=torch.float64)
+                                   for g in self.entropy_noise])  # fmt: skip
             for start in range(0, n - mb + 1, mb):
                 idx = (order[:, start : start + mb] + offsets).view(-1)
                 batch = TensorDict({k: v.index_select(0, idx).view(b, mb, *v.shape[1:])
                                     for k, v in columns}, batch_size=[b, mb])  # fmt: skip
                 with torch.enable_grad():  # the online loop runs under no_grad
                     terms = {k: v for k, v in self.loss(batch).items() if k.startswith("loss_")}
+                    if cfg.entropy_coef > 0:
+                        entropy = self._entropy_estimate(batch, eps[:, start : start + mb])
+                        terms["loss_entropy"] = -cfg.entropy_coef * entropy
                     means = {k: v.mean() for k, v in terms.items()}  # [B, mb] → its mean
                     total = sum(means.values())
                     self.optimizer.zero_grad(set_to_none=True)
@@ -344,15 +353,29 @@ class PPO(Learner):
         self.last_losses = {k: float(v) for k, v in last.items()}
         self._record(data, curve / (n // mb))
 
-    def _advantages(self, data: TensorDict) -> TensorDict:
-        """``data`` (a rollout [B, K, T]) with GAE's advantage and value target, the advantage
-        standardised per member."""
+    def _learning_batch(self) -> TensorDict:
+        """The rollout [B, K, T] with what ClipPPOLoss reads: log π_old(a|x) of its actions (one
+        pass of the rollout's weights, TorchRL's TanhNormal), GAE's advantage (standardised per
+        member) and value target."""
+        data = self.buffer.clone()
         with torch.no_grad():
+            dist = self.actor.get_dist(data.select("observation"))
+            data["action_log_prob"] = dist.log_prob(data["action"])
             self.gae(data)
         adv = data["advantage"].view(self.b, -1)
         adv = (adv - adv.mean(1, keepdim=True)) / (adv.std(1, keepdim=True) + 1e-8)
         data["advantage"] = adv.view(data["advantage"].shape)
         return data
+
+    def _entropy_estimate(self, batch: TensorDict, eps: torch.Tensor) -> torch.Tensor:
+        """−log π(ã|x) [B, mb] at ã = u_max·tanh(loc + scale·ε) for given ε [B, mb, nu]: the
+        pathwise one-sample estimate of ClipPPOLoss (TanhNormal.rsample_and_log_prob), whose ε
+        would come from the global generator."""
+        dist = self.actor.get_dist(batch)
+        pre = dist.loc + eps * dist.scale  # torch's Normal.rsample, on the given ε
+        tanh = dist.transforms[0]
+        ladj = tanh.log_abs_det_jacobian(pre, tanh(pre)).sum(-1)
+        return ladj - dist.base_dist.log_prob(pre)
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
         """Append this rollout's row of :data:`CURVES`."""
@@ -386,17 +409,18 @@ class PPO(Learner):
         keys = (("observation", "state_value"), (("next", "observation"), ("next", "state_value")))
         with torch.no_grad():
             for x, value in keys:
-                v = self._fast[1](self.norm._apply_transform(self.buffer.get(x)))
+                v = self._fast[1](self._normalise(self.buffer.get(x)))
                 self.buffer.set(value, torch.where(torch.isfinite(v), v, 0.0))
 
     def get_extra_state(self) -> dict:
-        """Adam's state, the rollout so far and the samplers: a resumed run repeats exactly."""
+        """Adam's state, the rollout so far and the generators: a resumed run repeats exactly."""
         return {
             "optimizer": copy.deepcopy(self.optimizer.state_dict()),
             "buffer": self.buffer.to_dict(), "t": self.t, "rollouts": self.rollouts,
             "steps": self.steps,
             "history": torch.stack(self.history) if self.history else None,
             "samplers": [g.get_state() for g in self.samplers],
+            "entropy_noise": [g.get_state() for g in self.entropy_noise],
         }  # fmt: skip
 
     def set_extra_state(self, state: dict) -> None:
@@ -411,4 +435,6 @@ class PPO(Learner):
         history = state.get("history")
         self.history = [] if history is None else list(history.unbind(0))
         for g, s in zip(self.samplers, state["samplers"]):
+            g.set_state(s)
+        for g, s in zip(self.entropy_noise, state.get("entropy_noise", [])):  # [] before it
             g.set_state(s)

@@ -7,12 +7,12 @@ features (eq. 4): what :meth:`learners.rbf_actor_critic.RBFActorCritic.export_po
 from __future__ import annotations
 
 import torch
-from torch import nn
 
 from framework.control.c_source import ExportInfo, c_double, c_header, c_rows
+from framework.learner import ExportedPolicy
 
 
-class RBFPolicy(nn.Module):
+class RBFPolicy(ExportedPolicy):
     """u = clip(u_max·tanh(φ(x)ᵀw_a), ±τ_max), φ_k = a_k/Σa_l, a_k = exp(−‖s ⊙ (x − c_k)‖²).
 
     The dense form of the learner's features (any set of centres), with the largest

@@ -41,6 +41,10 @@ def install_plugin() -> Path:
 PLUGIN_SITE = install_plugin()
 """Where the plugin package is installed for this test session (put it on PYTHONPATH)."""
 
+from framework.tools.entry import set_omp_wait_policy  # noqa: E402
+
+set_omp_wait_policy()  # as the console scripts do, before torch or pinocchio starts
+
 from framework.config import compose_train_config, register_configs  # noqa: E402
 from framework.robot import ROBOTS  # noqa: E402
 

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields learner learner=lqr
 defaults:
-  - lqr_schema
+  - /schema_learner_lqr@_here_

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields learner learner=mlp_actor_critic
 defaults:
-  - mlp_actor_critic_schema
+  - /schema_learner_mlp_actor_critic@_here_

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields learner learner=ppo
 defaults:
-  - ppo_schema
+  - /schema_learner_ppo@_here_

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields learner learner=rbf_actor_critic
 defaults:
-  - rbf_actor_critic_schema
+  - /schema_learner_rbf_actor_critic@_here_

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=acrobot
 defaults:
-  - acrobot_schema
+  - /schema_robot_acrobot@_here_

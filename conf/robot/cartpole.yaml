@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=cartpole
 defaults:
-  - cartpole_schema
+  - /schema_robot_cartpole@_here_

@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=leg_balance
 defaults:
-  - leg_balance_schema
+  - /schema_robot_leg_balance@_here_

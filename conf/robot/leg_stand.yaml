@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=leg_stand
 defaults:
-  - leg_stand_schema
+  - /schema_robot_leg_stand@_here_

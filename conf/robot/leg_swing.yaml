@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=leg_swing
 defaults:
-  - leg_swing_schema
+  - /schema_robot_leg_swing@_here_

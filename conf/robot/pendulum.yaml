@@ -1,3 +1,3 @@
 # Fields, defaults and docstrings: pinrl-train --help-fields robot robot=pendulum
 defaults:
-  - pendulum_schema
+  - /schema_robot_pendulum@_here_

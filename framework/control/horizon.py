@@ -20,9 +20,9 @@ MIN_TIME_SCALES = 3
 e³ ≈ 20-fold."""
 
 
-def time_scale(robot) -> float | None:
-    """τ in s: 1/Re λ of the slowest unstable mode of the open-loop linearisation at the
-    robot's equilibrium (the time a small deviation along it takes to grow e-fold); without an
+def time_scale(robot) -> tuple[float, str] | None:
+    """(τ in s, what it is): 1/Re λ of the slowest unstable mode of the open-loop linearisation at
+    the robot's equilibrium (the time a small deviation along it takes to grow e-fold); without an
     unstable mode, 1/|λ| of its slowest moving one; None where the robot cannot be linearised
     (the LQR's design target is used for robots with a linear surrogate) or nothing moves."""
     from framework.control.linearize import linearize
@@ -34,20 +34,21 @@ def time_scale(robot) -> float | None:
         return None
     growing = eig.real[eig.real > 1e-9]
     if len(growing):
-        return float(1.0 / growing.min())
+        return float(1.0 / growing.min()), "its slowest unstable mode's e-folding time"
     moving = np.abs(eig)[np.abs(eig) > 1e-9]
-    return float(1.0 / moving.min()) if len(moving) else None
+    return (float(1.0 / moving.min()), "1/|λ| of its slowest mode") if len(moving) else None
 
 
 def min_horizon(robot, dt: float) -> tuple[float, str]:
     """(the shortest horizon in s, the rule as words) for ``robot`` at control period ``dt``."""
-    tau = time_scale(robot)
+    scale = time_scale(robot)
     periods = MIN_PERIODS * dt
-    if tau is None:
+    if scale is None:
         return periods, f"{MIN_PERIODS} control periods of {dt:g} s"
+    tau, what = scale
     rule = (
         f"{MIN_PERIODS} control periods of {dt:g} s and {MIN_TIME_SCALES} time scales "
-        f"τ = {tau:.3g} s of {robot.cfg.name} (its slowest unstable mode's e-folding time)"
+        f"τ = {tau:.3g} s of {robot.cfg.name} ({what})"
     )
     return max(periods, MIN_TIME_SCALES * tau), rule
 

@@ -108,7 +108,7 @@ def design_target(robot) -> tuple[object, np.ndarray | None]:
     """(the robot an LQR is designed on, the state indices its gain acts on or None): the robot
     itself, or the :meth:`~framework.robot.Robot.linear_surrogate` of one that is not
     linearisable (ValueError if it has none)."""
-    if getattr(robot, "linearizable", True):
+    if robot.linearizable:
         return robot, None
     surrogate = robot.linear_surrogate()
     if surrogate is None:

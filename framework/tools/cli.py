@@ -29,8 +29,6 @@ from framework.registry import RegistryError
 from framework.robot import RobotLoadError
 from framework.rundir import RunDirError
 
-GROUP_OPTIONS_HIDDEN_SUFFIX = "_schema"
-
 
 class UsageError(Exception):
     """A mistake in a command's input (an option, a config, a run directory): one line."""
@@ -64,8 +62,7 @@ def explain(exc: BaseException) -> str:
         return str(exc)
     if isinstance(exc, MissingConfigException) and exc.missing_cfg_file:
         group, _, option = exc.missing_cfg_file.rpartition("/")
-        options = [o for o in (exc.options or []) if not o.endswith(GROUP_OPTIONS_HIDDEN_SUFFIX)]
-        return f"{group}={option!r} is unknown; available: {', '.join(options)}"
+        return f"{group}={option!r} is unknown; available: {', '.join(exc.options or [])}"
     chain, e = [], exc
     while e is not None:
         chain.append(e)

@@ -10,7 +10,8 @@ to the effort limit) in the chosen format. The controller comes from the learner
 - ``torchscript``: ``policy.pt`` (``torch.jit.load``), float64 obs [N, d] → torque [N, nu].
 - ``onnx``: ``policy.onnx`` (float64), needs the ``onnx`` package.
 
-C needs the policy's own ``c_sources``; TorchScript and ONNX need only the module.
+The policy is a :class:`~framework.learner.ExportedPolicy`: C needs its own ``c_sources``,
+TorchScript and ONNX only the module.
 
 Every file is written under a temporary name and renamed when all are complete; bad input
 prints one line ``pinrl-export: error: …`` and exits with status 2, writing nothing.
@@ -29,6 +30,7 @@ from torch import nn
 from framework.atomic import commit
 from framework.control.c_source import ExportInfo
 from framework.errors import ConfigError
+from framework.learner import ExportedPolicy
 from framework.robot import Robot
 from framework.tools.cli import CommandParser, UsageError, run_command
 from framework.tools.loaded_run import (
@@ -73,17 +75,18 @@ def export_info(run: LoadedRun, member: int) -> ExportInfo:
 
 
 # --- TorchScript and ONNX -------------------------------------------------------------------
-def example_obs(policy: nn.Module, run: LoadedRun) -> torch.Tensor:
-    """The states the export is checked at: the policy's ``example_obs()`` if it has one, else
-    the run's re-initial state and 8 fixed points around it."""
-    if callable(getattr(policy, "example_obs", None)):
-        return policy.example_obs()
+def example_obs(policy: ExportedPolicy, run: LoadedRun) -> torch.Tensor:
+    """The states the export is checked at: the policy's ``example_obs()``, or by default the
+    run's re-initial state and 8 fixed points around it."""
+    x = policy.example_obs()
+    if x is not None:
+        return x
     x0 = run.learner.env_info.reinit_observation[:1].to(torch.float64)
     offsets = torch.linspace(-0.2, 0.2, 8, dtype=torch.float64).unsqueeze(1)
     return torch.cat((x0, x0 + offsets * torch.ones_like(x0)))
 
 
-def member_export_policy(run: LoadedRun, member: int) -> nn.Module:
+def member_export_policy(run: LoadedRun, member: int) -> ExportedPolicy:
     """The learner's ``export_policy`` of member ``member``; UsageError if it has none."""
     learner = run.learner
     try:
@@ -92,7 +95,19 @@ def member_export_policy(run: LoadedRun, member: int) -> nn.Module:
         raise UsageError(f"{exc}; allowed: a learner that defines export_policy") from None
     except ConfigError as exc:
         raise UsageError(str(exc)) from None
+    if not isinstance(policy, ExportedPolicy):  # a plugin's bug: keep the traceback
+        what = f"learner {learner.cfg.name!r}'s export_policy returned {type(policy).__name__}"
+        raise TypeError(f"{what}, not a framework.learner.ExportedPolicy")
     return policy
+
+
+def c_form(policy: ExportedPolicy, run: LoadedRun, member: int) -> dict[str, str]:
+    """The policy's ``c_sources``; UsageError if it has no C form (the default)."""
+    try:
+        return policy.c_sources(export_info(run, member))
+    except NotImplementedError:
+        name, allowed = run.cfg.learner.name, "--format torchscript, onnx"
+        raise UsageError(f"learner {name!r}'s policy has no C form; allowed: {allowed}") from None
 
 
 def write_torchscript(policy: nn.Module, path: Path, x: torch.Tensor) -> None:
@@ -151,17 +166,14 @@ def default_out(run_dir: Path, member: int) -> Path:
 def export(run: LoadedRun, fmt: str, out: Path, member: int = 0) -> list[Path]:
     """Write member ``member``'s policy of ``run`` in format ``fmt`` into ``out``; the paths."""
     policy = member_export_policy(run, member)
-    if fmt == "c" and not callable(getattr(policy, "c_sources", None)):
-        name = run.cfg.learner.name
-        allowed = "--format torchscript, onnx"
-        raise UsageError(f"learner {name!r}'s policy has no C form; allowed: {allowed}")
+    sources = c_form(policy, run, member) if fmt == "c" else {}
     x = example_obs(policy, run)
     created = not out.exists()
     out.mkdir(parents=True, exist_ok=True)
     tmp = {name: out / f".{name}.tmp" for name in OUTPUTS[fmt]}
     try:
         if fmt == "c":
-            for name, text in policy.c_sources(export_info(run, member)).items():
+            for name, text in sources.items():
                 tmp[name].write_text(text, encoding="ascii")
         elif fmt == "torchscript":
             write_torchscript(policy, tmp["policy.pt"], x)

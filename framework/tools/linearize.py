@@ -29,9 +29,9 @@ def parser(prog: str, description: str) -> CommandParser:
 def load(overrides: list[str]):
     """(cfg, robot, learner) of ``overrides``; config mistakes raise pinrl's input errors.
 
-    ``learner`` is a bound learner (one member) if the configured one has a gain (LQR), else
-    None: only the robot and ``env.dt`` are needed to linearise, so the RBF learner's grid
-    need not fit the robot.
+    ``learner`` is a bound learner (one member) if the configured one is a
+    :attr:`~framework.learner.Learner.linear_feedback` (LQR), else None: only the robot and
+    ``env.dt`` are needed to linearise, so the RBF learner's grid need not fit the robot.
     """
     from framework.config import compose_train_config
     from framework.learner import LEARNERS
@@ -39,7 +39,7 @@ def load(overrides: list[str]):
 
     cfg = dataclasses.replace(compose_train_config(overrides), num_seeds=1)
     robot, learner = make_robot(cfg.robot), None
-    if callable(getattr(LEARNERS.get(cfg.learner.name), "closed_loop_eigenvalues", None)):
+    if LEARNERS.get(cfg.learner.name).linear_feedback:
         from framework.trainer import build
 
         env, learner = build(cfg)  # build binds the learner to the env

@@ -45,12 +45,15 @@ def _validate(overrides: list[str]) -> None:
         tc = to_train_config(cfg)
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the run itself warns
+            from framework.control.horizon import check_horizon
             from framework.starts import check_evaluation_size
             from framework.trainer import build
 
             env, _ = build(dataclasses.replace(tc, num_seeds=1))  # the robot, the learner
-            if tc.eval.enabled:  # the evaluation's size with the run's own members
+            if tc.eval.enabled:  # the evaluation's size with the run's own members, and its
+                # horizon against the robot's time scale
                 check_evaluation_size(tc.eval, env.robot, tc.num_seeds + 1)
+                check_horizon(tc.eval.seconds, env.robot, env.dt)
     except (
         HydraException,
         OmegaConfBaseException,

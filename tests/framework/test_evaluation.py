@@ -145,6 +145,7 @@ def test_every_run_has_its_basin_in_summary_and_figure(tmp_path):
         ("none", [], "is not a finished run (no summary.json)"),
         ("unfinished", [], "is not a finished run (no summary.json)"),
         ("run", ["--seconds", "0"], "--seconds=0.0 is invalid; allowed: a finite number"),
+        ("run", ["--seconds", "0.5"], "--seconds=0.5 is invalid; allowed: ≥ 0.958 s (10 "),
         ("run", ["--low", "0.1"], "--low=[0.1] is invalid; allowed: 2 finite numbers"),
         ("run", ["--starts", "box"], "--starts='box' is invalid; allowed: auto, grid, sample"),
     ],
@@ -215,7 +216,7 @@ def test_a_horizon_shorter_than_the_robots_time_scale_is_refused(tmp_path, relia
     from framework.errors import ConfigError
 
     env, info = pendulum_env(1)
-    assert time_scale(env.robot) == pytest.approx(1 / math.sqrt(G), rel=1e-3)  # √(l/g)
+    assert time_scale(env.robot)[0] == pytest.approx(1 / math.sqrt(G), rel=1e-3)  # √(l/g)
     shortest, _ = min_horizon(env.robot, env.dt)
     assert shortest == pytest.approx(3 / math.sqrt(G), rel=1e-3)  # 0.96 s
     with pytest.raises(ConfigError, match="eval.seconds"):

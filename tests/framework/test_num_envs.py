@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import pytest
 import torch
 from tensordict import TensorDict
 
 from framework.errors import ConfigError
-from framework.trainer import build, train
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from framework.trainer import build, log_columns, train
 from tests.conftest import train_config
 
 ROBUST = ("learner.gamma=0.98", "learner.critic_lr=0.5", "learner.critic_lr_normalized=true",
@@ -61,14 +64,81 @@ def test_members_of_k_robots_do_not_depend_on_the_batch():
     assert torch.equal(batch.learner.critic_weight[1], alone.learner.critic_weight[0])
     assert torch.equal(batch.learner.actor_weight[1], alone.learner.actor_weight[0])
     assert torch.equal(batch.log[:, 1], alone.log[:, 0])
-    assert batch.failures[1] == alone.failures[0] == len(alone.failure_steps[0])
+    assert batch.failures[1] == alone.failures[0]
+    assert batch.failure_steps[1] == alone.failure_steps[0]
 
 
-def test_failures_and_success_count_over_a_members_k_robots():
-    r = train(train_config("sim_time=3", "num_envs=4", "num_seeds=2", "starts.mode=uniform"))
-    assert r.env.batch_size[0] == 8 and r.failures.shape == (2,)
-    assert all(r.failures[i] == len(r.failure_steps[i]) for i in range(2))
-    assert r.failures.sum() > 0
+class FailureRecorder:
+    """A trainer monitor called every step: each robot's x_{k+1} (before any re-initialisation)
+    and the failure flag the env gave it."""
+
+    every = 1
+
+    def __init__(self):
+        self.next_observation, self.failed = [], []
+
+    def record(self, k, td, failures, failure_steps, stats) -> None:
+        """Keep step k's rows [B·K] (row b·K + j: member b's robot j)."""
+        self.next_observation.append(td["next", "observation"].clone())
+        self.failed.append(td["next", "terminated"].clone())
+
+
+B, K = 3, 4
+PUSHED_LQR = ("learner=lqr", "~experiment", "starts.mode=uniform", "pushes.rate=1",
+              "pushes.size=[2.0]", "sim_time=2", "seed=3", f"num_seeds={B}", f"num_envs={K}",
+              f"log.members={B}")  # fmt: skip
+"""The LQR under random pushes (it learns nothing, so each robot's failures are the pushes'):
+with seed 3 member 0's robot 0 fails only in the first half, its robot 3 in the last; member
+2's robots fail only in the first half."""
+
+
+@pytest.fixture(scope="module")
+def pushed_lqr():
+    """The run, with each robot's failures [steps, B, K] recounted by the robot's own rule
+    on the states it reached, and the env's failure flags [steps, B, K]."""
+    recorder = FailureRecorder()
+    r = train(train_config(*PUSHED_LQR), monitor=recorder)
+    x = torch.stack(recorder.next_observation)  # [steps, B·K, 2]: the pendulum's (x, ẋ)
+    failed = r.env.robot.failure(x[..., :1].reshape(-1, 1), x[..., 1:].reshape(-1, 1))
+    return r, failed.view(-1, B, K), torch.stack(recorder.failed).view(-1, B, K)
+
+
+def test_a_members_failures_are_those_of_its_k_robots(pushed_lqr):
+    r, failed, flagged = pushed_lqr
+    assert torch.equal(failed, flagged) and r.env.batch_size[0] == B * K
+    assert failed.any(0).sum() >= 4  # several robots fail
+    for i in range(B):
+        steps = [k for k, j in failed[:, i].nonzero().tolist()]  # one entry per failed robot
+        assert r.failure_steps[i] == steps and r.failures[i] == len(steps)
+    logged = r.log[:, :, log_columns(r.env).index("failure")]  # each member's robot 0
+    assert torch.equal(logged.bool(), failed[:, :, 0])
+
+
+def test_robots_that_fail_together_each_count():
+    """K robots from one start under the same deterministic law fail at the same steps: the
+    member counts K failures at each, K times those of one robot alone."""
+    point = ("learner=lqr", "~experiment", "starts.mode=uniform", "starts.low=[0.25,1.0]",
+             "starts.high=[0.25,1.0]", "sim_time=1", "num_seeds=2")  # fmt: skip
+    alone = train(train_config(*point, "num_envs=1"))
+    together = train(train_config(*point, "num_envs=4"))
+    robot = alone.failure_steps[0]
+    assert len(robot) > 1 and alone.failure_steps[1] == robot
+    for i in range(2):
+        assert together.failure_steps[i] == [k for k in robot for _ in range(4)]
+        assert together.failures[i] == 4 * len(robot)
+
+
+def test_a_member_succeeds_iff_none_of_its_k_robots_fails_in_the_last_half(pushed_lqr):
+    r, failed, _ = pushed_lqr
+    steps = r.cfg.steps
+    late = 2 * (torch.arange(steps) + 1) >= steps  # x_{k+1} at (k + 1)·dt ≥ sim_time / 2
+    late_robots = failed[late].any(0)  # [B, K]
+    assert r.success() == [not late_robots[i].any().item() for i in range(B)]
+    # the cases the rule separates: a member whose robot 0 fails only early but another of its
+    # robots late fails; one whose robots fail only early succeeds
+    assert not r.success()[0] and failed[~late, 0, 0].any() and not late_robots[0, 0]
+    assert late_robots[0, 1:].any()
+    assert r.success()[2] and failed[:, 2].any()
 
 
 MLP_SWITCHES = ("experiment=pendulum_mlp",)
@@ -116,6 +186,38 @@ def test_mlp_members_of_k_robots_do_not_depend_on_the_batch():
     assert torch.equal(batch.log[:, 1], alone.log[:, 0])
 
 
-def test_learners_that_do_not_pool_robots_refuse_num_envs():
-    with pytest.raises(ConfigError):
-        build(train_config("num_envs=0"))
+def test_the_config_refuses_fewer_than_one_robot_per_member():
+    with pytest.raises(ConfigError) as refused:
+        train_config("num_envs=0")
+    assert (refused.value.field, refused.value.value) == ("num_envs", 0)
+
+
+def test_the_learner_base_class_refuses_num_envs_unless_it_pools_robots():
+    """Learner.__init__'s refusal, reached directly (the config allows any K ≥ 1)."""
+    info = EnvInfo(batch_size=1, obs_dim=2, action_dim=1, action_max=torch.ones(1), dt=0.01,
+                   reinit_observation=torch.zeros(2, 2), seeds=[0], num_envs=2)  # fmt: skip
+    with pytest.raises(ConfigError) as refused:
+        Learner(LearnerConfig(name="one_robot"), info)
+    assert (refused.value.field, refused.value.value) == ("num_envs", 2)
+    assert refused.value.allowed.startswith("1 for learner=one_robot")
+    Learner(LearnerConfig(name="one_robot"), dataclasses.replace(info, num_envs=1))
+    Pooling = type("Pooling", (Learner,), {"pools_envs": True})
+    assert Pooling(LearnerConfig(name="pooling"), info).env_info.num_envs == 2
+
+
+NOT_POOLING = [name for name in LEARNERS.names() if not LEARNERS.get(name).pools_envs]
+
+
+@pytest.mark.parametrize("name", NOT_POOLING)
+def test_learners_that_do_not_pool_robots_refuse_num_envs(name):
+    """Learner.__init__'s refusal: the config allows any K ≥ 1, the learner only K = 1."""
+    _, one = build(train_config(f"learner={name}", "~experiment"))
+    info = one.env_info
+    two = dataclasses.replace(info, num_envs=2,
+                              reinit_observation=info.reinit_observation.repeat(2, 1))  # fmt: skip
+    with pytest.raises(ConfigError) as refused:
+        type(one)(one.cfg, two)
+    assert (refused.value.field, refused.value.value) == ("num_envs", 2)
+    assert f"1 for learner={name}" in refused.value.allowed
+    with pytest.raises(ConfigError, match=f"^num_envs=2 is invalid; allowed: 1 for learner={name}"):
+        build(train_config(f"learner={name}", "~experiment", "num_envs=2"))

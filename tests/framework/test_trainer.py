@@ -2,14 +2,16 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import pytest
 import torch
+from omegaconf import OmegaConf
 
 from framework.stages import STAGES, StageTimer
-from framework.trainer import log_columns, train
-from tests.conftest import train_config
+from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, build, log_columns, train
+from tests.conftest import replace, train_config
 
 
 def test_seeded_run_repeats_bit_for_bit():
@@ -48,15 +50,87 @@ def test_value_estimate_grows_from_zero_toward_v_max():
     assert value.max() < 5.0 * 1.5
 
 
-EXPERIMENTS = sorted(
-    p.stem for p in (Path(__file__).parents[2] / "conf" / "experiment").glob("*.yaml")
-)
+EXPERIMENT_DIR = Path(__file__).parents[2] / "conf" / "experiment"
+EXPERIMENTS = sorted(p.stem for p in EXPERIMENT_DIR.glob("*.yaml"))
+
+
+def steps_to_learn(learner) -> int:
+    """Control steps a run needs for its learner to update its weights: PPO learns at the end
+    of a rollout, only in the part of the run it explores (explore_until); the others each step."""
+    if learner.name != "ppo":
+        return 1
+    return math.ceil(learner.rollout_steps / learner.explore_until)
+
+
+def preset_values(experiment: str) -> dict:
+    """Dotted key → value of what a preset's file sets (the presets it extends first), its
+    group choices as ``<group>.name``."""
+    node = OmegaConf.to_container(OmegaConf.load(EXPERIMENT_DIR / f"{experiment}.yaml"))
+    values = {}
+    for entry in node.pop("defaults", []):
+        if isinstance(entry, str):  # another preset of experiment/
+            values.update(preset_values(entry))
+        else:  # override /group: choice
+            ((group, choice),) = entry.items()
+            values[f"{group.removeprefix('override /')}.name"] = choice
+
+    def walk(tree: dict, prefix: str) -> None:
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                walk(value, f"{prefix}{key}.")
+            else:
+                values[f"{prefix}{key}"] = value
+
+    walk(node, "")
+    return values
+
+
+def weights(learner) -> dict[str, torch.Tensor]:
+    """The tensors of a learner's state (weights, traces, normalisers)."""
+    return {k: v for k, v in learner.state_dict().items() if torch.is_tensor(v)}
 
 
 @pytest.mark.parametrize("experiment", EXPERIMENTS)
 def test_every_experiment_preset_composes_and_trains(experiment):
-    r = train(train_config(f"experiment={experiment}", "sim_time=0.2", "num_seeds=2"))
-    assert r.cfg.steps == 20 and torch.isfinite(r.log[:, :, 0]).all()
+    """The preset's values reach the config; B = 2 members run its loop with a finite,
+    well-formed record, no divergence, torques within bounds, no failed state kept, failures
+    logged where they are counted, and a learner whose weights moved (one with weights)."""
+    cfg = train_config(f"experiment={experiment}", "num_seeds=2")
+    composed = OmegaConf.structured(cfg)
+    for key, value in preset_values(experiment).items():
+        assert OmegaConf.select(composed, key) == value, key
+    steps = max(20, steps_to_learn(cfg.learner) + 1)
+    cfg = replace(cfg, sim_time=steps * cfg.env.dt)
+    torch.manual_seed(cfg.seed)  # as train() does before it builds
+    _, untrained = build(cfg)
+    r = train(cfg)
+    env, robot, b, k = r.env, r.env.robot, cfg.num_seeds, cfg.num_envs
+    columns = log_columns(env)
+    assert r.cfg.steps == steps and r.log.shape == (steps, b, len(columns))
+    assert torch.isfinite(r.log).all()  # x, u, V̂, δ, σ, sensors, pushes, flags
+    assert (r.diverged == 0).all() and (r.log[:, :, columns.index("diverged")] == 0).all()
+    u = r.log[:, :, [columns.index(a) for a in robot.action_names()]]
+    assert (u.abs() <= env.tau_max + 1e-12).all()
+    nq = r.q.shape[1]  # the observation is (q, v): no logged or final state is a failed one
+    x = r.log[:, :, : env.obs_dim].reshape(-1, env.obs_dim)
+    assert not robot.failure(x[:, :nq], x[:, nq:]).any()
+    assert r.q.shape == (b * k, nq) and not robot.failure(r.q, r.v).any()
+    failed = r.log[:, :, columns.index("failure")]
+    assert ((failed == 0) | (failed == 1)).all()
+    for i in range(b):  # the log holds robot 0 of each member (with K = 1, all its robots)
+        robot0 = failed[:, i].nonzero().flatten().tolist()
+        if k == 1:
+            assert r.failure_steps[i] == robot0 and r.failures[i] == len(robot0)
+        else:
+            assert set(robot0) <= set(r.failure_steps[i]) and r.failures[i] >= len(robot0)
+    every = cfg.log.stats_every
+    assert r.stats.shape == (steps // every, len(STAT_SIGNALS), len(STAT_QUANTILES))
+    assert torch.isfinite(r.stats).all() and (r.stats[:, :, 0] <= r.stats[:, :, 2]).all()
+    assert r.final_value.shape == (b,) and torch.isfinite(r.final_value).all()
+    before, after = weights(untrained), weights(r.learner)
+    assert before.keys() == after.keys()
+    if before:  # a learner with no state (the LQR) learns nothing
+        assert any(not torch.equal(before[n], after[n]) for n in before), "learnt nothing"
 
 
 def test_short_training_run_every_robot(robot_name):

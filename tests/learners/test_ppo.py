@@ -7,13 +7,12 @@ import copy
 import pytest
 import torch
 from tensordict import TensorDict
-from torchrl.modules import TanhNormal
+from torchrl.objectives import ClipPPOLoss
 
 from framework.errors import ConfigError
 from framework.trainer import build, train
 from learners.mlp import MemberScale
 from learners.ppo import LOSS_KEYS
-from learners.tanh_normal import tanh_normal_log_prob
 from tests.conftest import train_config
 
 PPO = ("experiment=pendulum_ppo", "num_envs=4", "learner.rollout_steps=16",
@@ -46,8 +45,9 @@ def test_the_loss_is_the_clipped_surrogate_and_the_value_error_computed_by_hand(
     assert torch.allclose(losses["loss_critic"], critic, rtol=1e-12, atol=0)
 
 
-def test_a_member_learns_the_same_in_a_batch_as_alone():
-    opts = (*PPO, "sim_time=0.7", "log.members=2")
+@pytest.mark.parametrize("entropy", ["0", "0.01"])
+def test_a_member_learns_the_same_in_a_batch_as_alone(entropy):
+    opts = (*PPO, "sim_time=0.7", "log.members=2", f"learner.entropy_coef={entropy}")
     batch = train(train_config(*opts, "seed=3", "num_seeds=2"))
     alone = train(train_config(*opts, "seed=4"))
     for p_b, p_a in zip(batch.learner.params, alone.learner.params):
@@ -57,33 +57,70 @@ def test_a_member_learns_the_same_in_a_batch_as_alone():
 
 
 FREE_SCALE = ("learner.state_dependent_scale=false", "learner.anneal_lr=true")
+ENTROPY = ("learner.entropy_coef=0.01",)
 
 
-@pytest.mark.parametrize("switches", [(), FREE_SCALE], ids=["state-scale", "free-scale-anneal"])
+@pytest.mark.parametrize("switches", [(), FREE_SCALE, ENTROPY],
+                         ids=["state-scale", "free-scale-anneal", "entropy"])  # fmt: skip
 def test_a_resumed_run_equals_the_uninterrupted_one(switches):
     cfg = train_config(*PPO, *switches, "sim_time=0.6", "checkpoint_every=25")  # mid-rollout
     saved = []  # a checkpoint holds live tensors (pinrl-train writes it to disk at once): copy
     full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
     resumed = train(cfg, resume=saved[0])
     assert saved[0]["step"] == 25
-    assert torch.equal(full.log, resumed.log)
+    assert torch.equal(full.log[25:], resumed.log[25:])  # the rows it wrote (in memory)
     for a, b in zip(full.learner.params, resumed.learner.params):
         assert torch.equal(a, b)
     curves, again = full.learner.learning_curves(), resumed.learner.learning_curves()
     assert curves.keys() == again.keys() and all(torch.equal(curves[k], again[k]) for k in curves)
 
 
-@pytest.mark.parametrize("u_max", [1.0, 2.5])
-def test_the_per_step_log_prob_is_tanh_normals_bit_for_bit(u_max):
+def test_the_per_step_normalisation_is_observation_norms():
+    _, ppo = build(train_config(*PPO, "num_seeds=2"))
     g = torch.Generator().manual_seed(1)
-    loc = torch.randn(3, 5, 2, generator=g, dtype=torch.float64) * 3
-    scale = torch.rand(3, 5, 2, generator=g, dtype=torch.float64) + 0.05
-    high = torch.full((2,), u_max, dtype=torch.float64)
-    a = (torch.rand(3, 5, 2, generator=g, dtype=torch.float64) * 2 - 1) * u_max
-    a[0, 0] = u_max * (1 - 1e-6)  # near the bound, as act clamps
-    a[0, 1] = -u_max
-    dist = TanhNormal(loc, scale, low=-high, high=high)
-    assert torch.equal(tanh_normal_log_prob(a, loc, scale, -high, high), dist.log_prob(a))
+    with torch.no_grad():
+        ppo.norm.loc.copy_(torch.randn(2, generator=g, dtype=torch.float64))
+        ppo.norm.scale.copy_(torch.rand(2, generator=g, dtype=torch.float64) + 0.1)
+    x = torch.randn(2, 4, 2, generator=g, dtype=torch.float64)
+    out = ppo.norm(TensorDict({"observation": x}, batch_size=[2, 4]))["observation_norm"]
+    assert torch.equal(ppo._normalise(x), out)
+    assert torch.allclose(out, (x - ppo.norm.loc) / ppo.norm.scale, rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("u_max", [1.0, 2.5])
+def test_the_entropy_bonus_is_clip_ppo_loss_estimate_on_a_given_noise(u_max):
+    _, ppo = build(train_config(*PPO, "num_seeds=2", f"learner.u_max=[{u_max}]"))
+    g = torch.Generator().manual_seed(2)
+    with torch.no_grad():
+        ppo.actor_net.weights[-1].normal_(generator=g)  # loc and scale depend on x
+    obs = torch.randn(2, 8, 2, generator=g, dtype=torch.float64) * 0.3
+    batch = TensorDict({"observation": obs, "action": torch.zeros(2, 8, 1, dtype=torch.float64),
+                        "action_log_prob": torch.zeros(2, 8, dtype=torch.float64),
+                        "advantage": torch.zeros(2, 8, 1, dtype=torch.float64),
+                        "value_target": torch.zeros(2, 8, 1, dtype=torch.float64)},
+                       batch_size=[2, 8])  # fmt: skip
+    theirs = ClipPPOLoss(ppo.actor, ppo.critic, entropy_bonus=True, entropy_coeff=1.0,
+                         reduction="none")  # fmt: skip
+    torch.manual_seed(3)  # TorchRL draws ε [1, 2, 8, 1] from the global generator
+    expected = -theirs(batch.clone())["loss_entropy"]
+    eps = torch.randn(1, 2, 8, 1, generator=torch.Generator().manual_seed(3), dtype=torch.float64)
+    assert torch.allclose(ppo._entropy_estimate(batch, eps[0]), expected, rtol=1e-12, atol=1e-12)
+
+
+def test_the_old_log_prob_is_the_act_time_tanh_normals():
+    env, ppo = build(train_config(*PPO, "num_seeds=2", "learner.rollout_steps=1000"))
+    per_step = []  # TanhNormal(loc(x), scale(x)).log_prob(a) as each step acted
+    real_update = ppo.update
+
+    def update(td):
+        dist, _ = ppo._dist(td["observation"].view(2, 4, -1))
+        per_step.append(dist.log_prob(td["ppo_action"].view(2, 4, -1)))
+        return real_update(td)
+
+    ppo.update = update
+    _rollout(ppo, env, 20)  # 20 of 1000 steps: the rollout's weights throughout
+    batched = ppo._learning_batch()["action_log_prob"][:, :, :20]
+    assert torch.allclose(batched, torch.stack(per_step, -1), rtol=1e-12, atol=1e-12)
 
 
 def test_a_state_independent_scale_is_one_learned_sigma_per_member_and_joint():
@@ -213,7 +250,7 @@ def test_the_loss_curves_are_the_last_epochs_minibatch_losses():
     for group in ppo.optimizer.param_groups:
         group["lr"] = 0.0
     _rollout(ppo, env, 16)  # one rollout: GAE, the epochs, the curves
-    rollout = ppo._advantages(ppo.buffer.clone())  # still holding it (the next one overwrites it)
+    rollout = ppo._learning_batch()  # still holding it (the next one overwrites it)
     curves = ppo.learning_curves()
     with torch.no_grad():
         whole = ppo.loss(rollout.view(2, -1).select(*LOSS_KEYS))
