@@ -48,7 +48,7 @@ class Dynamics:
         self.batch_size = batch_size
         self.parallel = batch_size >= parallel_threshold
         if self.parallel:
-            # with the passive OpenMP wait policy (framework/__init__.py) waking a thread team
+            # with the passive OpenMP wait policy (framework/tools/entry.py) waking a thread team
             # costs ~80 µs per call: one thread is as fast or faster below ~1,000 robots (here,
             # pendulum: 50 vs 130 µs at 242, 213 vs 230 at 1,024, 864 vs 571 at 4,096 robots)
             many = batch_size >= MANY_THREADS_FROM
