@@ -10,10 +10,9 @@ from dataclasses import dataclass
 
 import torch
 from tensordict import TensorDictBase
-from torch import nn
 
 from framework.control.c_source import ExportInfo, c_double, c_header
-from framework.learner import EnvInfo, Learner, LearnerConfig
+from framework.learner import EnvInfo, ExportedPolicy, Learner, LearnerConfig
 
 
 @dataclass
@@ -62,7 +61,7 @@ class PDHold(Learner):
         return td
 
 
-class PDPolicy(nn.Module):
+class PDPolicy(ExportedPolicy):
     """u = clip(−kp q − kd v, ±limit): the standalone module ``pinrl-export`` writes."""
 
     def __init__(self, kp: float, kd: float, nv: int, limit: torch.Tensor):
