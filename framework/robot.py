@@ -8,7 +8,7 @@ re-initial states, the reward and the failure predicate; all work on batched ten
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
 
@@ -19,6 +19,7 @@ import torch
 from framework.dynamics import Dynamics
 from framework.errors import ConfigError
 from framework.registry import Registry
+from framework.tasks import BALANCE, SwingUpConfig, task_class
 
 ROBOTS: Registry[type[Robot]] = Registry("robot", "pinrl.robots", "robots")
 
@@ -35,6 +36,11 @@ class RobotConfig:
     actuated_joints: list[str] | None = None
     """Names of the model's joints the actuators drive; null: every joint. The action u has one
     entry per degree of freedom of these joints, and the joint torques are τ = Sᵀu."""
+    task: str = BALANCE
+    """What the robot is asked to do: balance (hold the equilibrium), or another of its tasks
+    (framework/tasks.py), e.g. swingup (from hanging or anywhere on the circle to upright)."""
+    swingup: SwingUpConfig = field(default_factory=SwingUpConfig)
+    """The swing-up task's fields (used when task=swingup)."""
 
 
 class RobotLoadError(ValueError):
@@ -151,10 +157,14 @@ class Robot:
     Every other hook the framework calls is declared below with a default:
     :meth:`reinit_state`, :meth:`equilibrium`, :meth:`start_box`, :attr:`linearizable` and
     :meth:`linear_surrogate` (linearisation, LQR), :meth:`make_dynamics`, :meth:`observation`,
-    :meth:`task_error`, the sensors, :meth:`geometry_models` (animation) and the column names.
+    :meth:`task_error`, :meth:`goal`, the sensors, :meth:`geometry_models` (animation) and the
+    column names. Another task than balance is a subclass (:mod:`framework.tasks`).
     """
 
     config_class: type[RobotConfig] = RobotConfig
+    task_classes: dict[str, type[Robot]] = {}
+    """The robot's tasks other than balance (its own class): name → subclass, registered with
+    :func:`framework.tasks.task`."""
 
     def __init__(self, cfg: RobotConfig):
         self.cfg = cfg
@@ -246,6 +256,25 @@ class Robot:
         """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
         return torch.cat((q, v), dim=-1)
 
+    def goal(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor | None:
+        """Bool ``[B]``: the state is in the task's goal region, which the evaluation asks a
+        start to reach within :attr:`goal_seconds` and keep to the end; None (the balance
+        task): a start is held if it does not fail."""
+        return None
+
+    episode_seconds: float | None = None
+    """A time limit: every robot is re-initialised (a start of ``starts``) this long after its
+    start, a truncation the learners bootstrap through (``("next", "truncated")``), not a failure;
+    None (the balance task): a robot runs until it fails."""
+
+    goal_seconds: float | None = None
+    """The time (s) by which an evaluated start must be in the :meth:`goal` region for good."""
+
+    wrapped_q: np.ndarray = np.zeros(0, dtype=np.int64)
+    """Configuration indices of the angles that wrap (observed as cos, sin; a swing-up's)."""
+    wrapped_v: np.ndarray = np.zeros(0, dtype=np.int64)
+    """Their velocity (and start-box) indices."""
+
     task_tolerance: float | None = None
     """A member whose mean :meth:`task_error` over the last 5 s is at most this met the task."""
 
@@ -280,6 +309,11 @@ class Robot:
             names += [model.names[j]] if n == 1 else [f"{model.names[j]}_{k}" for k in range(n)]
         return [f"q_{j}" for j in names] + [f"v_{j}" for j in dof_names(model).tolist()]
 
+    def offset_names(self) -> list[str]:
+        """Names of the start box's entries (δq, δv) [2 nv], for figures: the state's names
+        (where nq = nv they are the same entries)."""
+        return self.state_names()
+
     def action_names(self) -> list[str]:
         """Column names of the actuator commands u [nu]: ``u_<joint>`` (``u_<joint>_<k>`` for
         a joint with several dofs)."""
@@ -287,5 +321,5 @@ class Robot:
 
 
 def make_robot(cfg: RobotConfig) -> Robot:
-    """Instantiate the registered robot named ``cfg.name``."""
-    return ROBOTS.get(cfg.name)(cfg)
+    """Instantiate the registered robot named ``cfg.name``, for its task ``cfg.task``."""
+    return task_class(ROBOTS.get(cfg.name), cfg.task, cfg.name)(cfg)

@@ -298,6 +298,16 @@ class TestStarts:
         return self.kick == 0
 
 
+def grid_axis(low: float, high: float, points: int, circle: bool) -> torch.Tensor:
+    """``points`` values low … high (one if low = high); on a circle spanned whole (high − low
+    = 2π), low … high less its last point, which is the first again."""
+    if not high > low:
+        return torch.tensor([low], dtype=torch.float64)
+    if circle and high - low >= 2 * math.pi - 1e-9:
+        return torch.linspace(low, high, points + 1, dtype=torch.float64)[:-1]
+    return torch.linspace(low, high, points, dtype=torch.float64)
+
+
 def _is_grid(cfg, robot) -> bool:
     return cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
 
@@ -334,8 +344,8 @@ def test_starts(cfg, robot) -> TestStarts:
     n, nq, nv = len(lo), robot.model.nq, robot.model.nv
     grid = _is_grid(cfg, robot)
     if grid:
-        axes = [torch.linspace(a, b, cfg.grid_points if b > a else 1, dtype=torch.float64)
-                for a, b in zip(lo, hi)]  # fmt: skip
+        axes = [grid_axis(a, b, cfg.grid_points, i in robot.wrapped_v) for i, (a, b)
+                in enumerate(zip(lo.tolist(), hi.tolist()))]  # fmt: skip
         offset = torch.cartesian_prod(*axes).reshape(-1, n)
     else:
         g = torch.Generator().manual_seed(int(cfg.seed))

@@ -186,6 +186,8 @@ class LoopState:
     wall_time: float
     task_error_sum: torch.Tensor | None = None
     """[B] sum of the robot's task error over the last 5 s (robots with :meth:`task_error`)."""
+    age: torch.Tensor | None = None
+    """[B·K] control steps since each robot's start (tasks with an ``episode_seconds``)."""
 
     @classmethod
     def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
@@ -207,6 +209,9 @@ class LoopState:
                 if env.robot.task_error(env.q_init, env.v_init) is None
                 else torch.zeros(b, dtype=torch.float64)
             ),
+            age=None
+            if env.robot.episode_seconds is None
+            else torch.zeros(len(q), dtype=torch.long),
         )
 
     def to_dict(self) -> dict:
@@ -329,6 +334,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
     nan = torch.tensor(float("nan"), dtype=torch.float64)
     calm = torch.zeros(n, dtype=torch.bool)  # no robot diverged (logged; never written)
     q, v = state.q, state.v
+    episode = None if state.age is None else max(1, round(robot.episode_seconds / env.dt))
     obs = robot.observation(q, v)
     td = TensorDict({}, batch_size=[n])
     nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)
@@ -366,6 +372,11 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
             nxt.set("observation", obs)
             nxt.set("reward", reward)
             nxt.set("terminated", failed)
+            if state.age is not None:  # the episode's time limit: truncated, not failed
+                state.age += 1
+                truncated = (state.age >= episode) & ~failed
+                state.age[failed | truncated] = 0
+                nxt.set("truncated", truncated)
             if env.sensor_names:
                 td.set("sensors", env.last_sensors)
             if lap:
@@ -399,6 +410,9 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
                 for i in members.tolist():
                     state.failure_steps[i].append(k)
                 q, v = env.reinit(q, v, failed)
+                obs = robot.observation(q, v)
+            if state.age is not None and truncated.any():  # a new episode from a start
+                q, v = env.reinit(q, v, truncated)
                 obs = robot.observation(q, v)
             if lap:
                 lap("physics")

@@ -78,7 +78,12 @@ class BatchedMLP(nn.Module):
     def layers(self) -> list[tuple[nn.Parameter, nn.Parameter]]:
         """[(W_l, c_l)] for every layer, read off the ParameterLists' own dicts (their
         item-by-item indexing costs more than a layer's product at a few rows)."""
-        return list(zip(self.weights._parameters.values(), self.biases._parameters.values()))
+        weights, biases = self.weights._parameters, self.biases._parameters
+        if len(weights) < len(self.sizes) - 1:  # swapped in as plain attributes (TorchRL's
+            # losses call a net on other weights with to_module(preserve_module_state=False))
+            n = range(len(self.sizes) - 1)
+            return [(getattr(self.weights, str(i)), getattr(self.biases, str(i))) for i in n]
+        return list(zip(weights.values(), biases.values()))
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         """[B, in] → [B, out] (or [B, …, in] → [B, …, out]); member b's rows through its net."""

@@ -32,6 +32,7 @@ from torchrl.objectives.value import GAE
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 from framework.seeding import member_generator
+from learners.member_tanh_normal import rsample_and_log_prob
 from learners.mlp import ACTIVATIONS, BatchedMLP, MemberScale, member_norm
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
@@ -286,6 +287,8 @@ class PPO(Learner):
         reward = td.get(("next", "reward")).reshape(-1)
         finite = torch.isfinite(reward)
         failed = td.get(("next", "terminated")).reshape(-1)
+        truncated = td.get(("next", "truncated"), None)  # a time limit: GAE's trace ends there
+        done = failed if truncated is None else failed | truncated.reshape(-1)
         nxt = td.get(("next", "observation"))
         x_next = nxt.view(b, k, -1)
         with torch.no_grad():
@@ -301,7 +304,7 @@ class PPO(Learner):
                        # V(x') of a diverged robot (NaN x') is masked by its termination in GAE
                        (("next", "state_value"), torch.where(torch.isfinite(v_next), v_next, 0.0)),
                        (("next", "reward"), torch.where(finite, reward, 0.0)),
-                       (("next", "terminated"), failed), (("next", "done"), failed)):  # fmt: skip
+                       (("next", "terminated"), failed), (("next", "done"), done)):  # fmt: skip
             row = self.buffer.get(key)[:, :, t]  # step t of the rollout, in place
             row.copy_(v.view(row.shape))
         self.t += 1
@@ -371,11 +374,7 @@ class PPO(Learner):
         """−log π(ã|x) [B, mb] at ã = u_max·tanh(loc + scale·ε) for given ε [B, mb, nu]: the
         pathwise one-sample estimate of ClipPPOLoss (TanhNormal.rsample_and_log_prob), whose ε
         would come from the global generator."""
-        dist = self.actor.get_dist(batch)
-        pre = dist.loc + eps * dist.scale  # torch's Normal.rsample, on the given ε
-        tanh = dist.transforms[0]
-        ladj = tanh.log_abs_det_jacobian(pre, tanh(pre)).sum(-1)
-        return ladj - dist.base_dist.log_prob(pre)
+        return -rsample_and_log_prob(self.actor.get_dist(batch), eps)[1]
 
     def _record(self, data: TensorDict, losses: torch.Tensor) -> None:
         """Append this rollout's row of :data:`CURVES`."""

@@ -16,6 +16,8 @@ import pinocchio as pin
 import torch
 
 from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
+from framework.swingup import SwingUp
+from framework.tasks import task
 
 URDF = Path(__file__).with_name("acrobot.urdf")
 GRAVITY = 9.8
@@ -71,3 +73,13 @@ class Acrobot(Robot):
     def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """A link's absolute angle |φ| ≥ failure_angle."""
         return (self.link_angles(q).abs() >= self.cfg.failure_angle).any(-1)
+
+
+@task(Acrobot, "swingup")
+class AcrobotSwingUp(SwingUp, Acrobot):
+    """Spong's (1995) task: from hanging, the elbow alone swings both links up to upright."""
+
+    def height(self, q: torch.Tensor) -> torch.Tensor:
+        """h = ½ + (1.5 cos q1 + cos(q1 + q2))/5: P = g ((m1 lc1 + m2 l1) cos q1 + m2 lc2
+        cos(q1 + q2)) with Spong's m1 = m2 = 1, l1 = 1, lc1 = 0.5, lc2 = 1, normalised."""
+        return 0.5 + (1.5 * torch.cos(q[:, 0]) + torch.cos(q[:, 0] + q[:, 1])) / 5.0

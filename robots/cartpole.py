@@ -16,6 +16,8 @@ import pinocchio as pin
 import torch
 
 from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
+from framework.swingup import SwingUp
+from framework.tasks import SwingUpConfig, task
 
 URDF = Path(__file__).with_name("cartpole.urdf")
 GRAVITY = 9.8
@@ -37,6 +39,10 @@ class CartPoleConfig(RobotConfig):
     """|θ| ≥ this (rad, 12°) is a failure."""
     reinit_state: list[float] = field(default_factory=lambda: [0.0, 0.011, 0.0, 0.001])
     """(x, θ, ẋ, θ̇) at the start and after each failure."""
+    swingup: SwingUpConfig = field(default_factory=lambda: SwingUpConfig(
+        reference_gain=20.0, reference_kp=4.0, reference_kd=4.0))  # fmt: skip
+    """The swing-up task's fields; the energy reference's gains measured to swing up from every
+    start of the test box within the track (docs/guides/presets.md)."""
 
 
 @ROBOTS.register("cartpole")
@@ -77,3 +83,17 @@ class CartPole(Robot):
     def action_names(self) -> list[str]:
         """The force F on the cart (N)."""
         return ["F"]
+
+
+@task(CartPole, "swingup")
+class CartPoleSwingUp(SwingUp, CartPole):
+    """Doya's (2000) second task: the pole swung up from hanging by the cart's force and
+    balanced, the cart within its track (Barto, Sutton & Anderson's parameters, as his)."""
+
+    def height(self, q: torch.Tensor) -> torch.Tensor:
+        """h = (1 + cos θ)/2: the pole's P = m g l_c cos θ normalised (the cart's is constant)."""
+        return 0.5 * (1.0 + torch.cos(q[:, 1]))
+
+    def failure(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """|x| ≥ track: the cart left its track (the pole may be at any angle)."""
+        return q[:, 0].abs() >= self.cfg.track

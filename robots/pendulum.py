@@ -1,4 +1,7 @@
-"""The seed paper's inverted pendulum (sec. III): m l² ẍ = m g l sin x + u, x = 0 upright."""
+"""The seed paper's inverted pendulum (sec. III): m l² ẍ = m g l sin x + u, x = 0 upright.
+
+Tasks: balance (the paper's) and swingup (Doya 2000, :class:`PendulumSwingUp`).
+"""
 
 from __future__ import annotations
 
@@ -11,6 +14,8 @@ import pinocchio as pin
 import torch
 
 from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
+from framework.swingup import SwingUp
+from framework.tasks import task
 
 URDF = Path(__file__).with_name("pendulum.urdf")
 
@@ -68,3 +73,13 @@ class Pendulum(Robot):
     def action_names(self) -> list[str]:
         """The torque u."""
         return ["u"]
+
+
+@task(Pendulum, "swingup")
+class PendulumSwingUp(SwingUp, Pendulum):
+    """Doya's (2000) swing-up of the paper's pendulum: u_max = 5 N·m < m g l = 9.81 N·m, so it
+    is pumped up, not lifted; from hanging (or anywhere on the circle) to upright and held."""
+
+    def height(self, q: torch.Tensor) -> torch.Tensor:
+        """h = (1 + cos x)/2: P = m g l cos x normalised between hanging and upright."""
+        return 0.5 * (1.0 + torch.cos(q[:, 0]))

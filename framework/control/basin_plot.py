@@ -23,7 +23,12 @@ if TYPE_CHECKING:
     from framework.control.evaluation import Basin
 
 
-def _map(ax, basin: Basin, held: np.ndarray, title: str, names: list[str]) -> None:
+REFERENCE_TITLES = {"lqr": "LQR (Q = I, R = I)", "reference": "energy swing-up + LQR catch"}
+"""Panel titles of the reference controllers (Basin.reference)."""
+
+
+def _map(ax, basin: Basin, held: np.ndarray, title: str, names: list[str],
+         outline: np.ndarray | None = None) -> None:  # fmt: skip
     off = basin.starts.offset.numpy()
     box = basin.starts.in_box.numpy()
     for mask, color, label in ((held, "tab:green", "held"), (~held, "tab:red", "failed")):
@@ -32,6 +37,10 @@ def _map(ax, basin: Basin, held: np.ndarray, title: str, names: list[str]) -> No
         kick = mask & ~box
         if kick.any():
             ax.scatter(off[kick, 0], off[kick, 1], s=40, c=color, marker="D", edgecolors="k")
+    if outline is not None and box.sum() >= 3 and 0 < outline[box].mean() < 1:
+        ax.tricontour(off[box, 0], off[box, 1], outline[box].astype(float), levels=[0.5],
+                      colors="k", linewidths=1.2)  # fmt: skip
+        ax.plot([], [], "k-", lw=1.2, label="reference's outline")
     frac = held[box].mean()
     ax.set_title(f"{title}: {frac:.0%} of {box.sum()} starts held", fontsize=9)
     ax.set_xlabel(f"δ{names[0]} at start")
@@ -57,16 +66,17 @@ def basin_figure(basin: Basin, names: list[str], path: Path, member: int = 0) ->
     path.parent.mkdir(parents=True, exist_ok=True)
     if len(names) == 2:
         fig, axes = plt.subplots(1, 2 if lqr is not None else 1, figsize=(9, 3.8), squeeze=False)
-        _map(axes[0, 0], basin, held, f"member {member}", names)
+        _map(axes[0, 0], basin, held, f"member {member}", names, lqr)
         if lqr is not None:
-            _map(axes[0, 1], basin, lqr, "LQR (Q = I, R = I)", names)
+            _map(axes[0, 1], basin, lqr, REFERENCE_TITLES[basin.reference], names)
         axes[0, 0].legend(fontsize=8, loc="upper right")
     else:
         box = basin.starts.in_box.numpy()
         d = directions(basin)[box]
         labels = [f"{s}{n}" for n in names for s in ("+", "−")]
         median = np.median(basin.held.numpy()[:, box], axis=0) if len(basin.held) > 1 else None
-        rows = [(held[box], f"member {member}"), (lqr[box] if lqr is not None else None, "LQR")]
+        ref = REFERENCE_TITLES[basin.reference]
+        rows = [(held[box], f"member {member}"), (lqr[box] if lqr is not None else None, ref)]
         if median is not None:
             rows.insert(1, (median, "median member"))
         fig, ax = plt.subplots(figsize=(max(7, 0.6 * len(labels)), 3.8))
@@ -83,7 +93,9 @@ def basin_figure(basin: Basin, names: list[str], path: Path, member: int = 0) ->
         ax.set_ylim(0, 1.05)
         ax.legend(fontsize=8)
         ax.grid(alpha=0.3, axis="y")
-    fig.suptitle(f"held for {basin.seconds:g} s, deterministic policy", fontsize=9)
+    rule = (f"held for {basin.seconds:g} s" if basin.goal_seconds is None else
+            f"in the goal region from {basin.goal_seconds:g} s to {basin.seconds:g} s")  # fmt: skip
+    fig.suptitle(f"{rule}, deterministic policy", fontsize=9)
     fig.tight_layout()
     atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=110, format="png"))
     plt.close(fig)

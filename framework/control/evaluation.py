@@ -12,16 +12,27 @@ The horizon must span the robot's own time scale (:mod:`framework.control.horizo
 members × S starts run as one batched env of B·S robots; the LQR reference runs on the same
 S starts.
 
+A task with a goal region (:meth:`~framework.robot.Robot.goal`, e.g. the swing-up's upright)
+holds a start only if the robot is in the region from ``goal_seconds`` to the end, and its
+reference is the energy swing-up (:mod:`framework.control.energy`) instead of the LQR; the
+time to the goal is when it entered the region for good.
+
 - ``basin`` (per member): the fraction of the box's starts held;
 - ``basin_settled`` (per member): the fraction of the box's starts held and settled;
-- ``basin_lqr``: the same for the LQR (Q = I, R = I, saturated at the effort limit);
-- ``basin_vs_lqr`` (per member): the fraction of the LQR-held starts the policy holds;
+- ``basin_lqr`` (``basin_reference``): the same for the reference controller (the LQR: Q = I,
+  R = I, saturated at the effort limit);
+- ``basin_vs_lqr`` (``basin_vs_reference``, per member): the fraction of the reference-held
+  starts the policy holds;
+- ``time_to_goal`` (goal tasks, per member) and ``time_to_goal_reference``: the median time to
+  the goal over the held box starts, s;
+- ``torque`` (per member) and ``torque_reference``: the mean |u| over the box's starts and the
+  steps simulated;
 - ``kick_recovered`` (per member and kick k): every ±k velocity kick from the equilibrium held.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from pathlib import Path
 
 import torch
@@ -36,25 +47,60 @@ from framework.env import PinocchioEnv
 from framework.learner import Learner
 from framework.outputs import quantiles
 from framework.starts import TestStarts, check_evaluation_size, equilibrium_state, test_starts
+from framework.swingup import wrap
+
+
+@dataclass
+class Outcome:
+    """What each of C controllers did from each of S starts ([C, S] each)."""
+
+    held: torch.Tensor
+    """Bool: did not fail (and, with a goal, was in it from goal_seconds on)."""
+    settled: torch.Tensor
+    """Bool: held, and ended within the settling tolerance of the equilibrium."""
+    reach: torch.Tensor
+    """Time to the goal, s (NaN where not held; 0 without a goal)."""
+    torque: torch.Tensor
+    """Mean |u| over the steps simulated."""
+
+    def row(self, i: int) -> Outcome:
+        """Controller i's outcome, [S] each."""
+        return Outcome(self.held[i], self.settled[i], self.reach[i], self.torque[i])
 
 
 @dataclass
 class Basin:
-    """Which test starts each member's policy (and the LQR) held."""
+    """Which test starts each member's policy (and the reference controller) held."""
 
     starts: TestStarts
-    held: torch.Tensor
-    """[B, S] bool."""
-    held_lqr: torch.Tensor | None
-    """[S] bool; None if the robot has no LQR reference."""
+    members: Outcome
+    """[B, S] each."""
+    ref: Outcome | None
+    """[S] each; None if the robot has no reference controller."""
+    reference: str
+    """The reference's name in summary.json: lqr, or reference (the energy swing-up)."""
     kicks: list[float]
     seconds: float
     """The horizon simulated: steps × dt."""
     steps: int
-    settled: torch.Tensor
-    """[B, S] bool: held, and ended within the settling tolerance of the equilibrium."""
-    settled_lqr: torch.Tensor | None
     settle_fraction: float
+    goal_seconds: float | None = None
+    """A goal task's time by which a start must be in the goal region for good."""
+
+    @property
+    def held(self) -> torch.Tensor:
+        """[B, S] bool."""
+        return self.members.held
+
+    @property
+    def settled(self) -> torch.Tensor:
+        """[B, S] bool."""
+        return self.members.settled
+
+    @property
+    def held_lqr(self) -> torch.Tensor | None:
+        """[S] bool, the reference's (the LQR's on a balance task)."""
+        return None if self.ref is None else self.ref.held
 
     @property
     def basin(self) -> torch.Tensor:
@@ -87,10 +133,19 @@ class Basin:
 
     @property
     def basin_settled_lqr(self) -> float | None:
-        """Fraction of the box's starts the LQR holds and settles."""
-        if self.settled_lqr is None:
+        """Fraction of the box's starts the reference holds and settles."""
+        if self.ref is None:
             return None
-        return float(self.settled_lqr[self.starts.in_box].double().mean())
+        return float(self.ref.settled[self.starts.in_box].double().mean())
+
+    def time_to_goal(self, outcome: Outcome) -> torch.Tensor:
+        """[...] the median time to the goal over the held box starts (NaN: none held)."""
+        reach = outcome.reach[..., self.starts.in_box]
+        return reach.nanmedian(-1).values
+
+    def torque(self, outcome: Outcome) -> torch.Tensor:
+        """[...] mean |u| over the box's starts."""
+        return outcome.torque[..., self.starts.in_box].mean(-1)
 
     def kick_recovered(self, held: torch.Tensor) -> torch.Tensor:
         """[..., K] bool: every start of kick k (both signs, every joint) held."""
@@ -99,30 +154,45 @@ class Basin:
 
     def summary(self) -> dict:
         """The summary.json fields of the evaluation."""
-        basin, vs = self.basin.tolist(), self.basin_vs_lqr
+        basin, vs, ref = self.basin.tolist(), self.basin_vs_lqr, self.reference
         settled = self.basin_settled.tolist()
         kicks = self.kick_recovered(self.held)
+        torque = self.torque(self.members).tolist()
         out = {
             "eval_seconds": self.seconds,
             "eval_steps": self.steps,
             "eval_starts": int(self.starts.in_box.sum()),
             "eval_box_low": self.starts.box_low.tolist(),
             "eval_box_high": self.starts.box_high.tolist(),
+            "eval_reference": ref,
             "basin": basin,
             **quantiles(basin, "basin"),
-            "basin_lqr": self.basin_lqr,
-            "basin_vs_lqr": None if vs is None else vs.tolist(),
-            **(quantiles(vs.tolist(), "basin_vs_lqr") if vs is not None else {}),
+            f"basin_{ref}": self.basin_lqr,
+            f"basin_vs_{ref}": None if vs is None else vs.tolist(),
+            **(quantiles(vs.tolist(), f"basin_vs_{ref}") if vs is not None else {}),
             "eval_settle_fraction": self.settle_fraction,
             "basin_settled": settled,
             **quantiles(settled, "basin_settled"),
-            "basin_settled_lqr": self.basin_settled_lqr,
+            f"basin_settled_{ref}": self.basin_settled_lqr,
+            "torque": torque,
+            **quantiles(torque, "torque"),
+            f"torque_{ref}": None if self.ref is None else float(self.torque(self.ref)),
             "eval_kicks": list(self.kicks),
             "kick_recovered": kicks.tolist(),
             "kick_recovered_rate": kicks.double().mean(0).tolist(),
         }
-        if self.held_lqr is not None:
-            out["kick_recovered_lqr"] = self.kick_recovered(self.held_lqr).tolist()
+        if self.goal_seconds is not None:
+            reach = [None if t != t else t for t in self.time_to_goal(self.members).tolist()]
+            out["eval_goal_seconds"] = self.goal_seconds
+            out["time_to_goal"] = reach
+            some = [t for t in reach if t is not None]  # members that held a start
+            out.update(quantiles(some, "time_to_goal") if some else
+                       {f"time_to_goal_{k}": None for k in ("median", "q10", "q90")})  # fmt: skip
+            if self.ref is not None:
+                t = float(self.time_to_goal(self.ref))
+                out[f"time_to_goal_{ref}"] = None if t != t else t
+        if self.ref is not None:
+            out[f"kick_recovered_{ref}"] = self.kick_recovered(self.ref.held).tolist()
         return out
 
 
@@ -147,7 +217,7 @@ def evaluation_env(src: PinocchioEnv, n: int) -> PinocchioEnv:
 def held_from(env_src: PinocchioEnv, controllers: list[tuple[Controller, int]],
               starts: TestStarts, seconds: float) -> list[torch.Tensor]:  # fmt: skip
     """Per (controller, copies): [copies, S] bool, each start held for ``seconds``."""
-    return [held for held, _ in closed_loops(env_src, controllers, starts, seconds)]
+    return [o.held for o in closed_loops(env_src, controllers, starts, seconds)]
 
 
 def settle_tolerance(starts: TestStarts, fraction: float) -> torch.Tensor:
@@ -163,10 +233,11 @@ def closed_loops(
     starts: TestStarts,
     seconds: float,
     tolerance: torch.Tensor | None = None,
-) -> list[tuple[torch.Tensor, torch.Tensor]]:
-    """Per (controller, copies): (held, settled) [copies, S] bool: each start held for
-    ``seconds``, and held with every |δx_i| ≤ ``tolerance`` [2 nv] at the end (settled is
-    held where ``tolerance`` is None).
+) -> list[Outcome]:
+    """Per (controller, copies): its :class:`Outcome` [copies, S]: each start held for
+    ``seconds`` (and, where the robot has a goal, in it from ``robot.goal_seconds`` on), and
+    held with every |δx_i| ≤ ``tolerance`` [2 nv] at the end (settled is held where
+    ``tolerance`` is None).
 
     All controllers' robots (copies × S each, copy-major) run as one batched env.
     """
@@ -183,14 +254,22 @@ def closed_loops(
         return torch.cat([f(x) for (f, _), x in zip(controllers, parts)])
 
     roll = closed_loop(env, controller, q0, v0, steps, reinit=False, record=False)
-    settled = roll.held
+    held, reach = roll.held, torch.zeros(len(roll.held), dtype=torch.float64)
+    if roll.last_outside is not None:  # in the goal for good by goal_seconds
+        entered = roll.last_outside + 1
+        held = held & (entered <= round(env.robot.goal_seconds / env.dt))
+        reach = torch.where(held, entered * env.dt, torch.nan)
+    settled = held
     if tolerance is not None:
         x_eq = torch.cat(equilibrium_state(env.robot))
         end = torch.cat((roll.q_last, roll.v_last), -1)
         offset = state_offset(ConfigurationSpace(env.robot.model), end, x_eq)
+        w = env.robot.wrapped_v  # angles that wrap (a swing-up's): their offset mod 2π
+        offset[:, w] = wrap(offset[:, w])
         settled = settled & (offset.abs() <= tolerance).all(-1)
-    parts = zip(roll.held.split(sizes), settled.split(sizes), controllers)
-    return [(h.reshape(c, s), z.reshape(c, s)) for h, z, (_, c) in parts]
+    torque = roll.effort / steps
+    cols = [x.split(sizes) for x in (held, settled, reach, torque)]
+    return [Outcome(*(x[i].reshape(c, s) for x in cols)) for i, (_, c) in enumerate(controllers)]
 
 
 def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basin:
@@ -219,7 +298,7 @@ def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: boo
     (ConfigError naming eval.seconds if the horizon is too short for the robot)."""
     steps = check_horizon(cfg.seconds, env.robot, env.dt)
     b, s = sum(c for _, c in controllers), len(starts.q)
-    reference = lqr_controller(env.robot, env.dt) if lqr else None
+    name, reference = reference_controller(env.robot, env.dt) if lqr else ("lqr", None)
     if reference is not None:
         controllers = [*controllers, (reference, 1)]
     threads = torch.get_num_threads()
@@ -230,13 +309,20 @@ def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: boo
         runs = closed_loops(env, controllers, starts, steps * env.dt, tolerance)
     finally:
         torch.set_num_threads(threads)
-    ref = runs.pop() if reference is not None else None
-    held, settled = (torch.cat(parts) for parts in zip(*runs))
-    return Basin(
-        starts, held, None if ref is None else ref[0][0], list(cfg.kicks),
-        round(steps * env.dt, 9), steps, settled, None if ref is None else ref[1][0],
-        float(cfg.settle_fraction),
-    )  # fmt: skip
+    ref = runs.pop().row(0) if reference is not None else None
+    members = Outcome(*(torch.cat([getattr(o, f.name) for o in runs]) for f in fields(Outcome)))
+    return Basin(starts, members, ref, name, list(cfg.kicks), round(steps * env.dt, 9), steps,
+                 float(cfg.settle_fraction), env.robot.goal_seconds)  # fmt: skip
+
+
+def reference_controller(robot, dt: float) -> tuple[str, Controller | None]:
+    """(name, controller) of the robot's model-based reference: the energy swing-up for a task
+    with a goal region (``reference``), else the LQR (``lqr``; None if it has none)."""
+    if robot.goal_seconds is not None:
+        from framework.control.energy import EnergySwingUp
+
+        return "reference", EnergySwingUp(robot, dt)
+    return "lqr", lqr_controller(robot, dt)
 
 
 def evaluate_run(result, figures: Path | None = None) -> dict:
@@ -253,5 +339,5 @@ def evaluate_run(result, figures: Path | None = None) -> dict:
     if figures is not None:
         from framework.control.basin_plot import basin_figure
 
-        basin_figure(basin, result.env.robot.state_names(), figures / "basin.png")
+        basin_figure(basin, result.env.robot.offset_names(), figures / "basin.png")
     return basin.summary()

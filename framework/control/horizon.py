@@ -59,4 +59,8 @@ def check_horizon(seconds: float, robot, dt: float) -> int:
     steps = max(1, round(seconds / dt))
     if steps * dt < shortest * (1 - 1e-9):
         raise ConfigError("eval.seconds", seconds, f"≥ {shortest:.3g} s ({rule})")
+    goal = robot.goal_seconds
+    if goal is not None and not steps * dt >= goal + shortest * (1 - 1e-9):
+        need = f"≥ {goal + shortest:.3g} s: the goal's {goal:g} s to reach it, then"
+        raise ConfigError("eval.seconds", seconds, f"{need} {shortest:.3g} s ({rule}) held")
     return steps

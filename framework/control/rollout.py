@@ -60,6 +60,11 @@ class Rollout:
     """[S, N, nu] torque after the env's clip."""
     failed: torch.Tensor | None = None
     """[S, N] bool: step k's next state failed."""
+    last_outside: torch.Tensor | None = None
+    """[N] (unrecorded rollouts of a robot with a :meth:`~framework.robot.Robot.goal`) the last
+    step whose next state was outside the goal region, −1 if none was."""
+    effort: torch.Tensor | None = None
+    """[N] (unrecorded rollouts) Σ_k mean_j |u_kj| over the steps simulated."""
 
     @property
     def held(self) -> torch.Tensor:
@@ -142,22 +147,28 @@ def closed_loop(
 
 def _until_failure(env: PinocchioEnv, controller: Controller, q0, v0, steps: int) -> Rollout:
     """:func:`closed_loop` without recording: the first failure step of each robot."""
-    n = env.batch_size[0]
+    n, robot = env.batch_size[0], env.robot
     q, v = q0.clone(), v0.clone()
     first = torch.full((n,), -1, dtype=torch.long)
+    goal = robot.goal(q, v) is not None
+    outside = torch.full((n,), -1, dtype=torch.long) if goal else None
+    effort = torch.zeros(n, dtype=torch.float64)
     live = torch.arange(n)
     with torch.no_grad():
         for k in range(steps):
-            u = torch.as_tensor(controller(env.robot.observation(q, v)), dtype=torch.float64)
+            u = torch.as_tensor(controller(robot.observation(q, v)), dtype=torch.float64)
             u = u.reshape(n, env.nu)[live]
             u = torch.maximum(torch.minimum(u, env.tau_max), -env.tau_max)
+            effort[live] += u.abs().mean(-1)
             ql, vl = q[live], v[live]
             q_next, v_next, _, failed = env.transition(ql, vl, u, reward=False)
             failed = failed | env.diverged(vl, u, q_next, v_next)
             first[live[failed]] = k
             ok = ~failed
+            if goal:
+                outside[live[ok & ~robot.goal(q_next, v_next)]] = k
             q[live[ok]], v[live[ok]] = q_next[ok], v_next[ok]
             live = live[ok]
             if len(live) == 0:
                 break
-    return Rollout(env.dt, first, q, v)
+    return Rollout(env.dt, first, q, v, last_outside=outside, effort=effort)

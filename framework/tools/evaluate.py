@@ -95,16 +95,17 @@ def _main(argv: list[str] | None) -> int:
         option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
         raise UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
     out.mkdir(parents=True, exist_ok=True)
-    basin_figure(basin, run.robot.state_names(), out / "basin.png")
+    basin_figure(basin, run.robot.offset_names(), out / "basin.png")
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
               **basin.summary()}  # fmt: skip
     atomic_write(out / "eval.json", lambda t: t.write_text(json.dumps(report, indent=2) + "\n"))
-    vs, lqr = report.get("basin_vs_lqr_median"), report["basin_lqr"]
+    ref = basin.reference
+    vs, lqr = report.get(f"basin_vs_{ref}_median"), report[f"basin_{ref}"]
     print(
         f"{PROG}: {len(basin.held)} member(s) × {report['eval_starts']} starts, "
         f"{cfg.seconds:g} s: basin (median) {report['basin_median']:.2f}"
-        + ("" if lqr is None else f", LQR {lqr:.2f}")
-        + ("" if vs is None else f", basin_vs_lqr (median) {vs:.2f}")
+        + ("" if lqr is None else f", {'LQR' if ref == 'lqr' else ref} {lqr:.2f}")
+        + ("" if vs is None else f", basin_vs_{ref} (median) {vs:.2f}")
         + f" → {out}/"
     )
     return 0

@@ -217,12 +217,13 @@ def _run(cfg: DictConfig) -> dict:
     except (RunDirError, CheckpointError, RecordError) as exc:
         _fail(exc, tc.debug)
     label = meta["experiment"] or f"{meta['robot']}/{meta['learner']}"
-    basin = summary.get("basin_vs_lqr_median")
+    ref = summary.get("eval_reference", "lqr")
+    basin = summary.get(f"basin_vs_{ref}_median")
     print(
         f"{label}: {tc.num_seeds} seed(s) × {tc.steps} steps in "
         f"{result.wall_time:.2f} s; success_rate {summary['success_rate']:.2f}; "
         f"failures (median) {summary['failures_median']:g}; "
-        + ("" if basin is None else f"basin_vs_lqr (median) {basin:.2f}; ")
+        + ("" if basin is None else f"basin_vs_{ref} (median) {basin:.2f}; ")
         + f"→ {run_dir}"
     )
     return summary

@@ -1,0 +1,356 @@
+"""SAC (Haarnoja et al. 2018) from TorchRL's parts: off-policy, for the swing-up tasks.
+
+``torchrl.objectives.SACLoss`` (twin Q, learned entropy temperature α, TD(0) target) on a
+``ProbabilisticActor`` (TanhNormal over ±u_max) behind TorchRL's ``ObservationNorm`` and two
+``ValueOperator`` Q-nets on the same normalisation; ``SoftUpdate`` moves the target Q-nets;
+transitions are kept in a TorchRL ``ReplayBuffer`` over a ``LazyTensorStorage``. Every member
+has its own nets (:class:`~learners.mlp.BatchedMLP`), its own α and learns from its own K robots
+(``num_envs``):
+after ``warmup_steps`` control steps of uniform actions, it takes ``replay_ratio`` Adam steps per
+env-step, each on a minibatch drawn from its own robots' transitions.
+
+Member b's exploration noise, warm-up actions, minibatch indices and the loss's reparametrised
+draws come from its own generators (TorchRL would draw the last two from the global one), and
+its loss terms are its own (the sum over members of each member's mean), so a member learns the
+same in a batch as alone.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from tensordict.nn import NormalParamExtractor, TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import LazyTensorStorage, ReplayBuffer
+from torchrl.data.replay_buffers.samplers import Sampler
+from torchrl.envs.transforms import ObservationNorm
+from torchrl.modules import ProbabilisticActor, ValueOperator
+from torchrl.objectives import SACLoss, SoftUpdate, ValueEstimators
+
+from framework.errors import ConfigError
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from framework.seeding import member_generator
+from learners.member_tanh_normal import MemberTanhNormal
+from learners.mlp import ACTIVATIONS, BatchedMLP
+from learners.mlp_policy import MLPPolicy, member_policy
+from learners.noise import NoiseTable
+
+ACTOR_STREAM, Q_STREAMS, SAMPLER_STREAM, LOSS_STREAM, WARMUP_STREAM = 31, (32, 33), 34, 35, 36
+CURVES = ("step", "reward", "alpha", "entropy", "loss_actor", "loss_qvalue")
+"""Recorded every ``curve_every`` updates: its control step, per member the mean reward of the
+minibatch, α, the entropy estimate −log π, and the actor and Q losses."""
+KEYS = ("observation", "action", ("next", "observation"), ("next", "reward"),
+        ("next", "terminated"), ("next", "done"))  # fmt: skip
+"""What a transition stores: all that SACLoss reads."""
+
+
+@dataclass
+class SACConfig(LearnerConfig):
+    """Soft actor-critic; one policy, two Q-nets and one α per seed, K robots each."""
+
+    name: str = "sac"
+    gamma: float = 0.99
+    """Discount factor γ, in (0, 1)."""
+    tau: float = 0.005
+    """SoftUpdate's rate: θ_target ← (1 − τ) θ_target + τ θ after each Adam step, in (0, 1]."""
+    lr: float = 1e-3
+    """Adam's learning rate (actor, Q-nets and α)."""
+    batch_size: int = 256
+    """Transitions of one member per Adam step."""
+    buffer_size: int = 100_000
+    """Transitions kept per member (its K robots' together), ≥ batch_size."""
+    replay_ratio: float = 1.0
+    """Adam steps per env-step of a member (K env-steps per control step), > 0."""
+    warmup_steps: int = 500
+    """Control steps of uniform random actions before the first update (≥ 1)."""
+    hidden: list[int] = field(default_factory=lambda: [64, 64])
+    """Hidden layer widths of the actor and of each Q-net."""
+    activation: str = "relu"
+    """Hidden activation: tanh, relu, elu, silu or softplus."""
+    alpha_init: float = 1.0
+    """The entropy temperature α at the start (> 0); learned toward the target entropy."""
+    target_entropy: float | None = None
+    """The entropy α is tuned toward; null: −nu (TorchRL's "auto")."""
+    u_max: list[float] | None = None
+    """Action bound per joint (the TanhNormal's ±u_max); null: the robot's effort limit."""
+    curve_every: int = 50
+    """Record the learning curves every this many updates."""
+
+    def validate(self) -> None:
+        """Refuse values outside SAC's domain."""
+        p = "learner"
+        if not (0.0 < self.gamma < 1.0):
+            raise ConfigError(f"{p}.gamma", self.gamma, "0 < value < 1")
+        if not (0.0 < self.tau <= 1.0):
+            raise ConfigError(f"{p}.tau", self.tau, "0 < value ≤ 1")
+        for name in ("lr", "alpha_init", "replay_ratio"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v > 0):
+                raise ConfigError(f"{p}.{name}", v, "a finite number > 0")
+        if self.batch_size < 1:
+            raise ConfigError(f"{p}.batch_size", self.batch_size, "an integer ≥ 1")
+        if self.buffer_size < self.batch_size:
+            raise ConfigError(f"{p}.buffer_size", self.buffer_size,
+                              f"an integer ≥ learner.batch_size = {self.batch_size}")  # fmt: skip
+        for name in ("warmup_steps", "curve_every"):
+            if getattr(self, name) < 1:
+                raise ConfigError(f"{p}.{name}", getattr(self, name), "an integer ≥ 1")
+        if self.activation not in ACTIVATIONS:
+            raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
+        if not self.hidden or min(self.hidden) < 1:
+            raise ConfigError(f"{p}.hidden", list(self.hidden), "a list of widths ≥ 1")
+
+
+class QNet(nn.Module):
+    """Q(x, a) [B, …] = MLP((x − loc)/scale, a/u_max): member b's Q-net on its rows, behind the
+    actor's ObservationNorm (held by reference: its buffers are not the Q-net's weights)."""
+
+    def __init__(self, mlp: BatchedMLP, u_max: torch.Tensor, norm: ObservationNorm):
+        super().__init__()
+        self.mlp, self.u_max, self._norm = mlp, u_max, (norm,)
+
+    def forward(self, observation: torch.Tensor, action: torch.Tensor) -> torch.Tensor:
+        """[B, …, d], [B, …, nu] → [B, …]."""
+        norm = self._norm[0]
+        x = (observation - norm.loc) / norm.scale
+        return self.mlp(torch.cat((x, action / self.u_max), -1)).squeeze(-1)
+
+
+class MemberSampler(Sampler):
+    """TorchRL sampler of [B, mb] transitions: member b's from its own robots and generator.
+
+    The storage holds one control step's [B, K] transitions per item; member b's minibatch is
+    (step, robot) pairs drawn uniformly from the steps stored, with its own generator.
+    """
+
+    def __init__(self, generators: list[torch.Generator], num_envs: int):
+        super().__init__()
+        self.generators, self.num_envs = generators, num_envs
+
+    def sample(self, storage, batch_size: int):
+        """Index (steps [B, mb], members [B, mb], robots [B, mb]) into the storage, and {}."""
+        n, b = len(storage), len(self.generators)
+        flat = torch.stack([torch.randint(n * self.num_envs, (batch_size,), generator=g)
+                            for g in self.generators])  # fmt: skip
+        members = torch.arange(b)[:, None].expand(b, batch_size)
+        return (flat // self.num_envs, members, flat % self.num_envs), {}
+
+    def _empty(self) -> None:
+        pass
+
+    def dumps(self, path) -> None:  # the generators are saved with the learner's state
+        pass
+
+    def loads(self, path) -> None:
+        pass
+
+    def state_dict(self) -> dict:
+        """The generators' states."""
+        return {"generators": [g.get_state() for g in self.generators]}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+        for g, s in zip(self.generators, state["generators"]):
+            g.set_state(s)
+
+
+@LEARNERS.register("sac")
+class SAC(Learner):
+    """B independent SAC agents (TorchRL's SACLoss, SoftUpdate, ReplayBuffer), K robots each."""
+
+    config_class = SACConfig
+    pools_envs = True
+
+    def __init__(self, cfg: SACConfig, env: EnvInfo):
+        super().__init__(cfg, env)
+        cfg.validate()
+        b, k, d, nu = env.batch_size, env.num_envs, env.obs_dim, env.action_dim
+        self.b, self.k, self.nu, self.gamma = b, k, nu, cfg.gamma
+        f64 = torch.float64
+        u_max = env.action_max if cfg.u_max is None else torch.tensor(cfg.u_max, dtype=f64)
+        self.register_buffer("u_max", torch.as_tensor(u_max, dtype=f64).reshape(-1).expand(nu))
+        self.norm = ObservationNorm(loc=torch.zeros(d, dtype=f64), scale=torch.ones(d, dtype=f64),
+                                    in_keys=["observation"], out_keys=["observation_norm"],
+                                    standard_normal=True)  # fmt: skip
+        sizes = [d, *cfg.hidden]
+        self.actor_net = BatchedMLP(env.seeds, [*sizes, 2 * nu], cfg.activation, ACTOR_STREAM)
+        params = TensorDictModule(
+            nn.Sequential(self.actor_net, NormalParamExtractor()),
+            in_keys=["observation_norm"],
+            out_keys=["loc", "scale"],
+        )
+        self.loss_noise = [member_generator(s, LOSS_STREAM) for s in env.seeds]
+        self.actor = ProbabilisticActor(
+            TensorDictSequential(self.norm, params), in_keys=["loc", "scale"],
+            distribution_class=MemberTanhNormal,
+            distribution_kwargs={"low": -self.u_max, "high": self.u_max, "noise": self._eps},
+        )  # fmt: skip
+        q_nets = [ValueOperator(QNet(BatchedMLP(env.seeds, [d + nu, *cfg.hidden, 1],
+                                                cfg.activation, s), self.u_max, self.norm),
+                                in_keys=["observation", "action"]) for s in Q_STREAMS]  # fmt: skip
+        # a list of two Q-nets: TorchRL stacks their own (per-member) weights; one net expanded
+        # would be re-drawn from the global generator over all members at once
+        self.loss = SACLoss(self.actor, q_nets, num_qvalue_nets=2, loss_function="l2",
+                            alpha_init=cfg.alpha_init, reduction="none",
+                            target_entropy=-float(nu) if cfg.target_entropy is None
+                            else cfg.target_entropy, scalar_output_mode="exclude")  # fmt: skip
+        self.loss.make_value_estimator(ValueEstimators.TD0, gamma=cfg.gamma)
+        self.loss.target_entropy  # noqa: B018 - registers its buffer now (a checkpoint holds it)
+        # one α per member: SACLoss's scalar log α, given the members' dim (its terms broadcast)
+        self.loss.log_alpha = nn.Parameter(torch.full((b, 1), math.log(cfg.alpha_init), dtype=f64))
+        self.target = SoftUpdate(self.loss, tau=cfg.tau)
+        self.params = [p for p in self.loss.parameters() if p.requires_grad]
+        self.optimizer = torch.optim.Adam(self.params, lr=cfg.lr, foreach=True)
+        self.samplers = [member_generator(s, SAMPLER_STREAM) for s in env.seeds]
+        steps = max(1, cfg.buffer_size // k)  # control steps kept: K transitions each
+        self.buffer = ReplayBuffer(storage=LazyTensorStorage(steps),
+                                   sampler=MemberSampler(self.samplers, k),
+                                   batch_size=cfg.batch_size)  # fmt: skip
+        self.noise = NoiseTable(env.seeds, nu * k)
+        self.warmup = [member_generator(s, WARMUP_STREAM) for s in env.seeds]
+        self.steps = 0  # control steps stored
+        self.updates = 0
+        self.credit = 0.0  # Adam steps owed (replay_ratio × K per control step)
+        self.history: list[torch.Tensor] = []
+        self.last_losses: dict[str, float] = {}
+
+    def _eps(self, shape: torch.Size) -> torch.Tensor:
+        """ε [B, …] for the loss's reparametrised draws: member b's from its own generator."""
+        return torch.stack([torch.randn(shape[1:], generator=g, dtype=torch.float64)
+                            for g in self.loss_noise])  # fmt: skip
+
+    def bind(self, env) -> SAC:
+        """Normalise by the robot's equilibrium (and its start box, where the observation is
+        (q, v))."""
+        from framework.starts import box, equilibrium_state
+
+        q, v = equilibrium_state(env.robot)
+        centre = env.robot.observation(q[None], v[None])[0]
+        lo, hi = box(env.robot, None, None, "robot.start_box")
+        half = ((hi - lo) / 2).clamp_min(1e-3)
+        if half.shape == centre.shape:
+            self.norm.scale.copy_(half)
+        else:  # a swing-up's (…, cos θ, sin θ, …, v): its rates by the box's, the rest as they are
+            self.norm.scale[-len(v) :].copy_(half[len(v) :])
+        self.norm.loc.copy_(centre)
+        return self
+
+    def _normalise(self, obs: torch.Tensor) -> torch.Tensor:
+        """ObservationNorm's standard_normal map (x − loc)/scale on its public buffers."""
+        return (obs - self.norm.loc) / self.norm.scale
+
+    def _loc_scale(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        loc, scale = NormalParamExtractor()(self.actor_net(self._normalise(obs)))
+        return loc, scale
+
+    def policy(self, obs: torch.Tensor) -> torch.Tensor:
+        """The mean action u_max·tanh(loc(x)) [B, …, nu]: no sampling."""
+        return self.u_max * torch.tanh(self._loc_scale(obs)[0])
+
+    def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
+        """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
+        behind its ObservationNorm."""
+        zero = torch.zeros(self.nu, dtype=torch.float64)
+        return member_policy(self.actor_net, member, self.nu, self.norm.loc, self.norm.scale,
+                             zero, self.u_max, limit)  # fmt: skip
+
+    def act(self, td: TensorDictBase) -> TensorDictBase:
+        """a = u_max·tanh(loc + scale·n), n from each member's noise; uniform actions over
+        ±u_max during the warm-up."""
+        obs = td.get("observation")
+        loc, scale = self._loc_scale(obs.view(self.b, self.k, -1))
+        n = self.noise.next().view(self.b, self.k, self.nu)
+        a = self.u_max * torch.tanh(loc + scale * n)
+        if self.steps < self.cfg.warmup_steps:
+            a = torch.stack([(2 * torch.rand(self.k, self.nu, generator=g, dtype=torch.float64)
+                              - 1) * self.u_max for g in self.warmup])  # fmt: skip
+        a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
+        td.update({"action": a.reshape(-1, self.nu), "noise": n.reshape(-1, self.nu),
+                   "state_value": torch.zeros(self.b * self.k, dtype=torch.float64),
+                   "noise_std": scale.mean(-1).reshape(-1)})  # fmt: skip
+        return td
+
+    def update(self, td: TensorDictBase) -> TensorDictBase:
+        """Store the transitions; after the warm-up, take the Adam steps owed."""
+        b, k = self.b, self.k
+        reward = td.get(("next", "reward")).reshape(b, k)
+        failed = td.get(("next", "terminated")).reshape(b, k)
+        nxt = td.get(("next", "observation")).reshape(b, k, -1)
+        finite = torch.isfinite(reward) & torch.isfinite(nxt).all(-1)
+        item = TensorDict({
+            "observation": td.get("observation").reshape(b, k, -1),
+            "action": td.get("action").reshape(b, k, -1),
+            ("next", "observation"): torch.where(finite[..., None], nxt, 0.0),
+            ("next", "reward"): torch.where(finite, reward, 0.0),
+            ("next", "terminated"): failed | ~finite, ("next", "done"): failed | ~finite,
+        }, batch_size=[b, k])  # fmt: skip
+        self.buffer.extend(item.unsqueeze(0))  # one item: this control step's [B, K]
+        self.steps += 1
+        td.set("td_error", torch.zeros(b * k, dtype=torch.float64))
+        if self.steps < self.cfg.warmup_steps:
+            return td
+        self.credit += self.cfg.replay_ratio * k
+        while self.credit >= 1.0:
+            self.credit -= 1.0
+            self._learn()
+        return td
+
+    def _learn(self) -> None:
+        """One Adam step of every member on its own minibatch, then the soft target update."""
+        batch = self.buffer.sample()
+        with torch.enable_grad():  # the online loop runs under no_grad
+            terms = self.loss(batch)
+            means = {key: terms.get(key).mean() for key in ("loss_actor", "loss_qvalue",
+                                                           "loss_alpha")}  # fmt: skip
+            self.optimizer.zero_grad(set_to_none=True)
+            (sum(means.values()) * self.b).backward()  # each member's own mean
+        self.optimizer.step()
+        self.target.step()
+        self.updates += 1
+        if self.updates % self.cfg.curve_every == 0:
+            self._record(batch, terms)
+
+    def _record(self, batch: TensorDict, terms: TensorDict) -> None:
+        b = self.b
+        step = torch.full((b,), float(self.steps), dtype=torch.float64)
+        reward = batch.get(("next", "reward")).mean(1)
+        alpha = self.loss.log_alpha.detach().exp().reshape(b)
+        with torch.no_grad():
+            dist = self.actor.get_dist(batch.select("observation"))
+            entropy = -dist.rsample_and_log_prob()[1].mean(1)
+        rows = (step, reward, alpha, entropy, terms.get("loss_actor").detach().mean(1),
+                terms.get("loss_qvalue").detach().mean(1))  # fmt: skip
+        self.history.append(torch.stack(rows))
+
+    def learning_curves(self) -> dict[str, torch.Tensor]:
+        """Every ``curve_every`` updates (:data:`CURVES`)."""
+        if not self.history:
+            return {}
+        rows = torch.stack(self.history)
+        return {name: rows[:, i] for i, name in enumerate(CURVES)}
+
+    def get_extra_state(self) -> dict:
+        """Adam's state, the replay buffer, the counters and the generators."""
+        return {
+            "optimizer": copy.deepcopy(self.optimizer.state_dict()),
+            "buffer": copy.deepcopy(self.buffer.state_dict()),
+            "steps": self.steps, "updates": self.updates, "credit": self.credit,
+            "history": torch.stack(self.history) if self.history else None,
+            "generators": [[g.get_state() for g in gens] for gens in
+                           (self.samplers, self.loss_noise, self.warmup)],
+        }  # fmt: skip
+
+    def set_extra_state(self, state: dict) -> None:
+        """Inverse of :meth:`get_extra_state`."""
+        self.optimizer.load_state_dict(state["optimizer"])
+        self.buffer.load_state_dict(state["buffer"])
+        self.steps, self.updates, self.credit = state["steps"], state["updates"], state["credit"]
+        history = state["history"]
+        self.history = [] if history is None else list(history.unbind(0))
+        for gens, states in zip((self.samplers, self.loss_noise, self.warmup), state["generators"]):
+            for g, s in zip(gens, states):
+                g.set_state(s)

@@ -1,0 +1,101 @@
+"""SAC from TorchRL's parts: its loss is SACLoss's, members are independent, resume is exact."""
+
+from __future__ import annotations
+
+import copy
+
+import pytest
+import torch
+from tensordict import TensorDict
+
+from framework.errors import ConfigError
+from framework.trainer import build, train
+from tests.conftest import train_config
+
+SAC = ("learner=sac", "robot.task=swingup", "env.dt=0.05", "learner.warmup_steps=8",
+       "learner.batch_size=16", "learner.hidden=[16,16]", "learner.curve_every=4",
+       "eval.enabled=false")  # fmt: skip
+
+
+def batch(b: int, mb: int, g: torch.Generator) -> TensorDict:
+    f64 = torch.float64
+    obs = lambda: torch.randn(b, mb, 3, generator=g, dtype=f64)  # noqa: E731
+    return TensorDict({
+        "observation": obs(), "action": (torch.rand(b, mb, 1, generator=g, dtype=f64) - 0.5) * 8,
+        ("next", "observation"): obs(), ("next", "reward"): torch.rand(b, mb, generator=g,
+                                                                          dtype=f64),
+        ("next", "terminated"): torch.zeros(b, mb, dtype=torch.bool),
+        ("next", "done"): torch.zeros(b, mb, dtype=torch.bool),
+    }, batch_size=[b, mb])  # fmt: skip
+
+
+def member(p: torch.Tensor, i: int) -> torch.Tensor:
+    """Member i's part of a parameter: the Q-nets' are [2, B, …] (4 dims), the others [B, …]."""
+    return p[:, i] if p.dim() == 4 else p[i]
+
+
+def test_the_loss_is_sac_loss_on_torchrls_own_draws():
+    # one member: its per-member α [1, 1] and ε from its own generator against TorchRL's
+    # scalar-α arithmetic on the ε torch's global generator gives
+    env, sac = build(train_config(*SAC))
+    sac.bind(env)
+    g = torch.Generator().manual_seed(5)
+    with torch.no_grad():
+        for p in sac.params:
+            p.normal_(generator=g).mul_(0.3)
+    data = batch(1, 32, g)
+    sac.loss_noise[0].manual_seed(11)
+    ours = sac.loss(data.clone())
+    sac.actor.module[-1].distribution_kwargs["noise"] = None  # TanhNormal's own draw
+    torch.manual_seed(11)
+    theirs = sac.loss(data.clone())
+    for key in ("loss_actor", "loss_qvalue", "loss_alpha"):
+        assert torch.allclose(ours[key], theirs[key], rtol=1e-12, atol=1e-12), key
+    assert ours["loss_qvalue"].shape == (1, 32)
+
+
+def test_a_member_learns_the_same_in_a_batch_as_alone():
+    opts = (*SAC, "sim_time=4", "num_envs=2", "log.members=2")
+    pair = train(train_config(*opts, "seed=3", "num_seeds=2"))
+    alone = train(train_config(*opts, "seed=4"))
+    assert pair.learner.updates == alone.learner.updates > 0
+    for p_b, p_a in zip(pair.learner.params, alone.learner.params):
+        assert torch.allclose(member(p_b, 1), member(p_a, 0), rtol=0, atol=1e-10)
+    assert torch.allclose(pair.log[:, 1], alone.log[:, 0], rtol=0, atol=1e-9)
+
+
+def test_a_resumed_run_equals_the_uninterrupted_one_with_its_replay_buffer():
+    cfg = train_config(*SAC, "sim_time=3", "num_seeds=2", "checkpoint_every=25")
+    saved = []
+    full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
+    resumed = train(cfg, resume=saved[0])
+    assert saved[0]["step"] == 25 and full.learner.updates > 25 - 8
+    assert torch.equal(full.log[25:], resumed.log[25:])
+    for a, b in zip(full.learner.params, resumed.learner.params):
+        assert torch.equal(a, b)
+    curves, again = full.learner.learning_curves(), resumed.learner.learning_curves()
+    assert curves.keys() == again.keys() and all(torch.equal(curves[k], again[k]) for k in curves)
+
+
+def test_the_deterministic_policy_is_the_mean_action_and_exports_as_it_is():
+    env, sac = build(train_config(*SAC, "num_seeds=2"))
+    sac.bind(env)
+    g = torch.Generator().manual_seed(2)
+    with torch.no_grad():
+        sac.actor_net.weights[-1].normal_(generator=g)
+    obs = torch.randn(2, 6, 3, generator=g, dtype=torch.float64)
+    u = sac.policy(obs)
+    dist = sac.actor.get_dist(TensorDict({"observation": obs}, batch_size=[2, 6]))
+    assert torch.allclose(u, dist.deterministic_sample, rtol=1e-12, atol=1e-12)
+    exported = sac.export_policy(1, torch.tensor([5.0], dtype=torch.float64))
+    assert torch.allclose(exported(obs[1]), u[1], rtol=1e-12, atol=1e-12)
+
+
+@pytest.mark.parametrize("field, value, allowed", [
+    ("tau", "0", "0 < value ≤ 1"), ("tau", "1.5", "0 < value ≤ 1"),
+    ("gamma", "1.0", "0 < value < 1"), ("replay_ratio", "0", "> 0"),
+    ("buffer_size", "8", "≥ learner.batch_size"),
+])  # fmt: skip
+def test_bad_sac_fields_are_refused_naming_the_field(field, value, allowed):
+    with pytest.raises(ConfigError, match=f"learner.{field}=.*{allowed}"):
+        build(train_config(*SAC, f"learner.{field}={value}"))
