@@ -179,3 +179,23 @@ def test_a_swingup_is_a_subclass_of_its_balance_robot():
     assert isinstance(robot, SwingUp) and isinstance(robot, ROBOTS.get("cartpole"))
     x = torch.tensor([[2.5, 0.0], [0.0, 1.0]], dtype=torch.float64)
     assert robot.failure(x, torch.zeros(2, 2)).tolist() == [True, False]  # the track only
+
+
+def test_learner_reference_is_the_energy_reference_row_of_the_evaluation():
+    from framework.control.evaluation import evaluate_run
+    from framework.trainer import train
+
+    cfg = train_config("learner=reference", "robot.task=swingup", "env.dt=0.05", "sim_time=2",
+                       "num_seeds=2", "eval.seconds=15", "eval.grid_points=5")  # fmt: skip
+    s = evaluate_run(train(cfg))
+    assert s["eval_reference"] == "reference"
+    assert s["basin"] == [s["basin_reference"]] * 2 and s["basin_reference"] > 0.9
+    assert s["basin_vs_reference"] == [1.0, 1.0]
+    assert s["time_to_goal"] == [s["time_to_goal_reference"]] * 2
+
+
+def test_learner_reference_refuses_a_balance_task():
+    from framework.trainer import train
+
+    with pytest.raises(ConfigError, match="robot.task"):
+        train(train_config("learner=reference", "sim_time=0.1", "eval.enabled=false"))
