@@ -44,6 +44,7 @@ from framework.env import PinocchioEnv
 from framework.errors import ConfigError
 from framework.robot import ROBOTS
 from framework.starts import START_MODES, StartConfig, StartDistribution
+from framework.tasks import task_class
 
 NAMESPACE = "pinrl"
 EPISODE_STEPS = 1000
@@ -77,7 +78,8 @@ def build(robot: str, num_envs: int, kwargs: dict[str, Any]) -> tuple[PinocchioE
     except OmegaConfBaseException as exc:
         key = getattr(exc, "key", None) or next(iter(kwargs), "robot")
         raise ConfigError(str(key), kwargs.get(key), str(exc).splitlines()[0]) from None
-    instance = cls(OmegaConf.to_object(cfg))
+    robot_cfg = OmegaConf.to_object(cfg)
+    instance = task_class(cls, robot_cfg.task, robot)(robot_cfg)  # robot.task: its task's class
     start = StartDistribution(StartConfig(mode=starts), instance, list(range(num_envs)))
     env = PinocchioEnv(instance, num_envs, env_cfg.dt, env_cfg.integrator, env_cfg.substeps,
                        env_cfg.parallel_threshold, env_cfg.max_acceleration, start)  # fmt: skip

@@ -10,7 +10,9 @@ Python loop per env, no subprocesses), built from the same ``make`` kwargs as
   holding torques, as pinrl's ``learner.action_offset=equilibrium`` with its ``u_max``);
 - an env whose episode ends (the robot's failure, or the time limit) is reset in the same step:
   its ``obs`` is the new start, ``infos[i]["terminal_observation"]`` the state reached, and
-  ``infos[i]["TimeLimit.truncated"]`` tells a time limit from a failure;
+  ``infos[i]["TimeLimit.truncated"]`` tells a time limit from a failure; the time limit is
+  ``max_episode_steps``, by default the task's own (a swing-up's ``episode_seconds``, as in
+  ``pinrl-train``), else none;
 - episodes start as :mod:`framework.gym`'s do (the first at the initial state, then the
   re-initial one, or drawn from the start box); env i of ``seed(s)`` takes seed s + i.
 
@@ -45,6 +47,9 @@ class PinocchioVecEnv(VecEnv):
         self.render_mode = None  # SB3 asks every env for it
         super().__init__(num_envs, observation_box(self.sim.obs_dim),
                          spaces.Box(-1.0, 1.0, shape=(nu,), dtype=np.float32))  # fmt: skip
+        episode = self.sim.robot.episode_seconds  # the task's time limit (a swing-up's)
+        if max_episode_steps is None and episode is not None:
+            max_episode_steps = max(1, round(episode / self.sim.dt))
         self.max_episode_steps = max_episode_steps
         self._q, self._v = self.sim.q_init.clone(), self.sim.v_init.clone()
         self._steps = np.zeros(num_envs, dtype=np.int64)

@@ -8,7 +8,8 @@
   (``num_envs`` robots per seed in one batched env, as pinrl's members have);
 - the budget is pinrl's: ``sim_time / dt`` control steps of every one of the ``num_envs``
   robots (SB3 finishes its last rollout, so it may take up to one rollout more: reported);
-  an episode ends only at a failure, as in pinrl's training;
+  an episode ends at a failure, or at the task's time limit (a swing-up's), as in pinrl's
+  training;
 - SB3's own defaults (``MlpPolicy``, ``device=cpu``), the seed as SB3's ``seed``, and the
   ``--sb3`` hyperparameters (Python literals, e.g. ``--sb3 gamma=0.98``).
 
@@ -190,11 +191,17 @@ def run(algo: str, cfg: TrainConfig, extra: dict, out: Path, experiment: str | N
     }
 
 
+def vs_key(summary: dict) -> str:
+    """The summary's basin ratio: ``basin_vs_lqr``, or ``basin_vs_reference`` on a swing-up."""
+    return f"basin_vs_{summary.get('eval_reference') or 'lqr'}"
+
+
 def report(summary: dict, command: str) -> str:
     """baseline.md: the dated command and the run's row (success, basin, wall)."""
     import datetime
 
-    vs = summary.get("basin_vs_lqr") or []
+    key = vs_key(summary)
+    vs = summary.get(key) or []
     median = f"{float(np.median(vs)):.2f}" if vs else "–"
     n = summary["num_seeds"]
     return (
@@ -202,7 +209,7 @@ def report(summary: dict, command: str) -> str:
         f"Measured {datetime.date.today().isoformat()} with SB3 {summary['sb3_version']}:\n\n"
         f"```bash\n{command}\n```\n\n"
         "| robot | task (preset) | learner | K robots per seed | simulated s | seeds | success "
-        "| median basin_vs_lqr | wall s (all seeds) |\n| --- | --- | --- | ---: | ---: | --- "
+        f"| median {key} | wall s (all seeds) |\n| --- | --- | --- | ---: | ---: | --- "
         "| ---: | ---: | ---: |\n"
         f"| {summary['robot']} | {summary['experiment']} | {summary['learner']} | "
         f"{summary['num_envs']} | {summary['sim_time_taken']:g} | {summary['seeds'][0]}–"
@@ -258,10 +265,11 @@ def _main(argv: list[str] | None) -> int:
     atomic_write(out / "baseline.md", lambda tmp: tmp.write_text(report(summary, command)))
     atomic_write(out / "summary.json",
                  lambda tmp: tmp.write_text(json.dumps(summary, indent=2) + "\n"))  # fmt: skip
-    basin = summary.get("basin_vs_lqr")
+    key = vs_key(summary)
+    basin = summary.get(key)
     median = "–" if not basin else f"{float(np.median(basin)):.2f}"
     print(f"{PROG}: sb3 {args.algo} on {cfg.robot.name}, {cfg.num_seeds} seed(s): success "
-          f"{summary['success_rate']:.2f}, median basin_vs_lqr {median}, wall "
+          f"{summary['success_rate']:.2f}, median {key} {median}, wall "
           f"{summary['wall_time']:.1f} s → {out / 'summary.json'}")  # fmt: skip
     return 0
 

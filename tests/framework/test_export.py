@@ -303,3 +303,24 @@ def test_exported_c_controller_alone_balances_from_starts_spread_over_the_grid(
     summary = json.loads((balance_run_dir / "summary.json").read_text())
     assert held_c.double().mean().item() == pytest.approx(summary["basin"][0])
     assert summary["basin_vs_lqr"][0] >= 0.8  # and that is ≥ 80 % of the LQR's
+
+
+def test_a_swingup_sac_policy_exports_as_c_equal_to_the_torch_policy(tmp_path):
+    # the swing-up's observation (cos θ, sin θ, θ̇) and SAC's mean action u_max·tanh(loc(x))
+    opts = ("learner=sac", "robot.task=swingup", "env.dt=0.05", "sim_time=3", "log.members=1",
+            "learner.warmup_steps=20", "learner.batch_size=16", "learner.hidden=[16,16]",
+            "eval.enabled=false", "log.figures=false")  # fmt: skip
+    result = train(train_config(*opts, "num_seeds=2"))
+    write_run(result, tmp_path / "run", {"robot": "pendulum", "learner": "sac",
+                                         "experiment": "test"})  # fmt: skip
+    out = tmp_path / "export"
+    assert export.main([str(tmp_path / "run"), "--format", "c", "--member", "1",
+                        "--out", str(out)]) == 0  # fmt: skip
+    g = torch.Generator().manual_seed(2)
+    theta = (torch.rand(500, generator=g, dtype=torch.float64) * 2 - 1) * torch.pi
+    rate = torch.randn(500, generator=g, dtype=torch.float64) * 4
+    x = torch.stack((torch.cos(theta), torch.sin(theta), rate), -1)
+    expected = member_policy(load_run(tmp_path / "run"), 1)(x)
+    assert expected.abs().max() > 0.1  # a policy that acts, not one that is zero
+    err = (load_c_policy(out, obs_dim=3)(x) - expected).abs().max().item()
+    assert err <= 1e-9, err
