@@ -1,12 +1,13 @@
-"""``pinrl-presets``: every pendulum preset trained over the same seeds, its basin beside the LQR.
+"""``pinrl-presets``: every pendulum preset trained over the same seeds, its basin beside the LQR
+(balance tasks) or the energy reference (swing-ups: ``basin_vs_ref`` is ``basin_vs_reference``).
 
 For each preset: ``num_seeds`` seeds as one batch, the paper's success (no failure in the
 last half of the run, from the preset's own starts), then the evaluation of every run
 (:mod:`framework.control.evaluation`: each seed's deterministic policy from the 121 starts of
 the pendulum's box, and ±k kicks from upright). ``--at`` evaluates the same runs at earlier
 simulated times too, from their checkpoints. Writes ``presets.md`` (dated, with the command),
-``presets.json`` and ``presets.png`` (the spread of basin_vs_lqr per preset) into ``--out``,
-and ``learners.md``: the learner × robot table (success, median basin_vs_lqr, env-steps to
+``presets.json`` and ``presets.png`` (the spread of basin_vs_ref per preset) into ``--out``,
+and ``learners.md``: the learner × robot table (success, median basin_vs_ref, env-steps to
 success, wall as a ratio to the paper's learner, ``paper_pendulum``, run in the same call on the
 same seeds; it is added first if ``--presets`` lacks it).
 """
@@ -73,18 +74,22 @@ def row(preset: str, seeds: int, seed: int, kick: float, at: list[float],
            "env_steps_to_success": steps_to_success(result), "wall_s": result.wall_time,
            "at": {}}  # fmt: skip
     for t, s in [*sorted(earlier.items()), (cfg.sim_time, final)]:
-        vs = np.array(s["basin_vs_lqr"], dtype=float)
-        kick = np.array([k[0] for k in s["kick_recovered"]], dtype=bool)
-        kick_learned = float(kick[learned.numpy()].mean()) if learned.any() else None
+        ref = s["eval_reference"]
+        vs = np.array(s[f"basin_vs_{ref}"], dtype=float)
+        kick = np.array([k[0] for k in s.get("kick_recovered", [])], dtype=bool)
+        kick_learned = float(kick[learned.numpy()].mean()) if learned.any() and len(kick) else None
         out["at"][f"{t:g}"] = {
+            "reference": ref,
             "basin_median": s["basin_median"],
-            "basin_vs_lqr": vs.tolist(),
-            "basin_vs_lqr_median": float(np.median(vs)),
-            "basin_vs_lqr_q10": float(np.quantile(vs, 0.1)),
+            "basin_vs_ref": vs.tolist(),
+            "basin_vs_ref_median": float(np.median(vs)),
+            "basin_vs_ref_q10": float(np.quantile(vs, 0.1)),
             "reach_target": float((vs >= TARGET).mean()),
             "kick_recovered_learned": kick_learned,
-            "kick_recovered_all": float(kick.mean()),
-            "basin_lqr": s["basin_lqr"],
+            "kick_recovered_all": float(kick.mean()) if len(kick) else None,
+            "basin_ref": s[f"basin_{ref}"],
+            "time_to_goal_median": s.get("time_to_goal_median"),
+            "time_to_goal_reference": s.get("time_to_goal_reference"),
         }
     return out
 
@@ -104,11 +109,11 @@ def steps_to_success(result) -> float | None:
 
 
 def learner_table(rows: list[dict]) -> list[str]:
-    """Learner × robot: success, median basin_vs_lqr, env-steps to success, wall ratio."""
+    """Learner × robot: success, median basin_vs_ref, env-steps to success, wall ratio."""
     paper = next(r for r in rows if r["preset"] == BASELINE)
     lines = [
         "| robot | preset | learner | K robots per seed | model inside | simulated s | success "
-        "| median basin_vs_lqr | env-steps to success (median) | wall / paper learner's |",
+        "| median basin_vs_ref (ref) | env-steps to success (median) | wall / paper learner's |",
         "| --- | --- | --- | ---: | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in sorted(rows, key=lambda r: ROBOT_ORDER.get(r["robot"], len(ROBOT_ORDER))):
@@ -117,7 +122,8 @@ def learner_table(rows: list[dict]) -> list[str]:
         lines.append(
             f"| {r['robot']} | `{r['preset']}` | {r['learner']} | {r['num_envs']} | "
             f"{'yes (LQR)' if r['uses_model'] else 'no'} | {r['sim_time']:g} | "
-            f"{r['success_rate']:.2f} | {final['basin_vs_lqr_median']:.2f} | "
+            f"{r['success_rate']:.2f} | {final['basin_vs_ref_median']:.2f} "
+            f"({final['reference']}) | "
             f"{'–' if n is None else f'{n:,.0f}'} | {r['wall_s'] / paper['wall_s']:.2f} |"
         )
     return lines
@@ -126,45 +132,53 @@ def learner_table(rows: list[dict]) -> list[str]:
 def table(rows: list[dict], kick: float) -> list[str]:
     """The markdown table of ``rows``."""
     lines = [
-        f"| preset | simulated s | success (paper's rule) | median basin | median basin_vs_lqr "
-        f"(q10) | seeds with basin_vs_lqr ≥ {TARGET} | recovering from ±{kick:g} rad/s: all "
-        "seeds (learned seeds) | loop wall (s) |",
-        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
+        f"| preset | simulated s | success (paper's rule) | median basin | median basin_vs_ref "
+        f"(q10) | seeds with basin_vs_ref ≥ {TARGET} | recovering from ±{kick:g} rad/s: all "
+        "seeds (learned seeds) | median time to upright, reference's (s) | loop wall (s) |",
+        "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     for r in rows:
         for t, a in r["at"].items():
-            learned = a["kick_recovered_learned"]
+            learned, every = a["kick_recovered_learned"], a.get("kick_recovered_all")
             kick_cell = (
-                f"{a['kick_recovered_all']:.2f} ({'–' if learned is None else f'{learned:.2f}'})"
+                "–"
+                if every is None
+                else (f"{every:.2f} ({'–' if learned is None else f'{learned:.2f}'})")
+            )
+            goal, ref_goal = a.get("time_to_goal_median"), a.get("time_to_goal_reference")
+            goal_cell = (
+                "–"
+                if ref_goal is None
+                else (f"{'–' if goal is None else f'{goal:.2f}'}, {ref_goal:.2f}")
             )
             final = float(t) == r["sim_time"]
             lines.append(
                 f"| {r['preset']} | {t} | {r['success_rate']:.2f}{'' if final else ' (at end)'} | "
-                f"{a['basin_median']:.2f} | {a['basin_vs_lqr_median']:.2f} "
-                f"({a['basin_vs_lqr_q10']:.2f}) | {a['reach_target']:.2f} | {kick_cell} | "
-                f"{r['wall_s']:.0f} |"
+                f"{a['basin_median']:.2f} | {a['basin_vs_ref_median']:.2f} "
+                f"({a['basin_vs_ref_q10']:.2f}) {a['reference']} | {a['reach_target']:.2f} | "
+                f"{kick_cell} | {goal_cell} | {r['wall_s']:.0f} |"
             )
     return lines
 
 
 def figure(rows: list[dict], path: Path) -> None:
-    """Box plots of each preset's basin_vs_lqr over its seeds, at the end of its run."""
+    """Box plots of each preset's basin_vs_ref over its seeds, at the end of its run."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 3.6))
-    data = [r["at"][f"{r['sim_time']:g}"]["basin_vs_lqr"] for r in rows]
+    data = [r["at"][f"{r['sim_time']:g}"]["basin_vs_ref"] for r in rows]
     ax.boxplot(data, whis=(10, 90))
     ax.set_xticks(range(1, len(rows) + 1), [r["preset"] for r in rows], fontsize=8)
     ax.axhline(TARGET, color="grey", ls=":", label=f"target {TARGET}")
-    ax.set_ylabel("basin_vs_lqr per seed")
+    ax.set_ylabel("basin_vs_ref per seed")
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3, axis="y")
     ax.legend(fontsize=8)
-    ax.set_title("fraction of the LQR-held starts each seed's learned policy holds (5 s)",
-                 fontsize=9)  # fmt: skip
+    ax.set_title("fraction of the reference-held starts (LQR, or the energy swing-up) each "
+                 "seed's learned policy holds", fontsize=9)  # fmt: skip
     fig.tight_layout()
     atomic_write(path, lambda t: fig.savefig(t, dpi=110, format="png"))
     plt.close(fig)

@@ -106,6 +106,14 @@ def test_sac_runs_through_the_same_path(tmp_path):
     assert summary["sb3_hyperparameters"]["ent_coef"] == "auto" and len(summary["basin"]) == 1
 
 
+def test_the_vec_env_keeps_the_swingups_time_limit():
+    from framework.sb3 import PinocchioVecEnv
+
+    vec = PinocchioVecEnv("pendulum", 2, task="swingup", dt=0.05, starts="uniform")
+    assert vec.max_episode_steps == 200  # episode_seconds 10 s, as pinrl-train's
+    assert PinocchioVecEnv("pendulum", 1).max_episode_steps is None  # balance: until it fails
+
+
 def test_an_action_offset_centres_the_actions_on_the_holding_torques():
     """leg_balance from upright: a = 0 with u = a·u_max lets the leg fall within a few steps;
     with the offset u = u_eq + a·r it holds (the parametrisation of pinrl's leg presets)."""

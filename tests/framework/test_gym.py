@@ -122,6 +122,14 @@ def test_make_kwargs_are_the_robots_fields():
     assert env.sim.integrator == "euler"
 
 
+def test_the_task_kwarg_builds_the_swingup_with_its_wrapped_observation():
+    env = gym.make("pinrl/pendulum-v0", task="swingup", dt=0.05, starts="uniform").unwrapped
+    obs, _ = env.reset(seed=3)
+    assert obs.shape == (3,) and abs(obs[0] ** 2 + obs[1] ** 2 - 1) < 1e-12  # (cos, sin, θ̇)
+    with pytest.raises(ConfigError, match="robot.task='run' is invalid; allowed: .*swingup"):
+        gym.make("pinrl/pendulum-v0", task="run")
+
+
 @pytest.mark.parametrize(
     "kwargs,message",
     [
