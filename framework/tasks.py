@@ -17,6 +17,8 @@ from framework.errors import ConfigError
 
 BALANCE = "balance"
 """The task every robot has: its own class."""
+REFERENCE_LAWS = ("passive", "total")
+"""The energy reference's pumping laws on an under-actuated robot (framework/control/energy.py)."""
 
 
 @dataclass
@@ -42,6 +44,15 @@ class SwingUpConfig:
     """k_p of its PD on the actuated joints (under-actuated robots)."""
     reference_kd: float = 1.0
     """k_d of that PD."""
+    reference_law: str = "passive"
+    """The reference's pumping on an under-actuated robot: passive (Åström & Furuta 2000: the
+    passive dofs' energy, through the actuated acceleration) or total (Spong 1996: the total
+    energy, through the actuated rates)."""
+    reference_catch: float = 0.0
+    """Where its LQR takes over: 0, the upright region; > 0, where the LQR's cost-to-go
+    δxᵀ S δx is below this (Spong 1996; for a small basin such as the acrobot's)."""
+    reference_angle_weight: float = 1.0
+    """The catch LQR's Q = diag(this on the angles, 1 on the rates), R = I."""
 
     def validate(self) -> None:
         """Refuse non-positive bounds and times, and negative costs and gains."""
@@ -57,7 +68,14 @@ class SwingUpConfig:
                 raise ConfigError(f"robot.swingup.{name}", v, "a finite number > 0")
         if not self.upright_angle < math.pi:
             raise ConfigError("robot.swingup.upright_angle", self.upright_angle, "0 < value < π")
-        for name in ("rate_cost", "reference_gain", "reference_kp", "reference_kd"):
+        if self.reference_law not in REFERENCE_LAWS:
+            raise ConfigError("robot.swingup.reference_law", self.reference_law,
+                              ", ".join(REFERENCE_LAWS))  # fmt: skip
+        if not (math.isfinite(self.reference_angle_weight) and self.reference_angle_weight > 0):
+            raise ConfigError("robot.swingup.reference_angle_weight",
+                              self.reference_angle_weight, "a finite number > 0")  # fmt: skip
+        for name in ("rate_cost", "reference_gain", "reference_kp", "reference_kd",
+                     "reference_catch"):  # fmt: skip
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(f"robot.swingup.{name}", v, "a finite number ≥ 0")

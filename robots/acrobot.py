@@ -17,7 +17,7 @@ import torch
 
 from framework.robot import ROBOTS, Robot, RobotConfig, load_urdf
 from framework.swingup import SwingUp
-from framework.tasks import task
+from framework.tasks import SwingUpConfig, task
 
 URDF = Path(__file__).with_name("acrobot.urdf")
 GRAVITY = 9.8
@@ -37,6 +37,12 @@ class AcrobotConfig(RobotConfig):
     """The first link's |q1| or the second link's absolute |q1 + q2| ≥ this (rad) fails."""
     reinit_state: list[float] = field(default_factory=lambda: [0.011, 0.0, 0.001, 0.0])
     """(q1, q2, q̇1, q̇2) at the start and after each failure."""
+    swingup: SwingUpConfig = field(default_factory=lambda: SwingUpConfig(
+        reference_law="total", reference_gain=5.0, reference_kp=50.0, reference_kd=5.0,
+        reference_catch=1e4, reference_angle_weight=10.0))  # fmt: skip
+    """The swing-up task's fields; the energy reference is Spong's (1996) with its LQR catch
+    on the cost-to-go (Q = diag(10, 10, 1, 1)), the gains of Drake's acrobot example
+    (k_E 5, k_p 50, k_d 5, cost-to-go 10⁴ at dt 0.05 s; docs/guides/presets.md)."""
 
 
 @ROBOTS.register("acrobot")

@@ -17,11 +17,15 @@ Away from upright the controller pumps energy (Åström & Furuta 2000):
   the actuated rates at 0), whose rate is Ė_p = −v_pᵀ M_pa a + (terms free of a); so
   a = k_E (E_up − E_p) sgn(−M_ap v_p) − k_p (q_a − q_a,up) − k_d v_a           (AF eq. 10)
   the PD term keeping the actuated joints near their upright values (the cart near the
-  track's centre, the elbow straight).
+  track's centre, the elbow straight). That is ``swingup.reference_law=passive``;
+  ``total`` (Spong 1996, for the acrobot) pumps the total energy through the actuated rates,
+  whose rate is Ė = v_aᵀ τ_a, on top of the PFL of the PD alone:
+  τ_a = −k_E (E − E_up) v_a + PFL(−k_p (q_a − q_a,up) − k_d v_a)              (Spong 1996)
 
-Within the upright region (:meth:`~framework.swingup.SwingUp.goal`) the discrete LQR of the
-balance task (Q = I, R = I, :func:`~framework.control.lqr.lqr_gain`) catches it, on the
-wrapped angle's offset. The command is clipped to the effort limit.
+The discrete LQR of the balance task (Q = diag(w on the angles, 1 on the rates), R = I,
+:func:`~framework.control.lqr.lqr_gain`, on the wrapped angles' offsets) catches it within the
+upright region (:meth:`~framework.swingup.SwingUp.goal`), or, with ``swingup.reference_catch``
+c > 0, where its cost-to-go δxᵀ S δx < c. The command is clipped to the effort limit.
 """
 
 from __future__ import annotations
@@ -78,7 +82,11 @@ class EnergySwingUp:
         self.e_up = robot.potential_range[1]
         self.limit = torch.as_tensor(robot.effort_bound())
         lin = linearize(robot, dt=dt)
-        self.gain, _ = lqr_gain(lin, np.eye(2 * nv), np.eye(robot.nu), discrete=True)
+        weights = np.ones(2 * nv)
+        weights[self.wrapped] = s.reference_angle_weight
+        self.gain, cost = lqr_gain(lin, np.diag(weights), np.eye(robot.nu), discrete=True)
+        self.cost_to_go = torch.as_tensor(np.asarray(cost), dtype=torch.float64)
+        self.law, self.catch_cost = s.reference_law, s.reference_catch
         self.u_eq = np.asarray(lin.tau_eq, float)
         if len(self.passive):
             m = pin.crba(self.model, self.data, self.q_up)
@@ -111,25 +119,39 @@ class EnergySwingUp:
         m_ap, m_pp = mass[np.ix_(a_idx, p_idx)], mass[np.ix_(p_idx, p_idx)]
         dq = q - self.q_up
         dq[self.wrapped] = np.remainder(dq[self.wrapped] + np.pi, 2 * np.pi) - np.pi
-        a = (g.energy * (self.e_up - e_p) * sgn(-m_ap @ v[p_idx])  # AF eq. 10
-             - g.kp * dq[a_idx] - g.kd * v[a_idx])  # fmt: skip
+        a = -g.kp * dq[a_idx] - g.kd * v[a_idx]
+        if self.law == "passive":
+            a = a + g.energy * (self.e_up - e_p) * sgn(-m_ap @ v[p_idx])  # AF eq. 10
         pp_inv_pa = np.linalg.solve(m_pp, mass[np.ix_(p_idx, a_idx)])
         pp_inv_hp = np.linalg.solve(m_pp, h[p_idx])
         reduced = mass[np.ix_(a_idx, a_idx)] - m_ap @ pp_inv_pa
-        return reduced @ a + h[a_idx] - m_ap @ pp_inv_hp  # Spong 1995 eq. 9
+        tau = reduced @ a + h[a_idx] - m_ap @ pp_inv_hp  # Spong 1995 eq. 9
+        if self.law == "total":
+            tau = tau - g.energy * (self.energy(q, v) - self.e_up) * v[a_idx]  # Spong 1996
+        return tau
 
-    def catch(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-        """u = u_eq − K δx [N, nu], δx = (q − q_up with wrapped angles, v)."""
+    def offset(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """δx [N, 2 nv] = (q − q_up with wrapped angles, v)."""
         dq = q - torch.as_tensor(self.q_up)
         w = self.robot.wrapped_q
         dq[:, w] = wrap(dq[:, w])
-        dx = torch.cat((dq, v), -1)
-        return torch.as_tensor(self.u_eq) - dx @ torch.as_tensor(self.gain).T
+        return torch.cat((dq, v), -1)
+
+    def catches(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """Bool [N]: where the LQR acts (module doc)."""
+        if self.catch_cost <= 0:
+            return self.robot.goal(q, v)
+        dx = self.offset(q, v)
+        return ((dx @ self.cost_to_go) * dx).sum(-1) < self.catch_cost
+
+    def catch(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """u = u_eq − K δx [N, nu]."""
+        return torch.as_tensor(self.u_eq) - self.offset(q, v) @ torch.as_tensor(self.gain).T
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """The command [N, nu] for observations [N, d], within the effort limit."""
         q, v = self.robot.state_from_observation(obs.reshape(-1, obs.shape[-1]))
-        up = self.robot.goal(q, v)
+        up = self.catches(q, v)
         u = self.catch(q, v)
         qn, vn = q.numpy(), v.numpy()
         for i in (~up).nonzero().flatten().tolist():

@@ -114,6 +114,24 @@ def test_the_energy_reference_swings_the_pendulum_up_from_hanging():
     assert abs(energy[-1] - ref.e_up) < 1e-3  # caught and held upright at rest
 
 
+def test_spongs_reference_swings_the_acrobot_up_from_near_hanging():
+    # Spong (1996): the total energy pumped through the elbow's rate, caught by the LQR where
+    # its cost-to-go is below 10⁴; 8 starts within ±0.05 rad of hanging, at rest, 30 s
+    env, _ = build(train_config("learner=ppo", "robot=acrobot", "robot.task=swingup",
+                                "env.dt=0.05"))  # fmt: skip
+    robot, dt = env.robot, env.dt
+    ref = EnergySwingUp(robot, dt)
+    q0, _ = robot.initial_state()
+    g = torch.Generator().manual_seed(0)
+    q = q0 + 0.05 * torch.randn(8, 2, generator=g, dtype=torch.float64)
+    roll = closed_loop(env.__class__(robot, 8, dt), ref, q, torch.zeros(8, 2, dtype=torch.float64),
+                       round(30 / dt))  # fmt: skip
+    upright = torch.stack([robot.goal(roll.q[k], roll.v[k]) for k in range(len(roll.q))])
+    held = upright[round(25 / dt) :].all(0)  # upright for the last 5 s
+    assert held.sum() >= 7, held.tolist()
+    assert roll.u.abs().max() <= 20.0 + 1e-12  # within the elbow's effort limit
+
+
 def test_the_basin_holds_a_start_only_if_it_is_upright_from_reach_seconds_on():
     # with 100 N·m, a computed torque u = −g sin θ − 4 wrap(θ) − 4 θ̇ makes θ̈ = −4θ − 4θ̇ from
     # anywhere: every start is upright within ~2.5 s; zero torque holds none of them
@@ -165,7 +183,9 @@ def test_the_energy_reference_refuses_a_balance_task():
 
 
 @pytest.mark.parametrize("field, value", [("upright_angle", 4.0), ("reach_seconds", 0.0),
-                                          ("rate_cost", -1.0)])  # fmt: skip
+                                          ("rate_cost", -1.0), ("reference_law", "pid"),
+                                          ("reference_catch", -1.0),
+                                          ("reference_angle_weight", 0.0)])  # fmt: skip
 def test_bad_swingup_fields_are_refused(field, value):
     cfg = ROBOTS.get("pendulum").config_class()
     cfg.task = "swingup"
