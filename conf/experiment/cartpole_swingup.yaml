@@ -7,7 +7,7 @@ defaults:
 
 robot:
   task: swingup
-sim_time: 400.0
+sim_time: 600.0
 env:
   dt: 0.05
 starts:
