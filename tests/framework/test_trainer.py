@@ -56,7 +56,10 @@ EXPERIMENTS = sorted(p.stem for p in EXPERIMENT_DIR.glob("*.yaml"))
 
 def steps_to_learn(learner) -> int:
     """Control steps a run needs for its learner to update its weights: PPO learns at the end
-    of a rollout, only in the part of the run it explores (explore_until); the others each step."""
+    of a rollout, only in the part of the run it explores (explore_until); SAC after its warm-up;
+    the others each step."""
+    if learner.name == "sac":
+        return learner.warmup_steps
     if learner.name != "ppo":
         return 1
     return math.ceil(learner.rollout_steps / learner.explore_until)
