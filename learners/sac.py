@@ -304,10 +304,11 @@ class SAC(Learner):
         batch = self.buffer.sample()
         with torch.enable_grad():  # the online loop runs under no_grad
             terms = self.loss(batch)
-            means = {key: terms.get(key).mean() for key in ("loss_actor", "loss_qvalue",
-                                                           "loss_alpha")}  # fmt: skip
+            # the sum over members of each member's own mean: each member's own loss
+            total = sum(terms.get(key).mean(-1).sum() for key in ("loss_actor", "loss_qvalue",
+                                                                   "loss_alpha"))  # fmt: skip
             self.optimizer.zero_grad(set_to_none=True)
-            (sum(means.values()) * self.b).backward()  # each member's own mean
+            total.backward()
         self.optimizer.step()
         self.target.step()
         self.updates += 1

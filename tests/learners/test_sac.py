@@ -55,13 +55,14 @@ def test_the_loss_is_sac_loss_on_torchrls_own_draws():
 
 
 def test_a_member_learns_the_same_in_a_batch_as_alone():
-    opts = (*SAC, "sim_time=4", "num_envs=2", "log.members=2")
-    pair = train(train_config(*opts, "seed=3", "num_seeds=2"))
+    # three members, bit for bit (at B = 20 and the default sizes, 1e-16 apart after 40 updates)
+    opts = (*SAC, "sim_time=4", "num_envs=2", "log.members=3")
+    batch = train(train_config(*opts, "seed=3", "num_seeds=3"))
     alone = train(train_config(*opts, "seed=4"))
-    assert pair.learner.updates == alone.learner.updates > 0
-    for p_b, p_a in zip(pair.learner.params, alone.learner.params):
-        assert torch.allclose(member(p_b, 1), member(p_a, 0), rtol=0, atol=1e-10)
-    assert torch.allclose(pair.log[:, 1], alone.log[:, 0], rtol=0, atol=1e-9)
+    assert batch.learner.updates == alone.learner.updates > 0
+    for p_b, p_a in zip(batch.learner.params, alone.learner.params):
+        assert torch.equal(member(p_b, 1), member(p_a, 0))
+    assert torch.equal(batch.log[:, 1], alone.log[:, 0])
 
 
 def test_a_resumed_run_equals_the_uninterrupted_one_with_its_replay_buffer():
