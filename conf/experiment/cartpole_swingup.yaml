@@ -8,6 +8,9 @@ defaults:
 robot:
   task: swingup
 sim_time: 600.0
+num_envs: 2
+learner:
+  replay_ratio: 0.5   # one Adam step per control step, on the transitions of both robots
 env:
   dt: 0.05
 starts:
