@@ -119,6 +119,36 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
 
 
 @pytest.mark.parametrize(
+    "overrides,expected",
+    [
+        (["experiment=pendulum_swingup", "learner.tau=0"],
+         "learner.tau=0.0 is invalid; allowed: 0 < value ≤ 1"),
+        (["experiment=pendulum_swingup", "learner.buffer_size=100"],
+         "learner.buffer_size=100 is invalid; allowed: an integer ≥ learner.batch_size = 256"),
+        (["experiment=pendulum_swingup", "learner.replay_ratio=0"],
+         "learner.replay_ratio=0.0 is invalid; allowed: a finite number > 0"),
+        (["experiment=pendulum_swingup", "learner.gamma=1.0"],
+         "learner.gamma=1.0 is invalid; allowed: 0 < value < 1"),
+        (["experiment=pendulum_swingup", "robot.task=run"],
+         "robot.task='run' is invalid; allowed: a task of pendulum: balance, swingup"),
+        (["experiment=pendulum_swingup", "robot.swingup.reference_law=pid"],
+         "robot.swingup.reference_law='pid' is invalid; allowed: passive, total"),
+        (["~experiment", "learner=reference"], "robot.task='balance' is invalid; allowed: swingup"),
+    ],
+)  # fmt: skip
+def test_bad_swingup_and_sac_input_exits_2_with_one_line_and_writes_nothing(
+    tmp_path, overrides, expected, reliability
+):
+    proc = run(tmp_path, "sim_time=1", *overrides)
+    lines = proc.stderr.strip().splitlines()
+    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
+    assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0], lines[0]
+    assert not (tmp_path / "outputs").exists()
+    reliability(f"`pinrl-train {' '.join(overrides)}`", "exit 2, one line naming the field and "
+                "the allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
+
+
+@pytest.mark.parametrize(
     "override,expected",
     [
         ("robot.joints=[leg_left_3_joint,leg_left_9_joint]",
