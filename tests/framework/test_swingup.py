@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import numpy as np
 import pinocchio as pin
@@ -219,3 +220,21 @@ def test_learner_reference_refuses_a_balance_task():
 
     with pytest.raises(ConfigError, match="robot.task"):
         train(train_config("learner=reference", "sim_time=0.1", "eval.enabled=false"))
+
+
+def test_a_robot_with_no_potential_minimum_and_maximum_is_refused(tmp_path, reliability):
+    # the paper's pendulum turned about the vertical axis: its potential energy is the same at
+    # every angle, so there is no hanging state below an upright one to swing between
+    urdf = (Path(ROBOTS.get("pendulum").config_class().urdf).read_text()
+            .replace('<axis xyz="0 1 0"/>', '<axis xyz="0 0 1"/>')
+            .replace('<origin xyz="0 0 1" rpy="0 0 0"/>\n      <mass',
+                     '<origin xyz="1 0 0" rpy="0 0 0"/>\n      <mass'))  # fmt: skip
+    assert '<origin xyz="1 0 0"' in urdf
+    (tmp_path / "flat.urdf").write_text(urdf)
+    with pytest.raises(ConfigError) as err:
+        swingup_robot("pendulum", urdf=str(tmp_path / "flat.urdf"))
+    message = str(err.value)
+    reliability("`robot.task=swingup` on a pendulum about the vertical", "ConfigError naming "
+                "robot.task, one line", message)  # fmt: skip
+    assert message.startswith("robot.task='swingup' is invalid") and "above its hanging" in message
+    assert "\n" not in message
