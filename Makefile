@@ -32,6 +32,7 @@ reliability-table: $(STAMP)
 		tests/framework/test_sweep.py tests/framework/test_starts.py \
 		tests/framework/test_evaluation.py tests/robots/test_underactuated.py \
 		tests/framework/test_gym.py tests/framework/test_baseline.py tests/framework/test_monitor.py \
+		tests/framework/test_swingup.py \
 		--reliability-table docs/reliability.md
 
 bench: $(STAMP)
