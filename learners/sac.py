@@ -39,6 +39,7 @@ from learners.mlp import ACTIVATIONS, BatchedMLP
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 
+OFFSETS = ("none", "reference")
 ACTOR_STREAM, Q_STREAMS, SAMPLER_STREAM, LOSS_STREAM, WARMUP_STREAM = 31, (32, 33), 34, 35, 36
 CURVES = ("step", "reward", "alpha", "entropy", "loss_actor", "loss_qvalue")
 """Recorded every ``curve_every`` updates: its control step, per member the mean reward of the
@@ -79,6 +80,9 @@ class SACConfig(LearnerConfig):
     """Action bound per joint (the TanhNormal's ±u_max); null: the robot's effort limit."""
     curve_every: int = 50
     """Record the learning curves every this many updates."""
+    action_offset: str = "none"
+    """none: u = a; reference: u = u_ref(x) + a, a residual on the swing-up's energy reference
+    (framework/control/energy.py; uses the model), a within ±u_max."""
 
     def validate(self) -> None:
         """Refuse values outside SAC's domain."""
@@ -99,6 +103,8 @@ class SACConfig(LearnerConfig):
         for name in ("warmup_steps", "curve_every"):
             if getattr(self, name) < 1:
                 raise ConfigError(f"{p}.{name}", getattr(self, name), "an integer ≥ 1")
+        if self.action_offset not in OFFSETS:
+            raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if not self.hidden or min(self.hidden) < 1:
@@ -217,6 +223,7 @@ class SAC(Learner):
         self.credit = 0.0  # Adam steps owed (replay_ratio × K per control step)
         self.history: list[torch.Tensor] = []
         self.last_losses: dict[str, float] = {}
+        self.prior = None  # the energy reference, with action_offset: reference (set by bind)
 
     def _eps(self, shape: torch.Size) -> torch.Tensor:
         """ε [B, …] for the loss's reparametrised draws: member b's from its own generator."""
@@ -228,6 +235,10 @@ class SAC(Learner):
         (q, v))."""
         from framework.starts import box, equilibrium_state
 
+        if self.cfg.action_offset == "reference":
+            from framework.control.energy import EnergySwingUp
+
+            self.prior = EnergySwingUp(env.robot, env.dt)
         q, v = equilibrium_state(env.robot)
         centre = env.robot.observation(q[None], v[None])[0]
         lo, hi = box(env.robot, None, None, "robot.start_box")
@@ -247,20 +258,27 @@ class SAC(Learner):
         loc, scale = NormalParamExtractor()(self.actor_net(self._normalise(obs)))
         return loc, scale
 
+    def _offset(self, obs: torch.Tensor) -> torch.Tensor | float:
+        """u_ref(x) [..., nu] with action_offset: reference, else 0."""
+        return 0.0 if self.prior is None else self.prior(obs)
+
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action u_max·tanh(loc(x)) [B, …, nu]: no sampling."""
-        return self.u_max * torch.tanh(self._loc_scale(obs)[0])
+        """The mean action u_max·tanh(loc(x)) [B, …, nu] (+ u_ref(x)): no sampling."""
+        return self.u_max * torch.tanh(self._loc_scale(obs)[0]) + self._offset(obs)
 
     def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
         """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
         behind its ObservationNorm."""
+        if self.prior is not None:
+            raise ConfigError("learner.action_offset", "reference", "none (the energy "
+                              "reference has no exported form)")  # fmt: skip
         zero = torch.zeros(self.nu, dtype=torch.float64)
         return member_policy(self.actor_net, member, self.nu, self.norm.loc, self.norm.scale,
                              zero, self.u_max, limit)  # fmt: skip
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """a = u_max·tanh(loc + scale·n), n from each member's noise; uniform actions over
-        ±u_max during the warm-up."""
+        ±u_max during the warm-up; ``action`` = a (+ u_ref(x)), ``sac_action`` = a."""
         obs = td.get("observation")
         loc, scale = self._loc_scale(obs.view(self.b, self.k, -1))
         n = self.noise.next().view(self.b, self.k, self.nu)
@@ -269,7 +287,9 @@ class SAC(Learner):
             a = torch.stack([(2 * torch.rand(self.k, self.nu, generator=g, dtype=torch.float64)
                               - 1) * self.u_max for g in self.warmup])  # fmt: skip
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
-        td.update({"action": a.reshape(-1, self.nu), "noise": n.reshape(-1, self.nu),
+        a = a.reshape(-1, self.nu)
+        td.update({"action": a + self._offset(obs), "sac_action": a,
+                   "noise": n.reshape(-1, self.nu),
                    "state_value": torch.zeros(self.b * self.k, dtype=torch.float64),
                    "noise_std": scale.mean(-1).reshape(-1)})  # fmt: skip
         return td
@@ -283,7 +303,7 @@ class SAC(Learner):
         finite = torch.isfinite(reward) & torch.isfinite(nxt).all(-1)
         item = TensorDict({
             "observation": td.get("observation").reshape(b, k, -1),
-            "action": td.get("action").reshape(b, k, -1),
+            "action": td.get("sac_action").reshape(b, k, -1),
             ("next", "observation"): torch.where(finite[..., None], nxt, 0.0),
             ("next", "reward"): torch.where(finite, reward, 0.0),
             ("next", "terminated"): failed | ~finite, ("next", "done"): failed | ~finite,

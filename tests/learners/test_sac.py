@@ -100,3 +100,27 @@ def test_the_deterministic_policy_is_the_mean_action_and_exports_as_it_is():
 def test_bad_sac_fields_are_refused_naming_the_field(field, value, allowed):
     with pytest.raises(ConfigError, match=f"learner.{field}=.*{allowed}"):
         build(train_config(*SAC, f"learner.{field}={value}"))
+
+
+def test_a_residual_on_the_energy_reference_adds_the_references_torque():
+    from framework.control.energy import EnergySwingUp
+
+    env, sac = build(train_config(*SAC, "learner.action_offset=reference", "num_seeds=2"))
+    sac.bind(env)
+    sac.steps = sac.cfg.warmup_steps  # past the warm-up: the actor's own draws
+    g = torch.Generator().manual_seed(3)
+    q = (torch.rand(2, 1, generator=g, dtype=torch.float64) * 2 - 1) * torch.pi
+    obs = env.robot.observation(q, torch.randn(2, 1, generator=g, dtype=torch.float64))
+    td = sac.act(TensorDict({"observation": obs}, batch_size=[2]))
+    reference = EnergySwingUp(env.robot, env.dt)(obs)
+    assert torch.equal(td["action"] - td["sac_action"], reference)
+    assert torch.equal(sac.policy(obs[:, None]), sac.u_max * torch.tanh(
+        sac._loc_scale(obs[:, None])[0]) + reference[:, None])  # fmt: skip
+    with pytest.raises(ConfigError, match="learner.action_offset='reference' is invalid"):
+        sac.export_policy(0, env.tau_max)
+
+
+def test_a_residual_on_the_reference_is_refused_on_a_balance_task():
+    cfg = train_config("learner=sac", "learner.action_offset=reference", "eval.enabled=false")
+    with pytest.raises(ConfigError, match="robot.task='balance' is invalid; allowed: swingup"):
+        build(cfg)
