@@ -179,6 +179,8 @@ class SAC(Learner):
         f64 = torch.float64
         u_max = env.action_max if cfg.u_max is None else torch.tensor(cfg.u_max, dtype=f64)
         self.register_buffer("u_max", torch.as_tensor(u_max, dtype=f64).reshape(-1).expand(nu))
+        self.register_buffer("tau_max", torch.as_tensor(env.action_max, dtype=f64).reshape(-1),
+                             persistent=False)  # fmt: skip
         self.norm = ObservationNorm(loc=torch.zeros(d, dtype=f64), scale=torch.ones(d, dtype=f64),
                                     in_keys=["observation"], out_keys=["observation_norm"],
                                     standard_normal=True)  # fmt: skip
@@ -263,8 +265,12 @@ class SAC(Learner):
         return 0.0 if self.prior is None else self.prior(obs)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action u_max·tanh(loc(x)) [B, …, nu] (+ u_ref(x)): no sampling."""
-        return self.u_max * torch.tanh(self._loc_scale(obs)[0]) + self._offset(obs)
+        """The mean action u_max·tanh(loc(x)) [B, …, nu] (+ u_ref(x), within the effort limit):
+        no sampling."""
+        u = self.u_max * torch.tanh(self._loc_scale(obs)[0])
+        if self.prior is None:
+            return u
+        return torch.maximum(torch.minimum(u + self.prior(obs), self.tau_max), -self.tau_max)
 
     def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
         """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
@@ -288,7 +294,10 @@ class SAC(Learner):
                               - 1) * self.u_max for g in self.warmup])  # fmt: skip
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
         a = a.reshape(-1, self.nu)
-        td.update({"action": a + self._offset(obs), "sac_action": a,
+        u = a
+        if self.prior is not None:  # the sum within the effort limit, as the env applies it
+            u = torch.maximum(torch.minimum(a + self.prior(obs), self.tau_max), -self.tau_max)
+        td.update({"action": u, "sac_action": a,
                    "noise": n.reshape(-1, self.nu),
                    "state_value": torch.zeros(self.b * self.k, dtype=torch.float64),
                    "noise_std": scale.mean(-1).reshape(-1)})  # fmt: skip

@@ -6,4 +6,4 @@ defaults:
 
 learner:
   action_offset: reference   # u = u_ref(x) + a, a ~ TanhNormal over +-u_max
-  u_max: [5.0]               # N*m of learned correction on the elbow (the reference has 20)
+  u_max: [1.0]               # N*m of learned correction on the elbow (the reference has 20)

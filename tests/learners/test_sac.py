@@ -113,9 +113,10 @@ def test_a_residual_on_the_energy_reference_adds_the_references_torque():
     obs = env.robot.observation(q, torch.randn(2, 1, generator=g, dtype=torch.float64))
     td = sac.act(TensorDict({"observation": obs}, batch_size=[2]))
     reference = EnergySwingUp(env.robot, env.dt)(obs)
-    assert torch.equal(td["action"] - td["sac_action"], reference)
-    assert torch.equal(sac.policy(obs[:, None]), sac.u_max * torch.tanh(
-        sac._loc_scale(obs[:, None])[0]) + reference[:, None])  # fmt: skip
+    limit = env.tau_max
+    assert torch.equal(td["action"], (td["sac_action"] + reference).clamp(-limit, limit))
+    mean = sac.u_max * torch.tanh(sac._loc_scale(obs[:, None])[0]) + reference[:, None]
+    assert torch.equal(sac.policy(obs[:, None]), mean.clamp(-limit, limit))
     with pytest.raises(ConfigError, match="learner.action_offset='reference' is invalid"):
         sac.export_policy(0, env.tau_max)
 
