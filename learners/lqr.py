@@ -97,10 +97,10 @@ class LQR(Learner):
         q = torch.as_tensor(lin.q_eq)[None] + 0.1
         v = torch.as_tensor(lin.v_eq)[None] - 0.2
         if not torch.equal(target.observation(q, v), torch.cat((q, v), dim=-1)):
-            raise ValueError(
-                f"learner=lqr needs the observation x = (q, v); robot {robot.cfg.name!r} "
-                "observes something else"
-            )
+            raise ConfigError("learner", "lqr", f"another learner for robot.task="
+                              f"{robot.cfg.task!r} (the LQR acts on x = (q, v), which it does "
+                              "not observe; a swing-up's model-based controller is "
+                              "learner=reference)")  # fmt: skip
         if index is None:
             return self.set_linear_model(lin)
         return self.set_linear_model(lin, index, robot)

@@ -134,6 +134,8 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
         (["experiment=pendulum_swingup", "robot.swingup.reference_law=pid"],
          "robot.swingup.reference_law='pid' is invalid; allowed: passive, total"),
         (["~experiment", "learner=reference"], "robot.task='balance' is invalid; allowed: swingup"),
+        (["~experiment", "robot.task=swingup", "learner=lqr"],
+         "learner='lqr' is invalid; allowed: another learner for robot.task='swingup'"),
     ],
 )  # fmt: skip
 def test_bad_swingup_and_sac_input_exits_2_with_one_line_and_writes_nothing(
