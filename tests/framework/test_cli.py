@@ -141,13 +141,19 @@ def test_bad_input_exits_2_with_one_line_and_writes_nothing(
 def test_bad_swingup_and_sac_input_exits_2_with_one_line_and_writes_nothing(
     tmp_path, overrides, expected, reliability
 ):
-    proc = run(tmp_path, "sim_time=1", *overrides)
+    assert_refused(tmp_path, overrides, expected, reliability)
+
+
+def assert_refused(tmp_path: Path, args: list[str], expected: str, reliability) -> None:
+    """``pinrl-train sim_time=1 *args`` exits 2 with one line holding ``expected`` and writes no
+    output directory; recorded as a row of the reliability table."""
+    proc = run(tmp_path, "sim_time=1", *args)
     lines = proc.stderr.strip().splitlines()
     assert proc.returncode == 2 and len(lines) == 1, proc.stderr
     assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0], lines[0]
     assert not (tmp_path / "outputs").exists()
-    reliability(f"`pinrl-train {' '.join(overrides)}`", "exit 2, one line naming the field and "
-                "the allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
+    reliability(f"`pinrl-train {' '.join(args)}`", "exit 2, one line naming the field and the "
+                "allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
 
 
 @pytest.mark.parametrize(

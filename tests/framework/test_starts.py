@@ -14,7 +14,7 @@ from framework.robot import make_robot
 from framework.starts import PushConfig, Pushes, StartDistribution
 from framework.trainer import build, log_columns, train
 from tests.conftest import train_config
-from tests.framework.test_cli import run
+from tests.framework.test_cli import assert_refused
 
 
 def pendulum():
@@ -154,13 +154,7 @@ def test_bad_start_and_push_fields_are_refused():
 def test_bad_training_distribution_and_eval_exit_2_with_one_line(
     tmp_path, args, expected, reliability
 ):
-    proc = run(tmp_path, "sim_time=1", *args)
-    lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1, proc.stderr
-    assert lines[0].startswith("pinrl-train: error: ") and expected in lines[0], lines[0]
-    assert not (tmp_path / "outputs").exists()
-    reliability(f"`pinrl-train {' '.join(args)}`", "exit 2, one line naming the field and the "
-                "allowed values, no output directory", f"exit 2: {lines[0]}")  # fmt: skip
+    assert_refused(tmp_path, args, expected, reliability)
 
 
 def test_a_push_table_is_allocated_only_where_pushes_are_on():
