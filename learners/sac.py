@@ -260,17 +260,17 @@ class SAC(Learner):
         loc, scale = NormalParamExtractor()(self.actor_net(self._normalise(obs)))
         return loc, scale
 
-    def _offset(self, obs: torch.Tensor) -> torch.Tensor | float:
-        """u_ref(x) [..., nu] with action_offset: reference, else 0."""
-        return 0.0 if self.prior is None else self.prior(obs)
+    def _command(self, a: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """The torque of SAC's action a [..., nu]: a, or with action_offset: reference
+        u_ref(x) + a within the effort limit (as the env applies it)."""
+        if self.prior is None:
+            return a
+        return torch.maximum(torch.minimum(a + self.prior(obs), self.tau_max), -self.tau_max)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action u_max·tanh(loc(x)) [B, …, nu] (+ u_ref(x), within the effort limit):
-        no sampling."""
-        u = self.u_max * torch.tanh(self._loc_scale(obs)[0])
-        if self.prior is None:
-            return u
-        return torch.maximum(torch.minimum(u + self.prior(obs), self.tau_max), -self.tau_max)
+        """The mean action u_max·tanh(loc(x)) [B, …, nu] (on u_ref(x) with action_offset:
+        reference): no sampling."""
+        return self._command(self.u_max * torch.tanh(self._loc_scale(obs)[0]), obs)
 
     def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
         """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
@@ -294,10 +294,7 @@ class SAC(Learner):
                               - 1) * self.u_max for g in self.warmup])  # fmt: skip
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
         a = a.reshape(-1, self.nu)
-        u = a
-        if self.prior is not None:  # the sum within the effort limit, as the env applies it
-            u = torch.maximum(torch.minimum(a + self.prior(obs), self.tau_max), -self.tau_max)
-        td.update({"action": u, "sac_action": a,
+        td.update({"action": self._command(a, obs), "sac_action": a,
                    "noise": n.reshape(-1, self.nu),
                    "state_value": torch.zeros(self.b * self.k, dtype=torch.float64),
                    "noise_std": scale.mean(-1).reshape(-1)})  # fmt: skip

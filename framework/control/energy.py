@@ -137,22 +137,22 @@ class EnergySwingUp:
         dq[:, w] = wrap(dq[:, w])
         return torch.cat((dq, v), -1)
 
-    def catches(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
-        """Bool [N]: where the LQR acts (module doc)."""
+    def catches(self, q: torch.Tensor, v: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """Bool [N]: where the LQR acts (module doc); dx = :meth:`offset` (q, v)."""
         if self.catch_cost <= 0:
             return self.robot.goal(q, v)
-        dx = self.offset(q, v)
         return ((dx @ self.cost_to_go) * dx).sum(-1) < self.catch_cost
 
-    def catch(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+    def catch(self, dx: torch.Tensor) -> torch.Tensor:
         """u = u_eq − K δx [N, nu]."""
-        return torch.as_tensor(self.u_eq) - self.offset(q, v) @ torch.as_tensor(self.gain).T
+        return torch.as_tensor(self.u_eq) - dx @ torch.as_tensor(self.gain).T
 
     def __call__(self, obs: torch.Tensor) -> torch.Tensor:
         """The command [N, nu] for observations [N, d], within the effort limit."""
         q, v = self.robot.state_from_observation(obs.reshape(-1, obs.shape[-1]))
-        up = self.catches(q, v)
-        u = self.catch(q, v)
+        dx = self.offset(q, v)
+        up = self.catches(q, v, dx)
+        u = self.catch(dx)
         qn, vn = q.numpy(), v.numpy()
         for i in (~up).nonzero().flatten().tolist():
             u[i] = torch.from_numpy(self.pump(qn[i], vn[i]))
