@@ -6,7 +6,10 @@ RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), whic
 dynamics use where it is built; the leg chain's CoM and top placement in one call
 (robots/_leg_kinematics.c), which the leg robots use where it is built and proven bit for bit
 the numpy lines'; the ground's wrench on the leg's foot (robots/_ground_wrench.c), which
-leg_balance's sensors use where it is built, Pinocchio's RNEA otherwise (equal to rounding).
+leg_balance's sensors use where it is built, Pinocchio's RNEA otherwise (equal to rounding);
+the batch's contact problems by ADMM in one call (framework/_contact_admm.c), which the
+standing robots use where it is built, Pinocchio's solver robot by robot otherwise (equal to
+the solvers' tolerance).
 
 Everything else is in pyproject.toml.
 """
@@ -37,6 +40,9 @@ setup(
                   optional=True),
         Extension("robots._ground_wrench", ["robots/_ground_wrench.c"],
                   depends=["framework/_float64_buffer.h"], extra_compile_args=EXACT_FLAGS,
+                  optional=True),
+        Extension("framework._contact_admm", ["framework/_contact_admm.c"],
+                  depends=["framework/_float64_buffer.h"], extra_compile_args=["-O3"],
                   optional=True),
         Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
                   depends=["learners/_rbf_fused.c", "learners/_rbf_module.h"],

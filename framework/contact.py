@@ -53,6 +53,29 @@ def contact_points(model: pin.Model, frames: list[str], field: str) -> list[tupl
     return points
 
 
+class FirstStep:
+    """The last first sub-step of a period, (q, v, τ, h) → its result, shared by a robot's
+    steppers: the sensors' probe makes the very step the env's stepper then makes (from the
+    same state under the same τ, cold), so the second one is looked up, not solved again."""
+
+    def __init__(self):
+        self._key: tuple | None = None
+        self._value: tuple | None = None
+
+    def get(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float) -> tuple | None:
+        """The stored result if (q, v, τ, h) are the stored inputs (by value), else None."""
+        key = self._key
+        if key is None or key[3] != h or key[0].shape != q.shape:
+            return None
+        same = all(np.array_equal(a, b) for a, b in zip(key[:3], (q, v, tau), strict=True))
+        return self._value if same else None
+
+    def put(self, q, v, tau, h, value: tuple) -> None:
+        """Store the result ``value`` of the first sub-step from (q, v, τ, h)."""
+        self._key = (q.copy(), v.copy(), np.array(tau, copy=True), h)
+        self._value = value
+
+
 class ContactDynamics:
     """The stepper of B robots touching the ground z = 0 at point contacts (see module doc).
 
@@ -74,6 +97,7 @@ class ContactDynamics:
         max_iterations: solver iterations per sub-step.
         baumgarte: β, the fraction of a penetration pushed out per sub-step.
         fields: config field names of ``frames`` and ``friction``, for the errors.
+        memo: a :class:`FirstStep` shared with the robot's other steppers, or None.
     """
 
     def __init__(
@@ -88,6 +112,7 @@ class ContactDynamics:
         max_iterations: int = 200,
         baumgarte: float = 0.2,
         fields: tuple[str, str] = ("robot.contact_frames", "robot.friction"),
+        memo: FirstStep | None = None,
     ):
         if not (isinstance(friction, float | int) and math.isfinite(friction) and friction > 0):
             raise ConfigError(fields[1], friction, "a finite friction coefficient μ > 0")
@@ -96,7 +121,7 @@ class ContactDynamics:
         self.model, self.data = model, model.createData()
         self.space = ConfigurationSpace(model)
         self.batch_size, self.parallel = batch_size, False  # no batched solver (module doc)
-        self.max_step, self.baumgarte = max_step, baumgarte
+        self.max_step, self.baumgarte, self.memo = max_step, baumgarte, memo
         self.points = contact_points(model, frames, fields[0])
         self.n_contacts = n = len(self.points)
         self._by_joint: dict[int, tuple[list[int], np.ndarray]] = {}
@@ -133,6 +158,10 @@ class ContactDynamics:
         """Height of each contact point above the ground at the last sub-step's start [B, n]."""
         self.iterations = np.zeros(batch_size, dtype=np.int64)
         """Solver iterations of the last sub-step per robot [B]."""
+        self.converged = np.ones(batch_size, dtype=bool)
+        """Whether each robot's last solve met the tolerance within ``max_iterations`` [B]."""
+        self.unconverged = np.zeros(batch_size, dtype=np.int64)
+        """Solves per robot row that did not converge, since :meth:`take_unconverged` [B]."""
 
     def step(
         self,
@@ -147,13 +176,14 @@ class ContactDynamics:
         split further to at most ``max_step``); ``integrator`` is ignored (class doc)."""
         qn, vn = np.array(q.numpy(), dtype=np.float64), np.array(v.numpy(), dtype=np.float64)
         tau = np.asarray(tau, dtype=np.float64)
-        steps = substeps
+        steps, h = substeps, dt / substeps
         if self.max_step is not None:
-            steps *= max(1, math.ceil(dt / substeps / self.max_step - 1e-9))
-        h = dt / steps
+            k = max(1, math.ceil(h / self.max_step - 1e-9))
+            # a max_step that divides the sub-step is the step itself (the sensors' probe's)
+            steps, h = steps * k, self.max_step if abs(k * self.max_step - h) <= 1e-9 * h else h / k
         impulse = np.zeros((len(qn), self.n_contacts, 3))
-        for _ in range(steps):
-            qn, vn, lam = self.substep(qn, vn, tau, h)
+        for k in range(steps):
+            qn, vn, lam = self.substep(qn, vn, tau, h, first=k == 0)
             impulse += lam
         self.last_forces = impulse / dt  # f = Σλ / dt: the period's mean force
         return torch.from_numpy(qn), torch.from_numpy(vn)
@@ -188,27 +218,61 @@ class ContactDynamics:
             heights[:, k] = origin[:, None, 2] + r[..., 2]
         return mass, bias, jac.reshape(rows, 3 * n, nv), heights
 
-    def substep(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float):
-        """One velocity-level step of length h: (q', v', λ [rows, n, 3] the impulses, N·s)."""
-        cms, cds = self.constraints, self.constraint_datas
+    def motion(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float):
+        """(v_free [rows, nv], J [rows, 3n, nv], M⁻¹Jᵀ [rows, nv, 3n], heights [rows, n]) of one
+        step of length h from Pinocchio's terms (:meth:`terms`), robot by robot."""
         mass, bias, jac, gap = self.terms(q, v)
         m_inv = np.linalg.inv(mass)
         v_free = v + h * np.einsum("bij,bj->bi", m_inv, tau - bias)  # v + h·ABA(q, v, τ)
-        m_inv_jt = m_inv @ jac.transpose(0, 2, 1)  # M⁻¹Jᵀ
+        return v_free, jac, m_inv @ jac.transpose(0, 2, 1), gap
+
+    def solve(self, jac: np.ndarray, m_inv_jt: np.ndarray, g: np.ndarray, first: bool):
+        """λ [rows, 3n] of each robot's Coulomb NCP (G = J M⁻¹Jᵀ, g), one Pinocchio solve per
+        robot, cold; sets :attr:`iterations` and :attr:`converged`. ``first``: the period's
+        first step."""
+        cms, cds, res = self.constraints, self.constraint_datas, self.result
         delassus = jac @ m_inv_jt  # G = J M⁻¹ Jᵀ
-        g = np.einsum("bij,bj->bi", jac, v_free)  # J v_free: contact velocities, no contact
-        beta = np.where(gap > 0, 1.0, self.baumgarte)
-        g[:, 2::3] += beta * gap / h  # drift: speculative above, Baumgarte below the ground
-        rows = len(q)
+        rows = len(g)
         lam = np.empty((rows, 3 * self.n_contacts))
         self.iterations = np.empty(rows, dtype=np.int64)
-        res = self.result  # a cold start each time: no impulse guess is set
+        self.converged = np.empty(rows, dtype=bool)
         for i in range(rows):  # one solve per robot: Pinocchio has no batched solver
             self.solver.solve(pin.DelassusOperatorDense(delassus[i]), g[i], cms, cds,
                               self.settings, res)  # fmt: skip
             lam[i] = res.retrieveConstraintImpulses()
-            self.iterations[i] = res.iterations
+            self.iterations[i], self.converged[i] = res.iterations, res.converged
+        return lam
+
+    def take_unconverged(self) -> np.ndarray:
+        """Each row's solves that missed the tolerance since the last call [rows]; resets them."""
+        out, self.unconverged = self.unconverged, np.zeros_like(self.unconverged)
+        return out
+
+    def _count(self, missed: np.ndarray) -> None:
+        """Add each row's unconverged solve to :attr:`unconverged` (grown to the rows)."""
+        if len(missed) > len(self.unconverged):
+            self.unconverged = np.pad(self.unconverged, (0, len(missed) - len(self.unconverged)))
+        self.unconverged[: len(missed)] += missed
+
+    def substep(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float,
+                first: bool = True):  # fmt: skip
+        """One velocity-level step of length h: (q', v', λ [rows, n, 3] the impulses, N·s)."""
+        if first and self.memo is not None and (hit := self.memo.get(q, v, tau, h)) is not None:
+            q_next, v_next, lam, self.iterations, self.converged, gap, contact = hit
+            self.heights, self.in_contact = gap, contact
+            self._count(~self.converged)
+            return q_next.copy(), v_next.copy(), lam.copy()
+        v_free, jac, m_inv_jt, gap = self.motion(q, v, tau, h)
+        g = np.einsum("bij,bj->bi", jac, v_free)  # J v_free: contact velocities, no contact
+        beta = np.where(gap > 0, 1.0, self.baumgarte)
+        g[:, 2::3] += beta * gap / h  # drift: speculative above, Baumgarte below the ground
+        lam = self.solve(jac, m_inv_jt, g, first)
+        self._count(~self.converged)
         v_next = v_free + np.einsum("bij,bj->bi", m_inv_jt, lam)  # v' = v_free + M⁻¹Jᵀλ
-        lam = lam.reshape(rows, self.n_contacts, 3)
+        lam = lam.reshape(len(g), self.n_contacts, 3)
         self.heights, self.in_contact = gap, lam[..., 2] > 0
-        return self.space.integrate(q, h * v_next), v_next, lam  # q' = q ⊕ h v'
+        q_next = self.space.integrate(q, h * v_next)  # q' = q ⊕ h v'
+        if first and self.memo is not None:
+            self.memo.put(q, v, tau, h, (q_next.copy(), v_next.copy(), lam.copy(), self.iterations,
+                                         self.converged, gap, self.in_contact))  # fmt: skip
+        return q_next, v_next, lam

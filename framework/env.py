@@ -51,6 +51,7 @@ class PinocchioEnv(EnvBase):
         super().__init__(batch_size=torch.Size([batch_size]), device="cpu")
         self.robot = robot
         self.dt, self.integrator, self.substeps = float(dt), integrator, int(substeps)
+        robot.check_period(self.dt / self.substeps)
         self.max_acceleration = float(max_acceleration)
         self.dynamics = robot.make_dynamics(batch_size, parallel_threshold)
         model = robot.model
@@ -125,6 +126,12 @@ class PinocchioEnv(EnvBase):
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
         return q, v, robot.reward(q, v) if reward else None, failed
+
+    def solver_misses(self) -> np.ndarray | None:
+        """Each robot's contact solves that stopped short of their tolerance since the last
+        call [B] (then reset); None for a robot without a contact solver."""
+        take = getattr(self.dynamics, "take_unconverged", None)
+        return None if take is None else take()
 
     def joint_torques(self, u: np.ndarray) -> np.ndarray:
         """τ = Sᵀu [B, nv] for actuator commands u [B, nu]."""

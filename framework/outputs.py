@@ -51,6 +51,14 @@ def task_summary(result: RunResult) -> dict:
     return out
 
 
+def contact_summary(result: RunResult) -> dict:
+    """Contact robots: each member's contact solves that stopped short of the tolerance."""
+    missed = result.contact_unconverged
+    if missed is None:
+        return {}
+    return {"contact_unconverged": missed.tolist(), "contact_unconverged_total": int(missed.sum())}
+
+
 SUCCESS_RULE = (
     "a member succeeds if none of its num_envs robots fails in the last half of the run's "
     "control steps (a failure at step k, of x_{k+1}, counts if 2(k + 1) >= steps), acting as the "
@@ -77,6 +85,7 @@ def summarize(result: RunResult, meta: dict, extra: dict | None = None) -> dict:
         "failures": result.failures.tolist(),
         "diverged": result.diverged.tolist(),
         "diverged_total": int(result.diverged.sum()),
+        **contact_summary(result),
         "last_failure_time": last,
         "success": success,
         "success_rate": sum(success) / len(success),

@@ -231,6 +231,10 @@ class Robot:
         ``leg_balance``'s). None (the default): there is none."""
         return None
 
+    def check_period(self, dt: float) -> None:
+        """Raise :class:`framework.errors.ConfigError` if the control period ``dt`` (s) does not
+        suit this robot (a contact step that does not divide it). Default: any period does."""
+
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64):
         """The stepper of B copies of this robot: :class:`framework.dynamics.Dynamics` (ABA and
         the integrators) by default. A robot with contacts returns its own object with the same

@@ -61,6 +61,8 @@ class RunResult:
     """The checkpoint of the finished run (:func:`checkpoint`)."""
     td_moments: TDMoments | None = None
     """Second moments of (φ(x), φ(x')) of visited transitions, if ``log.td_gram_every`` > 0."""
+    contact_unconverged: torch.Tensor | None = None
+    """[B] contact solves per member that stopped short of their tolerance (contact robots)."""
 
     def last_failure_time(self) -> list[float | None]:
         """Per member, the time of its last failure in s (None if it never failed)."""
@@ -188,6 +190,8 @@ class LoopState:
     """[B] sum of the robot's task error over the last 5 s (robots with :meth:`task_error`)."""
     age: torch.Tensor | None = None
     """[B·K] control steps since each robot's start (tasks with an ``episode_seconds``)."""
+    contact_unconverged: torch.Tensor | None = None
+    """[B] contact solves per member that stopped short of the tolerance (contact robots)."""
 
     @classmethod
     def initial(cls, cfg: TrainConfig, env: PinocchioEnv) -> LoopState:
@@ -212,6 +216,9 @@ class LoopState:
             age=None
             if env.robot.episode_seconds is None
             else torch.zeros(len(q), dtype=torch.long),
+            contact_unconverged=None
+            if env.solver_misses() is None
+            else torch.zeros(b, dtype=torch.long),
         )
 
     def to_dict(self) -> dict:
@@ -289,6 +296,7 @@ def train(
         q=state.q,
         v=state.v,
         diverged=state.diverged,
+        contact_unconverged=state.contact_unconverged,
         final_checkpoint=checkpoint(cfg, env, learner, state),
     )
 
@@ -359,6 +367,9 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
             if pushes.active:
                 push = pushes.next()  # applied after this step's update (logged in its row)
             q_next, v_next, reward, failed = env.transition(q, v, action)
+            if state.contact_unconverged is not None and (missed := env.solver_misses()).any():
+                missed = torch.from_numpy(missed[:n])
+                state.contact_unconverged += per_member(missed, k_envs)
             diverged = env.divergence(v, action, q_next, v_next)
             if diverged is None:  # the usual step
                 diverged = calm

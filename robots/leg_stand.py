@@ -26,7 +26,8 @@ import numpy as np
 import pinocchio as pin
 import torch
 
-from framework.contact import ContactDynamics, contact_points
+from framework.contact import ContactDynamics, FirstStep, contact_points
+from framework.contact_batch import CONTACT_SOLVERS, contact_dynamics
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, state_version
 from robots.leg_balance import LegBalance, LegBalanceConfig, balance_reward
@@ -52,8 +53,17 @@ class LegStandConfig(LegBalanceConfig):
     """Frames on the foot touching the ground, each a point contact: the sole's corners."""
     friction: float = 0.8
     """Coulomb friction coefficient μ of the sole on the ground."""
-    contact_dt: float = 0.001
+    contact_dt: float = 0.005
     """Longest contact step in s: each env sub-step is split into steps of at most this."""
+    contact_solver: str = "batched"
+    """``batched``: every robot's contact step in one call (framework/contact_batch.py; where
+    its C solver is not built, ``pinocchio``'s); ``pinocchio``: Pinocchio's ADMM robot by robot
+    (the reference). They agree to the solver tolerance."""
+    contact_tolerance: float = 1e-8
+    """The contact solver's absolute tolerance on its primal (N·s) and dual (m/s) residuals."""
+    contact_iterations: int = 500
+    """The contact solver's iterations at most per step; a step that stops short of the
+    tolerance is counted (summary.json: ``contact_unconverged``)."""
     tip_bound: float = 0.05
     """|foot pitch| (rad) at which the state fails: the foot tips about its heel or toe."""
     lift_bound: float = 0.005
@@ -77,17 +87,23 @@ class LegStand(Robot):
 
     def __init__(self, cfg: LegStandConfig):
         super().__init__(cfg)
-        for name in ("sole_width", "contact_dt", "tip_bound", "lift_bound"):
+        for name in ("sole_width", "contact_dt", "tip_bound", "lift_bound", "contact_tolerance"):
             value = getattr(cfg, name)
             if not (isinstance(value, float | int) and math.isfinite(value) and value > 0):
                 raise ConfigError(f"robot.{name}", value, "a finite number > 0")
+        if cfg.contact_solver not in CONTACT_SOLVERS:
+            allowed = ", ".join(CONTACT_SOLVERS)
+            raise ConfigError("robot.contact_solver", cfg.contact_solver, allowed)
+        if not (isinstance(cfg.contact_iterations, int) and cfg.contact_iterations > 0):
+            raise ConfigError("robot.contact_iterations", cfg.contact_iterations, "an integer > 0")
         points = contact_points(self.model, cfg.contact_frames, "robot.contact_frames")
         for name, (joint, _) in zip(cfg.contact_frames, points, strict=True):
             if joint != self.foot_joint:
                 raise ConfigError("robot.contact_frames", name, f"frames on the foot: {CORNERS}")
         self._points = np.array([p.translation for _, p in points])  # [n, 3] in the foot frame
         self._heel = self._points[:, 0] < 0
-        self._probe = ContactDynamics(self.model, cfg.contact_frames, 1, cfg.friction)
+        self._memo = FirstStep()  # the probe's step is the env stepper's first: solved once
+        self._probe = self.make_dynamics(1, max_step=None)
         n, nb, nl = self.model.nq, len(BASE), self.welded.model.nq
         self.q_up = np.concatenate((np.zeros(nb), self.welded.q_up))
         leg = self.welded._reinit  # (δq, δv) of the leg, upright included: the foot is at rest
@@ -130,12 +146,23 @@ class LegStand(Robot):
             model.addFrame(pin.Frame(name, joint, placement, pin.FrameType.OP_FRAME))
         return model
 
-    def make_dynamics(self, batch_size: int, parallel_threshold: int = 64) -> ContactDynamics:
-        """The contact stepper (ADMM, steps of at most ``contact_dt``); no parallel ABA."""
+    def make_dynamics(self, batch_size: int, parallel_threshold: int = 64,
+                      max_step: float | None = -1.0) -> ContactDynamics:  # fmt: skip
+        """The contact stepper (``contact_solver``, steps of at most ``contact_dt``)."""
         cfg = self.cfg
-        return ContactDynamics(
-            self.model, cfg.contact_frames, batch_size, cfg.friction, max_step=cfg.contact_dt
-        )
+        return contact_dynamics(
+            self.model, cfg.contact_frames, batch_size, cfg.friction, solver=cfg.contact_solver,
+            max_step=cfg.contact_dt if max_step == -1.0 else max_step,
+            tolerance=cfg.contact_tolerance, max_iterations=cfg.contact_iterations,
+            memo=self._memo,
+        )  # fmt: skip
+
+    def check_period(self, dt: float) -> None:
+        """``contact_dt`` must divide the period ``dt``: a period is k whole contact steps."""
+        k = dt / self.cfg.contact_dt
+        if round(k) < 1 or abs(k - round(k)) > 1e-9 * k:
+            allowed = f"a step that divides the control period {dt:g} s (it / k, k = 1, 2, …)"
+            raise ConfigError("robot.contact_dt", self.cfg.contact_dt, allowed)
 
     def geometry_models(self) -> tuple[pin.GeometryModel, pin.GeometryModel]:
         """leg_balance's meshes moved onto the foot and the chain (pinrl-animate)."""

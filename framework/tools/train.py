@@ -226,6 +226,9 @@ def _run(cfg: DictConfig) -> dict:
         + ("" if basin is None else f"basin_vs_{ref} (median) {basin:.2f}; ")
         + f"→ {run_dir}"
     )
+    if missed := summary.get("contact_unconverged_total"):
+        print(f"warning: {missed} contact solve(s) stopped short of robot.contact_tolerance "
+              f"within robot.contact_iterations (summary.json: contact_unconverged)")  # fmt: skip
     return summary
 
 

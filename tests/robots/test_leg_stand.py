@@ -83,11 +83,15 @@ def test_a_sticking_flat_foot_moves_the_leg_as_the_welded_one(stand):
     np.testing.assert_allclose(vs[:, NB:].numpy(), vw.numpy(), rtol=0, atol=1e-8)
 
 
-def test_upright_with_the_equilibrium_torques_stays_put_for_1_s(stand):
+def test_upright_with_the_equilibrium_torques_stays_put_for_1_s():
+    """Upright is an equilibrium of the contact model: it holds to 1e-6 over 1 s, open loop,
+    at the solver tolerance 1e-10 (the unstable leg grows a solve's residual ~30× a second, so
+    the default 1e-8 drifts ~1e-6)."""
+    stand = robot(contact_tolerance=1e-10)
     q_up, v_up, u_up = stand.equilibrium()
     q, v, tau = stand_state(q_up[None, NB:], v_up[None, NB:], u_up[None])
     dyn = stand.make_dynamics(1)
-    for _ in range(100):  # 1 s in 10 ms periods, 10 contact steps of 1 ms each
+    for _ in range(100):  # 1 s in 10 ms periods, 2 contact steps of 5 ms each
         q, v = dyn.step(q, v, tau, 0.01, "rk4", 1)
     assert np.abs(q.numpy() - q_up).max() < 1e-6 and np.abs(v.numpy()).max() < 1e-6
     total = dyn.last_forces[0, :, 2].sum()
@@ -139,12 +143,28 @@ def test_the_foot_tips_about_its_toe_when_the_com_leaves_the_sole(com_x, tips):
                                               "allowed: frames of the model: ['universe', "),
         (dict(contact_frames=["universe"]), "robot.contact_frames='universe' is invalid; "
                                             "allowed: frames on the foot"),
+        (dict(sole_width=0.0), "robot.sole_width=0.0 is invalid; allowed: a finite number > 0"),
+        (dict(support=[0.1, 0.1]), "robot.support=[0.1, 0.1] is invalid; allowed: [heel, toe]"),
+        (dict(contact_solver="lcp"), "robot.contact_solver='lcp' is invalid; allowed: batched, "
+                                     "pinocchio"),
+        (dict(contact_tolerance=0.0), "robot.contact_tolerance=0.0 is invalid; allowed: a finite"),
+        (dict(contact_iterations=0), "robot.contact_iterations=0 is invalid; allowed: an integer"),
     ],
 )  # fmt: skip
 def test_bad_contact_fields_are_one_line_errors(fields, message):
     with pytest.raises(ConfigError) as err:
         robot(**fields)
     assert str(err.value).startswith(message) and "\n" not in str(err.value)
+
+
+@pytest.mark.parametrize("override", ["robot.contact_dt=0.003", "robot.contact_dt=0.02"])
+def test_a_contact_step_that_does_not_divide_the_period_is_refused(tmp_path, override,
+                                                                    reliability):  # fmt: skip
+    from tests.framework.test_cli import assert_refused
+
+    assert_refused(tmp_path, ["robot=leg_stand", "learner=lqr", override],
+                   f"{override} is invalid; allowed: a step that divides the control period "
+                   "0.01 s", reliability)  # fmt: skip
 
 
 def test_env_specs_and_a_2_s_ppo_run():
