@@ -225,9 +225,9 @@ class Robot:
 
     def linear_surrogate(self) -> tuple[Robot, list[int]] | None:
         """For a robot that is not :attr:`linearizable`: (a robot whose ABA describes this one
-        near its equilibrium, the indices of this robot's state x [nq + nv] that form the
-        surrogate's state). LQR gains are then designed on the surrogate and act on those
-        entries (e.g. ``leg_stand``: while its foot sticks flat, its leg moves as
+        near its equilibrium, the indices of this robot's tangent state δx = (q ⊖ q_eq, v)
+        [2 nv] that form the surrogate's state). LQR gains are then designed on the surrogate
+        and act on those entries (e.g. ``leg_stand``: while its foot sticks flat, its leg moves as
         ``leg_balance``'s). None (the default): there is none."""
         return None
 

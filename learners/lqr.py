@@ -140,13 +140,14 @@ class LQR(Learner):
             )
         self.linear_model, self.design_index = lin, index
         x_eq = lin.x_eq
-        if index is not None:  # act on the surrogate's entries of the full state
+        if index is not None:  # act on the surrogate's entries of the full tangent state
             q_eq, v_eq, _ = robot.equilibrium()
             x_eq = np.concatenate((np.asarray(q_eq, float), np.asarray(v_eq, float)))
-            k, full = embed_gain(k, index, len(x_eq)), np.zeros((len(x_eq), len(x_eq)))
+            n = 2 * robot.model.nv
+            k, full = embed_gain(k, index, n), np.zeros((n, n))
             full[np.ix_(index, index)] = p
             p = full
-            self.space = None  # δx = x − x_eq on the full (vector-space) state
+            self.space = ConfigurationSpace(robot.model)  # δx = (q ⊖ q_eq, v − v_eq)
         self.gain, self.cost_to_go = torch.from_numpy(k), torch.from_numpy(p)
         self.x_eq, self.u_eq = torch.from_numpy(x_eq), torch.from_numpy(lin.tau_eq.copy())
         return self

@@ -45,7 +45,7 @@ from robots.leg_chain import (
     vector,
 )
 from robots.leg_kinematics import ChainKinematics
-from robots.one_leg import one_leg_posture
+from robots.one_leg import ROLL_AXIS_COS, one_leg_posture
 from robots.reroot import joint_axis, reroot, reroot_geometry
 
 BATCHED_FROM = 2
@@ -206,23 +206,49 @@ class LegBalance(Robot):
         cos_tilt[rows], com[rows] = start[0][rows], start[1][rows]
         return cos_tilt, com
 
+    def _ankle(self) -> list[int]:
+        """Indices into q of the ankle's pitch joint (the first from the ground whose axis is
+        within 30° of y at q = 0) and, if one is kept, its roll joint (of x), in that order."""
+        m, data = self.model, self._data
+        pin.forwardKinematics(m, data, np.zeros(m.nq))
+        found: dict[int, int] = {}
+        for j in range(1, m.njoints):
+            axis = data.oMi[j].rotation @ joint_axis(m.joints[j])
+            for world in (1, 0):  # y: pitch, x: roll
+                if world not in found and abs(axis[world]) >= ROLL_AXIS_COS:
+                    found[world] = m.joints[j].idx_q
+        if 1 not in found:
+            raise RobotLoadError("robot.joints: no ankle pitch joint (axis along y) is kept")
+        return [found[1], *([found[0]] if 0 in found else [])]
+
     def _upright(self) -> np.ndarray:
-        """The posture with the ankle turned so that the whole robot's CoM is above the ankle."""
+        """The posture with the ankle turned so that the whole robot's CoM is above the ankle:
+        Newton on its x by the ankle pitch and, where an ankle roll is kept, its y by that."""
         m, data = self.model, self._data
         q = np.zeros(m.nq)
         moving = self._masses.sum()
-        for _ in range(30):  # Newton on M·x_com(q_ankle) = 0
+        turn = self._ankle()
+        axes = list(range(len(turn)))  # CoM x (and y)
+        for _ in range(30):  # Newton on M·(x_com, y_com)(q_ankle) = 0
             com = pin.centerOfMass(m, data, q)
-            slope = moving * pin.jacobianCenterOfMass(m, data, q)[0, 0]
-            step = (moving * com[0] + self.foot.mass * self.foot.lever[0]) / slope
-            q[0] -= step
-            if abs(step) < 1e-14:
+            if len(turn) == 1:
+                slope = moving * pin.jacobianCenterOfMass(m, data, q)[0, turn[0]]
+                step = np.array([(moving * com[0] + self.foot.mass * self.foot.lever[0]) / slope])
+            else:
+                jac = moving * pin.jacobianCenterOfMass(m, data, q)[np.ix_(axes, turn)]
+                residual = moving * com[axes] + self.foot.mass * self.foot.lever[axes]
+                step = np.linalg.solve(jac, residual)
+            q[turn] -= step
+            if np.abs(step).max() < 1e-14:
                 break
-        com_x = self._kinematics(q[None])[0][0, 0]
-        if abs(com_x) > 1e-10 or limit_failure(m, q[None], q[None] * 0, self.cfg.limit_margin)[0]:
+        com = self._kinematics(q[None])[0][0]
+        if (
+            np.abs(com[axes]).max() > 1e-10
+            or limit_failure(m, q[None], q[None] * 0, self.cfg.limit_margin)[0]
+        ):
             raise RobotLoadError(
                 f"robot.joints: no upright posture of {self.source.name} puts the CoM above the "
-                f"ankle within the joint limits (CoM x {com_x:.3g} m at ankle {q[0]:.3g} rad)"
+                f"ankle within the joint limits (CoM x {com[0]:.3g} m, ankle {q[turn[0]]:.3g} rad)"
             )
         return q
 

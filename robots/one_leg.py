@@ -70,7 +70,8 @@ def one_leg_posture(src: Source, cfg: LegBalanceConfig, tol: float = 1e-9) -> On
             f"no angle for {', '.join(fixed)} (robot.one_leg_posture solves it), or "
             f"robot.one_leg_posture=false",
         )
-    (iq_h, iq_a), pitch = [model.joints[j].idx_q for j in ids], model.joints[src.joint_ids[-1]]
+    (iq_h, iq_a) = [model.joints[j].idx_q for j in ids]
+    pitch = model.joints[[j for j in src.joint_ids if j not in ids][-1]]  # the kept ankle pitch
     data = model.createData()
     pin.forwardKinematics(model, data, q0)
     axes = [data.oMi[j].rotation @ joint_axis(model.joints[j]) for j in ids]
@@ -122,8 +123,10 @@ def one_leg_posture(src: Source, cfg: LegBalanceConfig, tol: float = 1e-9) -> On
 
 def _roll_joints(src: Source, cfg: LegBalanceConfig) -> tuple[int, int]:
     """Source ids of the hip and ankle roll joints of ``cfg``, checked: each a 1-DoF revolute
-    joint, the hip's above the kept hip, the ankle's below the kept ankle, its axis roll-like."""
+    joint, the hip's above the kept hip, the ankle's below the kept ankle (or either one of the
+    kept joints: then it is solved at q = 0 of the chain), its axis roll-like."""
     model, hip, ankle = src.model, src.joint_ids[0], src.joint_ids[-1]
+    kept = list(src.joint_ids)  # a kept roll joint: the posture is its q = 0
     children = [model.names[c] for c in range(1, model.njoints) if model.parents[c] == ankle]
     data = model.createData()
     pin.forwardKinematics(model, data, src.posture)
@@ -131,9 +134,9 @@ def _roll_joints(src: Source, cfg: LegBalanceConfig) -> tuple[int, int]:
     sole_x = ground_frame(src, data, cfg.sole_frame, cfg.ankle_height).rotation[:, 0]
     checks = (  # field, its null default, where the joint must be, in words
         ("hip_roll_joint", model.names[model.parents[hip]] if model.parents[hip] else None,
-         list(model.supports[hip])[1:-1], f"above {model.names[hip]}"),
+         list(model.supports[hip])[1:-1] + kept, f"above {model.names[hip]} or kept"),
         ("ankle_roll_joint", children[0] if len(children) == 1 else None,
-         list(model.subtrees[ankle])[1:], f"below {model.names[ankle]}"),
+         list(model.subtrees[ankle])[1:] + kept, f"below {model.names[ankle]} or kept"),
     )  # fmt: skip
     ids = []
     for name, default, allowed, where in checks:

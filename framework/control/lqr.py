@@ -118,7 +118,8 @@ def design_target(robot) -> tuple[object, np.ndarray | None]:
 
 
 def embed_gain(k: np.ndarray, index: np.ndarray, nx: int) -> np.ndarray:
-    """The gain [nu, nx] acting only on the state entries ``index`` (K on them, 0 elsewhere)."""
+    """The gain [nu, nx] acting only on the entries ``index`` of the tangent state δx [nx]
+    (K on them, 0 elsewhere)."""
     full = np.zeros((k.shape[0], nx))
     full[:, index] = k
     return full
@@ -148,7 +149,7 @@ def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         return k, lin.x_eq, lin.tau_eq.copy()
     q_eq, v_eq, u_eq = robot.equilibrium()
     x_eq = np.concatenate((np.asarray(q_eq, float), np.asarray(v_eq, float)))
-    return embed_gain(k, index, len(x_eq)), x_eq, np.asarray(u_eq, float).copy()
+    return embed_gain(k, index, 2 * robot.model.nv), x_eq, np.asarray(u_eq, float).copy()
 
 
 def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:

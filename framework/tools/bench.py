@@ -29,6 +29,7 @@ from framework.robot import ROBOTS
 from framework.tools.cli import CommandParser, UsageError, positive_int, positive_ints, run_command
 from framework.trainer import build, train
 from learners import rbf_fused
+from robots.leg_stand import LegStandConfig
 
 
 def best_time(fn: Callable[[], None], repeat: int) -> float:
@@ -150,6 +151,40 @@ def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]
     torch.set_num_threads(threads_now)
     row["ratio_to_raw"] = row["pinrl_us"] / row["raw_aba_us"]
     return row
+
+
+def contact_table(results: dict, batches: list[int], steps: int, repeat: int) -> list[str]:
+    """The contact step's cost: leg_stand against leg_balance at each batch size (both already
+    timed in ``results["env"]``), and Pinocchio's solver robot by robot at the largest."""
+    env, rows = results["env"], []
+    stand, balance = env["leg_stand"], env["leg_balance"]
+    for b in batches:
+        ratio = stand[b]["pinrl_us"] / balance[b]["pinrl_us"]
+        rows.append((f"leg_stand (batched, {LegStandConfig.contact_dt * 1e3:g} ms steps)", b,
+                     stand[b]["pinrl_us"], balance[b]["pinrl_us"], ratio))  # fmt: skip
+    b = max(batches)
+    per_robot = env_stepping(
+        b,
+        max(2, steps // max(1, b // 64)),
+        1,
+        ["robot=leg_stand", "learner=ppo", "robot.contact_solver=pinocchio"],
+    )
+    ratio = per_robot["pinrl_us"] / balance[b]["pinrl_us"]
+    rows.append(("leg_stand (Pinocchio's ADMM robot by robot)", b, per_robot["pinrl_us"],
+                 balance[b]["pinrl_us"], ratio))  # fmt: skip
+    results["contact"] = [dict(zip(("what", "batch", "us", "leg_balance_us", "ratio"), r,
+                                   strict=True)) for r in rows]  # fmt: skip
+    return [
+        "| contact stepping | batch | µs/env-step | leg_balance µs | ratio | target |",
+        "| --- | ---: | ---: | ---: | ---: | ---: |",
+        *(f"| {w} | {b} | {us:.2f} | {lb:.2f} | {r:.1f}× | {target(w, b)} |"
+          for w, b, us, lb, r in rows),
+    ]  # fmt: skip
+
+
+def target(what: str, batch: int) -> str:
+    """The contact table's target cell: the batched step's, at the batch sizes people run."""
+    return "≤ 8× at B ≥ 1024" if "batched" in what and batch >= 1024 else "–"
 
 
 def gymnasium_pendulum(batch: int, steps: int, repeat: int) -> float | None:
@@ -311,7 +346,8 @@ def _main(argv: list[str] | None) -> int | None:
     p.add_argument(
         "--env-robots",
         default="pendulum,leg_swing,leg_balance,leg_stand",
-        help="robots for env stepping (leg_stand: the foot on Pinocchio's contact solver)",
+        help="robots for env stepping (leg_stand: the foot on the batched contact solver; "
+        "with leg_balance, a table of their ratio)",
     )
     p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
     p.add_argument("--learner-steps", type=positive_int, default=128,
@@ -392,6 +428,8 @@ def _main(argv: list[str] | None) -> int | None:
                 f"| {robot} | {b} | {r['pinrl_us']:.3f} | {r['raw_aba_us']:.3f} | "
                 f"{r['ratio_to_raw']:.2f}× | {r['torchrl_step_us']:.3f} | {gym_cell} |"
             )
+    if {"leg_stand", "leg_balance"} <= set(robots):
+        lines += ["", *contact_table(results, args.env_batches, args.env_steps, args.repeat)]
     if not args.no_runs:
         from framework.tools.bench_stages import stage_table
 

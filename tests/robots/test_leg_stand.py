@@ -118,7 +118,7 @@ def test_the_foot_tips_about_its_toe_when_the_com_leaves_the_sole(com_x, tips):
     pitch, heel, toe, failed = [], [], [], None
     for k in range(100):
         q, v = dyn.step(q, v, tau, 0.01, "euler", 1)
-        _, _, _, zs = stand._state_kinematics(q)
+        zs = stand._state_kinematics(q)[2][..., 2]
         pitch.append(q[0, 2].item())
         heel.append(zs[0, :2].min())
         toe.append(np.abs(zs[0, 2:]).max())
