@@ -122,6 +122,7 @@ class ContactDynamics:
         self.space = ConfigurationSpace(model)
         self.batch_size, self.parallel = batch_size, False  # no batched solver (module doc)
         self.max_step, self.baumgarte, self.memo = max_step, baumgarte, memo
+        self.tolerance, self.max_iterations = tolerance, max_iterations
         self.points = contact_points(model, frames, fields[0])
         self.n_contacts = n = len(self.points)
         self._by_joint: dict[int, tuple[list[int], np.ndarray]] = {}

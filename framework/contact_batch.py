@@ -26,10 +26,9 @@ from __future__ import annotations
 
 import numpy as np
 import pinocchio as pin
-import torch
 
 from framework.contact import ContactDynamics
-from framework.dynamics import MANY_THREADS_FROM
+from framework.dynamics import Dynamics
 
 try:  # the batched ADMM in C (optional: built where pip had a C compiler)
     from framework import _contact_admm
@@ -102,31 +101,19 @@ class BatchedContactDynamics(ContactDynamics):
         self.parallel = True
         self.corners = np.array([p.translation for _, p in self.points])  # [n, 3], base frame
         self.mu = np.full(self.n_contacts, float(friction))
-        self.tolerance, self.max_iterations = (
-            kwargs.get("tolerance", 1e-10),
-            kwargs.get("max_iterations", 200),
-        )
         free = model.copy()
         free.gravity = pin.Motion.Zero()  # ABA₀(q, 0, τ) = M⁻¹τ
-        self.num_threads = max(1, torch.get_num_threads()) if batch_size >= MANY_THREADS_FROM else 1
-        self.pool = pin.ModelPool(model, self.num_threads)
-        self.pool_free = pin.ModelPool(free, self.num_threads)
-
-    def _aba(self, pool: pin.ModelPool, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
-        a = np.empty_like(v)
-        threads = torch.get_num_threads()
-        # abaInParallel writes only into a Fortran-ordered (nv, N) array: a [N, nv] C array .T
-        pin.abaInParallel(self.num_threads, pool, q.T, v.T, tau.T, a.T)
-        torch.set_num_threads(threads)  # Pinocchio's OpenMP shares torch's libgomp
-        return a
+        self.aba = Dynamics(model, batch_size, parallel_threshold=1)  # pin.abaInParallel
+        self.aba_free = Dynamics(free, batch_size, parallel_threshold=1)
+        self.pool, self.num_threads = self.aba.pool, self.aba.num_threads  # raw ABA (pinrl-bench)
 
     def motion(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float):
         """As :meth:`ContactDynamics.motion`, for the batch in two ABA calls and numpy."""
         rows, nv, nb, n = len(q), self.model.nv, self.n_base, self.n_contacts
-        v_free = v + h * self._aba(self.pool, q, v, tau)
+        v_free = v + h * self.aba.acceleration(q, v, tau)
         unit = np.zeros((rows * nb, nv))
         unit[np.arange(rows * nb), np.tile(np.arange(nb), rows)] = 1.0
-        cols = self._aba(self.pool_free, np.repeat(q, nb, axis=0), np.zeros((rows * nb, nv)), unit)
+        cols = self.aba_free.acceleration(np.repeat(q, nb, axis=0), np.zeros((rows * nb, nv)), unit)
         m_inv_base = cols.reshape(rows, nb, nv).transpose(0, 2, 1)  # M⁻¹[:, b] [rows, nv, nb]
         rot = rotations(self.base, q)
         r = np.einsum("bij,nj->bni", rot, self.corners)  # R c_k [rows, n, 3]
