@@ -6,7 +6,10 @@ started at the robot's equilibrium (upright) with a push on one joint at a time,
 and run for ``--horizon`` s on the Pinocchio dynamics; a seed recovers from size k if it fails
 after none of them. ``--unit velocity``: the push is a kick Δv = ±k rad/s (for the pendulum,
 an impulse of k·m l² N·m·s); ``--unit impulse``: a generalized impulse p = ±k N·m·s on the
-joint, Δv = M(q_eq)⁻¹p (the pushes of training, ``pushes.size``). Reported: the largest k that
+joint, Δv = M(q_eq)⁻¹p (the pushes of training, ``pushes.size``); with ``--push-at JOINT`` (or
+``JOINT:com``) a horizontal impulse of k N·s at that joint's origin (or its body's CoM), along
+±x and ±y, given through the physics as the force p/dt over the first control period, so a
+contact takes its share (the pushes of a robot standing on contacts). Reported: the largest k that
 ≥ 95 % of the learned seeds recover from. ``lqr_pendulum``, or ``--reference`` for any robot
 (its model-based LQR, saturated at the torque bound), is the reference row: what the torque
 bound allows a good linear controller.
@@ -17,6 +20,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
@@ -45,6 +49,39 @@ def push_velocities(robot, size: float, unit: str) -> torch.Tensor:
     return size * dv
 
 
+def point_pushes(robot, at: str, size: float) -> torch.Tensor:
+    """Generalized impulses Jᵀp [D, nv] of a horizontal push p = ±size N·s along x, then y, at
+    ``at``: a joint's origin, or with ``:com`` the CoM of the body it carries, at the
+    equilibrium; pushes that move nothing (y on a planar robot) are left out."""
+    model = robot.model
+    name, _, where = at.partition(":")
+    if not model.existJointName(name) or where not in ("", "com"):
+        joints = ", ".join(list(model.names)[1:])
+        raise UsageError(f"--push-at={at!r}; allowed: a joint, or JOINT:com, of {joints}")
+    j = model.getJointId(name)
+    q, _ = equilibrium_state(robot)
+    data = model.createData()
+    pin.computeJointJacobians(model, data, q.numpy())
+    jac = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+    r = data.oMi[j].rotation @ model.inertias[j].lever if where == "com" else np.zeros(3)
+    linear = jac[:3] - np.cross(r, jac[3:].T).T  # v_point = v_o + ω × r = J_lin − [r]× J_ang
+    out = [sign * linear[axis] for axis in (0, 1) for sign in (1.0, -1.0)]
+    return size * torch.from_numpy(np.stack([p for p in out if np.abs(p).max() > 0]))
+
+
+def recovers_pushed(env: PinocchioEnv, controller: Controller, impulses, steps: int,
+                    members: int) -> torch.Tensor:  # fmt: skip
+    """Bool [B]: member b, at rest at the equilibrium, given each generalized impulse
+    ``impulses`` [D, nv] over the first period (the force p/dt), fails after none within
+    ``steps`` (member-major rows, as :func:`recovers`)."""
+    q, v = equilibrium_state(env.robot)
+    e = evaluation_env(env, members * len(impulses))
+    n = len(e.q_init)
+    held = closed_loop(e, controller, q.expand(n, -1), v.expand(n, -1), steps, reinit=False,
+                       record=False, push=(0, impulses.repeat(members, 1))).held  # fmt: skip
+    return held.view(members, len(impulses)).all(1)
+
+
 def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int,
              members: int | None = None) -> torch.Tensor:  # fmt: skip
     """Bool [B]: member b, started at the equilibrium with each velocity change ``dv`` [D, nv]
@@ -64,17 +101,26 @@ def recovers(env: PinocchioEnv, controller: Controller, dv, steps: int,
 
 
 def fractions(env, controller_for, sizes: np.ndarray, unit: str, steps: int,
-              members: int) -> torch.Tensor:  # fmt: skip
-    """[sizes, B]: which of the B ``members`` recover from every push of each size."""
+              members: int, push_at: str | None = None) -> torch.Tensor:  # fmt: skip
+    """[sizes, B]: which of the B ``members`` recover from every push of each size (Δv kicks,
+    or with ``push_at`` the pushes of :func:`point_pushes` through the physics)."""
+    if push_at is None and not env.robot.linearizable:
+        raise UsageError(f"--push-at is needed for {env.robot.cfg.name}: a robot on contacts "
+                         "is pushed through them (a joint, or JOINT:com)")  # fmt: skip
     rows = []
     for k in sizes:
+        if push_at is not None:
+            p = point_pushes(env.robot, push_at, float(k))
+            rows.append(recovers_pushed(env, controller_for(len(p)), p, steps, members))
+            continue
         dv = push_velocities(env.robot, float(k), unit)
         rows.append(recovers(env, controller_for(len(dv)), dv, steps, members))
     return torch.stack(rows)
 
 
 def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: float,
-            unit: str = "velocity", sim_time: float | None = None) -> dict:  # fmt: skip
+            unit: str = "velocity", sim_time: float | None = None,
+            push_at: str | None = None) -> dict:  # fmt: skip
     """Train ``preset`` over ``seeds`` seeds, then the recovery fraction of its learned seeds."""
     cfg = compose_train_config(
         [f"experiment={preset}", f"num_seeds={seeds}", f"seed={seed}", "log.progress=false",
@@ -85,13 +131,14 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
     learned = torch.tensor(r.success())
     steps = round(horizon / r.env.dt)
     controller_for = lambda d: member_controller(r.learner, d)  # noqa: E731
-    ok = fractions(r.env, controller_for, kicks, unit, steps, cfg.num_seeds)
+    ok = fractions(r.env, controller_for, kicks, unit, steps, cfg.num_seeds, push_at)
     fr = np.array([float(o[learned].double().mean()) if learned.any() else np.nan for o in ok])
     fr_all = ok.double().mean(1).numpy()
     return row(preset, int(learned.sum()), seeds, kicks, fr, fr_all)
 
 
-def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str) -> dict:
+def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str,
+              push_at: str | None = None) -> dict:  # fmt: skip
     """The row of ``preset``'s robot's LQR (model-based), saturated at the torque bound."""
     env, _ = build(compose_train_config([f"experiment={preset}", "log.progress=false"]))
     law = lqr_controller(env.robot, env.dt)
@@ -99,7 +146,7 @@ def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str) -> dict
         name = env.robot.cfg.name
         allowed = "presets of a robot the LQR balances"
         raise UsageError(f"--reference: {name} has no stabilising LQR; allowed: {allowed}")
-    ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt), 1)
+    ok = fractions(env, lambda d: law, kicks, unit, round(horizon / env.dt), 1, push_at)
     fr = ok.double().mean(1).numpy()
     return row(f"LQR of {env.robot.cfg.name} (model)", 1, 1, kicks, fr, fr)
 
@@ -144,18 +191,30 @@ def _main(argv: list[str] | None) -> int | None:
         action="store_true",
         help="add the row of the first preset's robot's LQR (model-based)",
     )
+    p.add_argument(
+        "--push-at",
+        help="with --unit impulse: push horizontally (N·s) at this "
+        "joint's origin, or JOINT:com its body's CoM, through the physics",
+    )
     p.add_argument("--horizon", type=float, default=5.0, help="s to survive after the kick")
     p.add_argument("--sim-time", type=float, help="override every preset's sim_time (s)")
     p.add_argument("--presets", default=",".join(PRESETS))
     p.add_argument("--out", help="folder for disturbance.md and disturbance.png")
     a = p.parse_args(argv)
+    if a.push_at is not None and a.unit != "impulse":
+        raise UsageError(f"--push-at={a.push_at!r} pushes an impulse; allowed: with --unit impulse")
     kicks = np.round(np.arange(0.0, a.max_kick + 1e-9, a.step), 6)
     presets = a.presets.split(",")
-    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit, a.sim_time) for pr in presets]
+    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit, a.sim_time, a.push_at)
+            for pr in presets]  # fmt: skip
     if a.reference:
-        rows.append(reference(presets[0], kicks, a.horizon, a.unit))
+        rows.append(reference(presets[0], kicks, a.horizon, a.unit, a.push_at))
     what = "kick Δv" if a.unit == "velocity" else "push p on one joint"
+    unit = UNITS[a.unit]
+    if a.push_at is not None:
+        what, unit = f"push p at {a.push_at} (±x, ±y)", "N·s"
     flags = f" --unit {a.unit}" * (a.unit != "velocity") + " --reference" * a.reference
+    flags += f" --push-at {a.push_at}" * (a.push_at is not None)
     if a.sim_time is not None:
         flags += f" --sim-time {a.sim_time:g}"
     lines = [
@@ -163,7 +222,7 @@ def _main(argv: list[str] | None) -> int | None:
         f"--step {a.step:g} --horizon {a.horizon:g} --presets {a.presets}{flags}`",
         "",
         f"| preset | learned seeds | largest {what} that ≥ 95 % of learned seeds recover from "
-        f"({UNITS[a.unit]}) | … of all seeds |",
+        f"({unit}) | … of all seeds |",
         "| --- | ---: | ---: | ---: |",
     ]
     for r in rows:
@@ -195,7 +254,7 @@ def _main(argv: list[str] | None) -> int | None:
         else:
             ax.plot(kicks, r["fractions_all"], "s--", ms=3, label=f"{r['preset']} (all seeds)")
     ax.axhline(0.95, color="grey", ls=":", label="95 %")
-    ax.set_xlabel(f"{what} from upright ({UNITS[a.unit]}), each joint, both signs")
+    ax.set_xlabel(f"{what} from upright ({unit}), both signs")
     ax.set_ylabel("fraction of seeds recovering")
     ax.set_title(f"deterministic learned policies, {a.horizon:g} s after the kick", fontsize=9)
     ax.grid(alpha=0.3)

@@ -80,6 +80,39 @@ def test_disturbance_recovery_is_measured_for_each_preset(tmp_path, capsys):
                        "lqr_pendulum,lqr_pendulum_all") and len(rows) == 4  # fmt: skip
 
 
+def test_a_push_at_the_hip_goes_through_the_contact_and_tips_the_lqrs_foot():
+    """On leg_stand, pushes are horizontal impulses at a joint through the physics: the LQR
+    recovers from 5 N·s at the hip and not from 40 N·s (its foot tips); a push without
+    --push-at, or at a joint the robot does not have, is one line naming the option."""
+    import numpy as np
+    import pytest
+    import torch
+
+    from framework.config import compose_train_config
+    from framework.control.lqr import lqr_controller
+    from framework.control.rollout import closed_loop
+    from framework.starts import equilibrium_state
+    from framework.tools import disturbance
+    from framework.tools.cli import UsageError
+    from framework.trainer import build
+
+    env, _ = build(compose_train_config(["robot=leg_stand", "learner=lqr", "log.progress=false"]))
+    law = lqr_controller(env.robot, env.dt)
+    ok = disturbance.fractions(env, lambda d: law, np.array([5.0, 40.0]), "impulse", 200, 1,
+                               "leg_left_3_joint")  # fmt: skip
+    assert ok[:, 0].tolist() == [True, False]
+    p = disturbance.point_pushes(env.robot, "leg_left_3_joint", 40.0)
+    q, v = equilibrium_state(env.robot)
+    e = disturbance.evaluation_env(env, 1)
+    shown = closed_loop(e, law, q[None], v[None], 60, push=(0, p[:1]), after_failure=20)
+    assert shown.q[..., 2].abs().max() > env.robot.cfg.tip_bound  # the foot tipped
+    with pytest.raises(UsageError, match="--push-at is needed for leg_stand"):
+        disturbance.fractions(env, lambda d: law, np.array([5.0]), "impulse", 10, 1)
+    with pytest.raises(UsageError, match="--push-at='trunk'; allowed: a joint, or JOINT:com"):
+        disturbance.point_pushes(env.robot, "trunk", 5.0)
+    assert torch.isfinite(p).all()
+
+
 def test_a_zero_torque_policy_recovers_only_from_no_kick():
     import torch
 
