@@ -10,6 +10,7 @@ import pinocchio as pin
 import pytest
 import torch
 
+from framework.configuration import ConfigurationSpace
 from framework.control.linearize import equilibrium, linearize, zero_order_hold
 from framework.dynamics import Dynamics
 from framework.env import PinocchioEnv
@@ -24,16 +25,18 @@ def robot(name="pendulum"):
 
 
 def finite_difference_ab(model, q, v, tau, eps=1e-6):
-    """Central differences of ẋ = (v, ABA(q, v, τ)) through framework.dynamics."""
-    nq, nv = model.nq, model.nv
-    dyn = Dynamics(model, batch_size=1)
+    """Central differences of ẋ = (v, ABA(q ⊕ δq, v, τ)) at δq = 0 through framework.dynamics,
+    on the tangent state x = (δq, v) (linearize's: (q ⊖ q_eq)˙ = v; q ⊕ δq = q + δq in a
+    vector space)."""
+    nv = model.nv
+    dyn, space = Dynamics(model, batch_size=1), ConfigurationSpace(model)
 
     def f(x, u):
-        acc = dyn.acceleration(x[None, :nq], x[None, nq:], u[None])[0]
-        return np.concatenate((x[nq:], acc))
+        acc = dyn.acceleration(space.integrate(q[None], x[None, :nv]), x[None, nv:], u[None])[0]
+        return np.concatenate((x[nv:], acc))
 
-    x0 = np.concatenate((q, v))
-    A = np.stack([(f(x0 + e, tau) - f(x0 - e, tau)) / (2 * eps) for e in eps * np.eye(nq + nv)], 1)
+    x0 = np.concatenate((np.zeros(nv), v))
+    A = np.stack([(f(x0 + e, tau) - f(x0 - e, tau)) / (2 * eps) for e in eps * np.eye(2 * nv)], 1)
     B = np.stack([(f(x0, tau + e) - f(x0, tau - e)) / (2 * eps) for e in eps * np.eye(nv)], 1)
     return A, B
 
@@ -83,7 +86,7 @@ def test_ab_equal_central_finite_differences_of_aba(model, at):
     eq = equilibrium(model)
     q, v, tau = eq.q, eq.v, eq.tau
     if at == "elsewhere":
-        q = q + 0.3 * rng.standard_normal(model.nq)
+        q = pin.integrate(model, q, 0.3 * rng.standard_normal(model.nv))
         v, tau = rng.standard_normal(model.nv), rng.standard_normal(model.nv)
     lin = linearize(model, q, v, tau) if at == "elsewhere" else linearize(model)
     A, B = finite_difference_ab(model, q, v, tau)
