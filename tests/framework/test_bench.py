@@ -14,6 +14,8 @@ def test_bench_prints_one_table_with_ratios(capsys):
     out = capsys.readouterr().out
     assert "| paper run, 0.1 s | 1 |" in out and "| paper run, 0.1 s | 4 |" in out
     assert "| LQR reference, 0.1 s | 4 |" in out
+    assert "| leg_stand (batched, 5 ms steps) | 70 |" in out  # the contact table
+    assert "| leg_stand (Pinocchio's ADMM robot by robot) | 70 |" in out
     assert "| paper run, learner.kernel=numpy, 0.1 s | 1 |" in out
     assert "| one paper run, learner.kernel=numpy (opt-in) / the numpy loop |" in out
     assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
