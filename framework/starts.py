@@ -101,6 +101,25 @@ def box(robot, low, high, field: str) -> tuple[torch.Tensor, torch.Tensor]:
     return lo, hi
 
 
+def observation_scale(robot) -> tuple[torch.Tensor, torch.Tensor]:
+    """(centre, scale) [d] of a learner's input normalisation (x − centre)/scale: the
+    equilibrium's observation, scaled by the start box's half-widths where the observation is
+    x = (q, v); entries the box does not span (leg_stand's foot: its start is at rest, flat) and
+    a swing-up's cos/sin are left as they are (scale 1). A swing-up's rates (its last nv
+    entries) take the box's velocity half-widths."""
+    q, v = equilibrium_state(robot)
+    centre = robot.observation(q[None], v[None])[0]
+    lo, hi = box(robot, None, None, "robot.start_box")
+    half = (hi - lo) / 2
+    half = torch.where(half > 0, half, torch.ones_like(half))
+    scale = torch.ones_like(centre)
+    if half.shape == centre.shape:
+        scale.copy_(half)
+    else:  # (…, cos θ, sin θ, …, v): its rates by the box's, the rest as they are
+        scale[-len(v) :].copy_(half[len(v) :])
+    return centre, scale
+
+
 def offset_state(robot, space: ConfigurationSpace, offset: torch.Tensor) -> torch.Tensor:
     """x = (q_eq ⊕ δq, v_eq + δv) [..., nq + nv] for offsets (δq, δv) [..., 2 nv] from the
     robot's equilibrium (q_eq + δq where q is in a vector space)."""

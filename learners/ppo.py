@@ -214,15 +214,11 @@ class PPO(Learner):
 
     def bind(self, env) -> PPO:
         """Normalise by the robot's start box around its equilibrium; read the LQR if asked."""
-        from framework.starts import box, equilibrium_state
+        from framework.starts import observation_scale
 
-        q, v = equilibrium_state(env.robot)
-        centre = env.robot.observation(q[None], v[None])[0]
-        lo, hi = box(env.robot, None, None, "robot.start_box")
-        half = ((hi - lo) / 2).clamp_min(1e-3)
-        if half.shape == centre.shape:  # observation = (q, v): scale by the box
-            self.norm.scale.copy_(half)
+        centre, scale = observation_scale(env.robot)
         self.norm.loc.copy_(centre)
+        self.norm.scale.copy_(scale)
         if self.cfg.action_offset == "lqr":
             self.prior = LQROffset(env.robot, env.dt)
         if self.cfg.action_offset == "equilibrium":

@@ -235,21 +235,15 @@ class SAC(Learner):
     def bind(self, env) -> SAC:
         """Normalise by the robot's equilibrium (and its start box, where the observation is
         (q, v))."""
-        from framework.starts import box, equilibrium_state
+        from framework.starts import observation_scale
 
         if self.cfg.action_offset == "reference":
             from framework.control.energy import EnergySwingUp
 
             self.prior = EnergySwingUp(env.robot, env.dt)
-        q, v = equilibrium_state(env.robot)
-        centre = env.robot.observation(q[None], v[None])[0]
-        lo, hi = box(env.robot, None, None, "robot.start_box")
-        half = ((hi - lo) / 2).clamp_min(1e-3)
-        if half.shape == centre.shape:
-            self.norm.scale.copy_(half)
-        else:  # a swing-up's (…, cos θ, sin θ, …, v): its rates by the box's, the rest as they are
-            self.norm.scale[-len(v) :].copy_(half[len(v) :])
+        centre, scale = observation_scale(env.robot)
         self.norm.loc.copy_(centre)
+        self.norm.scale.copy_(scale)
         return self
 
     def _normalise(self, obs: torch.Tensor) -> torch.Tensor:

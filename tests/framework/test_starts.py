@@ -167,3 +167,23 @@ def test_a_push_table_is_allocated_only_where_pushes_are_on():
     assert off.state_dict()["table"] is None
     on = Pushes(PushConfig(2.0, [0.5]), robot.model, list(range(4)), 0.01)
     assert on._table.shape == (4, 1024, 1) and on.state_dict()["table"].shape == (4, 1024, 1)
+
+
+def test_the_input_scale_leaves_entries_the_start_box_does_not_span_unscaled():
+    """leg_stand's foot starts flat at rest (zero-width box entries): its inputs are not blown
+    up (scale 1, not a floor of 1e-3), the leg's are scaled by the box; on the free flyer the
+    velocities take the box's scale and the configuration (a quaternion among it) none."""
+    import robots  # noqa: F401  (registers leg_stand_3d)
+    from framework.robot import ROBOTS
+    from framework.starts import observation_scale
+
+    stand = make_robot(ROBOTS.get("leg_stand").config_class())
+    _, scale = observation_scale(stand)
+    assert scale.tolist() == [1.0] * 3 + [0.03] * 3 + [1.0] * 3 + [0.2] * 3
+    stand3 = make_robot(ROBOTS.get("leg_stand_3d").config_class())
+    centre, scale = observation_scale(stand3)
+    assert len(scale) == 25 and scale[:13].tolist() == [1.0] * 13
+    assert scale[13:].tolist() == [1.0] * 6 + [0.2] * 6 and centre[6] == 1.0  # qw of the foot
+    pendulum = make_robot(ROBOTS.get("pendulum").config_class())
+    lo, hi = pendulum.start_box()
+    assert observation_scale(pendulum)[1].tolist() == [(h - lo_) / 2 for lo_, h in zip(lo, hi)]
