@@ -227,10 +227,9 @@ class ContactDynamics:
         v_free = v + h * np.einsum("bij,bj->bi", m_inv, tau - bias)  # v + h·ABA(q, v, τ)
         return v_free, jac, m_inv @ jac.transpose(0, 2, 1), gap
 
-    def solve(self, jac: np.ndarray, m_inv_jt: np.ndarray, g: np.ndarray, first: bool):
+    def solve(self, jac: np.ndarray, m_inv_jt: np.ndarray, g: np.ndarray) -> np.ndarray:
         """λ [rows, 3n] of each robot's Coulomb NCP (G = J M⁻¹Jᵀ, g), one Pinocchio solve per
-        robot, cold; sets :attr:`iterations` and :attr:`converged`. ``first``: the period's
-        first step."""
+        robot, cold; sets :attr:`iterations` and :attr:`converged`."""
         cms, cds, res = self.constraints, self.constraint_datas, self.result
         delassus = jac @ m_inv_jt  # G = J M⁻¹ Jᵀ
         rows = len(g)
@@ -257,7 +256,8 @@ class ContactDynamics:
 
     def substep(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray, h: float,
                 first: bool = True):  # fmt: skip
-        """One velocity-level step of length h: (q', v', λ [rows, n, 3] the impulses, N·s)."""
+        """One velocity-level step of length h: (q', v', λ [rows, n, 3] the impulses, N·s);
+        ``first``, a period's first step, is the one the robot's steppers share (:attr:`memo`)."""
         if first and self.memo is not None and (hit := self.memo.get(q, v, tau, h)) is not None:
             q_next, v_next, lam, self.iterations, self.converged, gap, contact = hit
             self.heights, self.in_contact = gap, contact
@@ -267,7 +267,7 @@ class ContactDynamics:
         g = np.einsum("bij,bj->bi", jac, v_free)  # J v_free: contact velocities, no contact
         beta = np.where(gap > 0, 1.0, self.baumgarte)
         g[:, 2::3] += beta * gap / h  # drift: speculative above, Baumgarte below the ground
-        lam = self.solve(jac, m_inv_jt, g, first)
+        lam = self.solve(jac, m_inv_jt, g)
         self._count(~self.converged)
         v_next = v_free + np.einsum("bij,bj->bi", m_inv_jt, lam)  # v' = v_free + M⁻¹Jᵀλ
         lam = lam.reshape(len(g), self.n_contacts, 3)

@@ -136,7 +136,7 @@ class BatchedContactDynamics(ContactDynamics):
         self._factors = (a, 0.5 * (w + w.transpose(0, 2, 1)))
         return v_free, jac, m_inv_base @ a.transpose(0, 2, 1), heights
 
-    def solve(self, jac: np.ndarray, m_inv_jt: np.ndarray, g: np.ndarray, first: bool):
+    def solve(self, jac: np.ndarray, m_inv_jt: np.ndarray, g: np.ndarray) -> np.ndarray:
         """λ [rows, 3n]: the batch's problems (G = A W Aᵀ from :meth:`motion`) in one C call,
         each from a cold start (λ = 0: a warm start from another step's solution can lead the
         De Saxcé iteration astray; measured, 7 of 222 tipping-foot problems)."""
