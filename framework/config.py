@@ -96,6 +96,11 @@ class EvalConfig:
     """Upper corner; null: the robot's start box."""
     kicks: list[float] = field(default_factory=list)
     """Extra starts at the equilibrium with one joint's velocity kicked by ±k (rad/s or m/s)."""
+    starts_per_member: int | None = None
+    """Box starts each member is tested from (the kick starts always all). null: every one,
+    unless that simulates more robot-steps than the run's loop did, and over 2^24 in all; then
+    each member gets its own seeded sample of as many as fit the loop's robot-steps (≥ 16).
+    summary.json: eval_starts_per_member."""
 
     def validate(self) -> None:
         """Refuse values the evaluation cannot use (the box is checked against the robot)."""
@@ -110,6 +115,9 @@ class EvalConfig:
             raise ConfigError("eval.max_rollouts", self.max_rollouts, "an integer ≥ 1")
         if self.grid_points < 1:
             raise ConfigError("eval.grid_points", self.grid_points, "an integer ≥ 1")
+        n = self.starts_per_member
+        if n is not None and not (isinstance(n, int) and n >= 1):
+            raise ConfigError("eval.starts_per_member", n, "null (auto) or an integer ≥ 1")
         if self.samples < 1:
             raise ConfigError("eval.samples", self.samples, "an integer ≥ 1")
         if not all(math.isfinite(k) and k > 0 for k in self.kicks):

@@ -39,7 +39,7 @@ from learners.mlp import ACTIVATIONS, BatchedMLP
 from learners.mlp_policy import MLPPolicy, member_policy
 from learners.noise import NoiseTable
 
-OFFSETS = ("none", "reference")
+OFFSETS = ("none", "equilibrium", "lqr", "reference")
 ACTOR_STREAM, Q_STREAMS, SAMPLER_STREAM, LOSS_STREAM, WARMUP_STREAM = 31, (32, 33), 34, 35, 36
 CURVES = ("step", "reward", "alpha", "entropy", "loss_actor", "loss_qvalue")
 """Recorded every ``curve_every`` updates: its control step, per member the mean reward of the
@@ -80,9 +80,13 @@ class SACConfig(LearnerConfig):
     """Action bound per joint (the TanhNormal's ±u_max); null: the robot's effort limit."""
     curve_every: int = 50
     """Record the learning curves every this many updates."""
+    explore_until: float = 1.0
+    """Fraction of the run during which the policy samples and learns; after it, each member
+    acts with its mean action and learns no more (the deployed controller). 1: throughout."""
     action_offset: str = "none"
-    """none: u = a; reference: u = u_ref(x) + a, a residual on the swing-up's energy reference
-    (framework/control/energy.py; uses the model), a within ±u_max."""
+    """none: u = a; equilibrium: u = τ_eq + a; lqr: u = u_LQR(x) + a, a residual on the robot's
+    LQR (learners/residual.py); reference: u = u_ref(x) + a, a residual on the swing-up's energy
+    reference (framework/control/energy.py). All but none use the model; a within ±u_max."""
 
     def validate(self) -> None:
         """Refuse values outside SAC's domain."""
@@ -105,6 +109,8 @@ class SACConfig(LearnerConfig):
                 raise ConfigError(f"{p}.{name}", getattr(self, name), "an integer ≥ 1")
         if self.action_offset not in OFFSETS:
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
+        if not (0.0 < self.explore_until <= 1.0):
+            raise ConfigError(f"{p}.explore_until", self.explore_until, "0 < value ≤ 1")
         if self.activation not in ACTIVATIONS:
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if not self.hidden or min(self.hidden) < 1:
@@ -221,11 +227,13 @@ class SAC(Learner):
         self.noise = NoiseTable(env.seeds, nu * k)
         self.warmup = [member_generator(s, WARMUP_STREAM) for s in env.seeds]
         self.steps = 0  # control steps stored
+        self.explore_steps = round(cfg.explore_until * env.steps) if env.steps else None
         self.updates = 0
         self.credit = 0.0  # Adam steps owed (replay_ratio × K per control step)
         self.history: list[torch.Tensor] = []
         self.last_losses: dict[str, float] = {}
-        self.prior = None  # the energy reference, with action_offset: reference (set by bind)
+        self.prior = None  # u_LQR or the energy reference, with action_offset lqr or reference
+        self.register_buffer("tau_eq", torch.zeros(nu, dtype=f64), persistent=False)  # equilibrium
 
     def _eps(self, shape: torch.Size) -> torch.Tensor:
         """ε [B, …] for the loss's reparametrised draws: member b's from its own generator."""
@@ -241,6 +249,14 @@ class SAC(Learner):
             from framework.control.energy import EnergySwingUp
 
             self.prior = EnergySwingUp(env.robot, env.dt)
+        if self.cfg.action_offset == "lqr":
+            from learners.residual import LQROffset
+
+            self.prior = LQROffset(env.robot, env.dt)
+        if self.cfg.action_offset == "equilibrium":
+            from framework.control.linearize import equilibrium
+
+            self.tau_eq.copy_(torch.as_tensor(equilibrium(env.robot).tau, dtype=torch.float64))
         centre, scale = observation_scale(env.robot)
         self.norm.loc.copy_(centre)
         self.norm.scale.copy_(scale)
@@ -255,26 +271,27 @@ class SAC(Learner):
         return loc, scale
 
     def _command(self, a: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
-        """The torque of SAC's action a [..., nu]: a, or with action_offset: reference
-        u_ref(x) + a within the effort limit (as the env applies it)."""
+        """The torque of SAC's action a [..., nu]: a (+ τ_eq), or with action_offset lqr or
+        reference u_ref(x) + a, within the effort limit (as the env applies it)."""
         if self.prior is None:
-            return a
-        return torch.maximum(torch.minimum(a + self.prior(obs), self.tau_max), -self.tau_max)
+            u = a + self.tau_eq
+        else:
+            u = a + self.prior(obs)
+        return torch.maximum(torch.minimum(u, self.tau_max), -self.tau_max)
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action u_max·tanh(loc(x)) [B, …, nu] (on u_ref(x) with action_offset:
-        reference): no sampling."""
+        """The mean action u_max·tanh(loc(x)) [B, …, nu] (on τ_eq or u_ref(x) with an
+        action_offset): no sampling."""
         return self._command(self.u_max * torch.tanh(self._loc_scale(obs)[0]), obs)
 
     def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
         """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
         behind its ObservationNorm."""
-        if self.prior is not None:
-            raise ConfigError("learner.action_offset", "reference", "none (the energy "
-                              "reference has no exported form)")  # fmt: skip
-        zero = torch.zeros(self.nu, dtype=torch.float64)
+        if self.cfg.action_offset == "reference":
+            raise ConfigError("learner.action_offset", "reference", "none, equilibrium or lqr "
+                              "(the energy reference has no exported form)")  # fmt: skip
         return member_policy(self.actor_net, member, self.nu, self.norm.loc, self.norm.scale,
-                             zero, self.u_max, limit)  # fmt: skip
+                             self.tau_eq, self.u_max, limit, self.prior)  # fmt: skip
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """a = u_max·tanh(loc + scale·n), n from each member's noise; uniform actions over
@@ -282,8 +299,10 @@ class SAC(Learner):
         obs = td.get("observation")
         loc, scale = self._loc_scale(obs.view(self.b, self.k, -1))
         n = self.noise.next().view(self.b, self.k, self.nu)
+        if not self.exploring:
+            n = torch.zeros_like(n)
         a = self.u_max * torch.tanh(loc + scale * n)
-        if self.steps < self.cfg.warmup_steps:
+        if self.exploring and self.steps < self.cfg.warmup_steps:
             a = torch.stack([(2 * torch.rand(self.k, self.nu, generator=g, dtype=torch.float64)
                               - 1) * self.u_max for g in self.warmup])  # fmt: skip
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
@@ -291,12 +310,21 @@ class SAC(Learner):
         td.update({"action": self._command(a, obs), "sac_action": a,
                    "noise": n.reshape(-1, self.nu),
                    "state_value": torch.zeros(self.b * self.k, dtype=torch.float64),
-                   "noise_std": scale.mean(-1).reshape(-1)})  # fmt: skip
+                   "noise_std": scale.mean(-1).reshape(-1) * self.exploring})  # fmt: skip
         return td
 
+    @property
+    def exploring(self) -> bool:
+        """True while the run is within ``explore_until`` (always, if the run length is unknown)."""
+        return self.explore_steps is None or self.steps < self.explore_steps
+
     def update(self, td: TensorDictBase) -> TensorDictBase:
-        """Store the transitions; after the warm-up, take the Adam steps owed."""
+        """Store the transitions; after the warm-up, take the Adam steps owed (none once
+        deployed: ``explore_until``)."""
         b, k = self.b, self.k
+        if not self.exploring:
+            td.set("td_error", torch.zeros(b * k, dtype=torch.float64))
+            return td
         reward = td.get(("next", "reward")).reshape(b, k)
         failed = td.get(("next", "terminated")).reshape(b, k)
         nxt = td.get(("next", "observation")).reshape(b, k, -1)

@@ -28,9 +28,11 @@ REFERENCE_TITLES = {"lqr": "LQR (Q = I, R = I)", "reference": "energy swing-up +
 
 
 def _map(ax, basin: Basin, held: np.ndarray, title: str, names: list[str],
-         outline: np.ndarray | None = None) -> None:  # fmt: skip
+         outline: np.ndarray | None = None, seen: np.ndarray | None = None) -> None:  # fmt: skip
     off = basin.starts.offset.numpy()
     box = basin.starts.in_box.numpy()
+    if seen is not None:  # a member tested from its own sample: only its starts
+        box, outline = box & seen, None
     for mask, color, label in ((held, "tab:green", "held"), (~held, "tab:red", "failed")):
         sel = mask & box
         ax.scatter(off[sel, 0], off[sel, 1], s=14, c=color, marker="s", label=label)
@@ -63,10 +65,12 @@ def basin_figure(basin: Basin, names: list[str], path: Path, member: int = 0) ->
     """Write the basin figure of ``member`` to ``path`` (``names``: the state entries)."""
     held = basin.held[member].numpy()
     lqr = None if basin.held_lqr is None else basin.held_lqr.numpy()
+    tested = None if basin.tested is None else basin.tested.numpy()
+    seen = None if tested is None else tested[member]
     path.parent.mkdir(parents=True, exist_ok=True)
     if len(names) == 2:
         fig, axes = plt.subplots(1, 2 if lqr is not None else 1, figsize=(9, 3.8), squeeze=False)
-        _map(axes[0, 0], basin, held, f"member {member}", names, lqr)
+        _map(axes[0, 0], basin, held, f"member {member}", names, lqr, seen)
         if lqr is not None:
             _map(axes[0, 1], basin, lqr, REFERENCE_TITLES[basin.reference], names)
         axes[0, 0].legend(fontsize=8, loc="upper right")
@@ -74,9 +78,13 @@ def basin_figure(basin: Basin, names: list[str], path: Path, member: int = 0) ->
         box = basin.starts.in_box.numpy()
         d = directions(basin)[box]
         labels = [f"{s}{n}" for n in names for s in ("+", "−")]
-        median = np.median(basin.held.numpy()[:, box], axis=0) if len(basin.held) > 1 else None
+        every = basin.held.numpy().astype(float)
+        if tested is not None:  # each member's own sample: NaN where it was not tested
+            every[~tested] = np.nan
+        median = np.nanmedian(every[:, box], axis=0) if len(basin.held) > 1 else None
         ref = REFERENCE_TITLES[basin.reference]
-        rows = [(held[box], f"member {member}"), (lqr[box] if lqr is not None else None, ref)]
+        rows = [(every[member, box], f"member {member}"),
+                (lqr[box] if lqr is not None else None, ref)]  # fmt: skip
         if median is not None:
             rows.insert(1, (median, "median member"))
         fig, ax = plt.subplots(figsize=(max(7, 0.6 * len(labels)), 3.8))
@@ -84,9 +92,11 @@ def basin_figure(basin: Basin, names: list[str], path: Path, member: int = 0) ->
         for i, (h, label) in enumerate(rows):
             if h is None:
                 continue
-            frac = [h[d == k].mean() if (d == k).any() else np.nan for k in range(len(labels))]
+            h = np.asarray(h, dtype=float)
+            frac = [np.nanmean(h[d == k]) if np.isfinite(h[d == k]).any() else np.nan
+                    for k in range(len(labels))]  # fmt: skip
             ax.bar(np.arange(len(labels)) + (i - (len(rows) - 1) / 2) * width, frac, width,
-                   label=f"{label}: {h.mean():.0%}")  # fmt: skip
+                   label=f"{label}: {np.nanmean(h):.0%}")  # fmt: skip
         ax.set_xticks(np.arange(len(labels)), labels, rotation=45, fontsize=8)
         ax.set_ylabel("fraction of starts held")
         ax.set_xlabel("largest start offset (relative to the box) and its sign")

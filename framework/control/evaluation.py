@@ -37,35 +37,22 @@ from pathlib import Path
 
 import torch
 
-from framework.configuration import ConfigurationSpace
+from framework.control.closed_loops import (
+    Outcome,
+    closed_loops,
+    member_controller,
+    member_picks,
+    settle_tolerance,
+    starts_per_member,
+)
 from framework.control.horizon import check_horizon
-from framework.control.linearize import state_offset
 from framework.control.lqr import lqr_controller
-from framework.control.rollout import Controller, closed_loop
+from framework.control.rollout import Controller
 from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
 from framework.learner import Learner
 from framework.outputs import quantiles
-from framework.starts import TestStarts, check_evaluation_size, equilibrium_state, test_starts
-from framework.swingup import wrap
-
-
-@dataclass
-class Outcome:
-    """What each of C controllers did from each of S starts ([C, S] each)."""
-
-    held: torch.Tensor
-    """Bool: did not fail (and, with a goal, was in it from goal_seconds on)."""
-    settled: torch.Tensor
-    """Bool: held, and ended within the settling tolerance of the equilibrium."""
-    reach: torch.Tensor
-    """Time to the goal, s (NaN where not held; 0 without a goal)."""
-    torque: torch.Tensor
-    """Mean |u| over the steps simulated."""
-
-    def row(self, i: int) -> Outcome:
-        """Controller i's outcome, [S] each."""
-        return Outcome(self.held[i], self.settled[i], self.reach[i], self.torque[i])
+from framework.starts import TestStarts, check_evaluation_size, test_starts
 
 
 @dataclass
@@ -86,6 +73,24 @@ class Basin:
     settle_fraction: float
     goal_seconds: float | None = None
     """A goal task's time by which a start must be in the goal region for good."""
+    tested: torch.Tensor | None = None
+    """[B, S] bool: the starts each member was tested from (its own sample where B × S is
+    large: ``eval.starts_per_member``); None: every member from every start. An untested
+    start is not held, and its reach and torque are NaN."""
+
+    def _mean(self, x: torch.Tensor, over: torch.Tensor) -> torch.Tensor:
+        """[B] each member's mean of x [B, S] over the starts ``over`` [S] it was tested from
+        (NaN for a member tested from none of them)."""
+        if self.tested is None:
+            return x[:, over].double().mean(-1)
+        m = self.tested & over
+        return torch.where(m, x.double(), 0.0).sum(-1) / m.sum(-1)
+
+    @property
+    def starts_per_member(self) -> int:
+        """Box starts each member was tested from."""
+        box = int(self.starts.in_box.sum())
+        return box if self.tested is None else int((self.tested[0] & self.starts.in_box).sum())
 
     @property
     def held(self) -> torch.Tensor:
@@ -104,9 +109,8 @@ class Basin:
 
     @property
     def basin(self) -> torch.Tensor:
-        """[B] fraction of the box's starts held."""
-        box = self.starts.in_box
-        return self.held[:, box].double().mean(-1)
+        """[B] fraction of the box's starts (each member's tested ones) held."""
+        return self._mean(self.held, self.starts.in_box)
 
     @property
     def basin_lqr(self) -> float | None:
@@ -117,19 +121,19 @@ class Basin:
 
     @property
     def basin_vs_lqr(self) -> torch.Tensor | None:
-        """[B] fraction of the LQR-held box starts that the policy holds (None: no LQR, or it
-        holds none)."""
+        """[B] fraction of the LQR-held box starts (each member's tested ones) that the policy
+        holds (None: no LQR, or it holds none; NaN for a member tested from none of them)."""
         if self.held_lqr is None:
             return None
         ref = self.held_lqr & self.starts.in_box
         if not ref.any():
             return None
-        return self.held[:, ref].double().mean(-1)
+        return self._mean(self.held, ref)
 
     @property
     def basin_settled(self) -> torch.Tensor:
-        """[B] fraction of the box's starts held and settled."""
-        return self.settled[:, self.starts.in_box].double().mean(-1)
+        """[B] fraction of the box's starts (each member's tested ones) held and settled."""
+        return self._mean(self.settled, self.starts.in_box)
 
     @property
     def basin_settled_lqr(self) -> float | None:
@@ -144,7 +148,9 @@ class Basin:
         return reach.nanmedian(-1).values
 
     def torque(self, outcome: Outcome) -> torch.Tensor:
-        """[...] mean |u| over the box's starts."""
+        """[...] mean |u| over the box's starts (each member's tested ones)."""
+        if outcome is self.members:
+            return self._mean(outcome.torque, self.starts.in_box)
         return outcome.torque[..., self.starts.in_box].mean(-1)
 
     def kick_recovered(self, held: torch.Tensor) -> torch.Tensor:
@@ -154,28 +160,23 @@ class Basin:
 
     def summary(self) -> dict:
         """The summary.json fields of the evaluation."""
-        basin, vs, ref = self.basin.tolist(), self.basin_vs_lqr, self.reference
-        settled = self.basin_settled.tolist()
+        vs, ref = self.basin_vs_lqr, self.reference
         kicks = self.kick_recovered(self.held)
-        torque = self.torque(self.members).tolist()
         out = {
             "eval_seconds": self.seconds,
             "eval_steps": self.steps,
             "eval_starts": int(self.starts.in_box.sum()),
+            "eval_starts_per_member": self.starts_per_member,
             "eval_box_low": self.starts.box_low.tolist(),
             "eval_box_high": self.starts.box_high.tolist(),
             "eval_reference": ref,
-            "basin": basin,
-            **quantiles(basin, "basin"),
+            **per_member(self.basin, "basin"),
             f"basin_{ref}": self.basin_lqr,
-            f"basin_vs_{ref}": None if vs is None else vs.tolist(),
-            **(quantiles(vs.tolist(), f"basin_vs_{ref}") if vs is not None else {}),
+            **(per_member(vs, f"basin_vs_{ref}") if vs is not None else {f"basin_vs_{ref}": None}),
             "eval_settle_fraction": self.settle_fraction,
-            "basin_settled": settled,
-            **quantiles(settled, "basin_settled"),
+            **per_member(self.basin_settled, "basin_settled"),
             f"basin_settled_{ref}": self.basin_settled_lqr,
-            "torque": torque,
-            **quantiles(torque, "torque"),
+            **per_member(self.torque(self.members), "torque"),
             f"torque_{ref}": None if self.ref is None else float(self.torque(self.ref)),
             "eval_kicks": list(self.kicks),
             "kick_recovered": kicks.tolist(),
@@ -196,80 +197,13 @@ class Basin:
         return out
 
 
-def member_controller(learner: Learner, num_starts: int) -> Controller:
-    """obs [B·S, d] (member-major) → u [B·S, nu]: member b's policy on its S rows."""
-    b = learner.env_info.batch_size
-
-    def controller(obs: torch.Tensor) -> torch.Tensor:
-        """Each member's deterministic torque at its S states."""
-        u = learner.policy(obs.reshape(b, num_starts, -1))
-        return u.reshape(b * num_starts, -1)
-
-    return controller
-
-
-def evaluation_env(src: PinocchioEnv, n: int) -> PinocchioEnv:
-    """A batch of ``n`` robots simulated as ``src`` is (same robot, dt, integrator)."""
-    return PinocchioEnv(src.robot, n, src.dt, src.integrator, src.substeps,
-                        max_acceleration=src.max_acceleration)  # fmt: skip
-
-
-def held_from(env_src: PinocchioEnv, controllers: list[tuple[Controller, int]],
-              starts: TestStarts, seconds: float) -> list[torch.Tensor]:  # fmt: skip
-    """Per (controller, copies): [copies, S] bool, each start held for ``seconds``."""
-    return [o.held for o in closed_loops(env_src, controllers, starts, seconds)]
-
-
-def settle_tolerance(starts: TestStarts, fraction: float) -> torch.Tensor:
-    """[2 nv] the largest |δx_i| of a settled end state: ``fraction`` of the box's half-width
-    (inf where the box does not span entry i)."""
-    half = (starts.box_high - starts.box_low) / 2
-    return torch.where(half > 0, fraction * half, torch.inf)
-
-
-def closed_loops(
-    env_src: PinocchioEnv,
-    controllers: list[tuple[Controller, int]],
-    starts: TestStarts,
-    seconds: float,
-    tolerance: torch.Tensor | None = None,
-) -> list[Outcome]:
-    """Per (controller, copies): its :class:`Outcome` [copies, S]: each start held for
-    ``seconds`` (and, where the robot has a goal, in it from ``robot.goal_seconds`` on), and
-    held with every |δx_i| ≤ ``tolerance`` [2 nv] at the end (settled is held where
-    ``tolerance`` is None).
-
-    All controllers' robots (copies × S each, copy-major) run as one batched env.
-    """
-    s = len(starts.q)
-    sizes = [c * s for _, c in controllers]
-    env = evaluation_env(env_src, sum(sizes))
-    steps = max(1, round(seconds / env.dt))
-    total = sum(c for _, c in controllers)
-    q0, v0 = starts.q.repeat(total, 1), starts.v.repeat(total, 1)
-
-    def controller(obs: torch.Tensor) -> torch.Tensor:
-        """Each controller on its own rows."""
-        parts = obs.split(sizes)
-        return torch.cat([f(x) for (f, _), x in zip(controllers, parts)])
-
-    roll = closed_loop(env, controller, q0, v0, steps, reinit=False, record=False)
-    held, reach = roll.held, torch.zeros(len(roll.held), dtype=torch.float64)
-    if roll.last_outside is not None:  # in the goal for good by goal_seconds
-        entered = roll.last_outside + 1
-        held = held & (entered <= round(env.robot.goal_seconds / env.dt))
-        reach = torch.where(held, entered * env.dt, torch.nan)
-    settled = held
-    if tolerance is not None:
-        x_eq = torch.cat(equilibrium_state(env.robot))
-        end = torch.cat((roll.q_last, roll.v_last), -1)
-        offset = state_offset(ConfigurationSpace(env.robot.model), end, x_eq)
-        w = env.robot.wrapped_v  # angles that wrap (a swing-up's): their offset mod 2π
-        offset[:, w] = wrap(offset[:, w])
-        settled = settled & (offset.abs() <= tolerance).all(-1)
-    torque = roll.effort / steps
-    cols = [x.split(sizes) for x in (held, settled, reach, torque)]
-    return [Outcome(*(x[i].reshape(c, s) for x in cols)) for i, (_, c) in enumerate(controllers)]
+def per_member(values: torch.Tensor, name: str) -> dict:
+    """``name``: the [B] values as a list (None for NaN: a member tested from none of the
+    starts it is the fraction of), and their quantiles over the others (None if none)."""
+    listed = [None if x != x else x for x in values.tolist()]
+    some = [x for x in listed if x is not None]
+    q = quantiles(some, name) if some else {f"{name}_{k}": None for k in ("median", "q10", "q90")}
+    return {name: listed, **q}
 
 
 def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basin:
@@ -277,11 +211,15 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
 
     Raises NotImplementedError if the learner has no deterministic policy.
     """
-    b = learner.env_info.batch_size
+    info = learner.env_info
+    b = info.batch_size
     learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
     check_evaluation_size(cfg, env.robot, b + int(lqr))
     starts = test_starts(cfg, env.robot)
-    return _basin(env, [(member_controller(learner, len(starts.q)), b)], starts, cfg, lqr)
+    steps = check_horizon(cfg.seconds, env.robot, env.dt)
+    n = starts_per_member(cfg, b, int(starts.in_box.sum()), steps, info.steps * info.num_envs)
+    picks = member_picks(starts, info.seeds, n)
+    return _basin(env, [(member_controller(learner), b)], starts, cfg, lqr, picks)
 
 
 def evaluate_controllers(env: PinocchioEnv, controllers: list[Controller], cfg,
@@ -293,26 +231,44 @@ def evaluate_controllers(env: PinocchioEnv, controllers: list[Controller], cfg,
     return _basin(env, [(c, 1) for c in controllers], starts, cfg, lqr)
 
 
-def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: bool) -> Basin:
-    """Run the members' controllers (and the LQR reference) from ``starts`` as one batch
-    (ConfigError naming eval.seconds if the horizon is too short for the robot)."""
+def _basin(env, controllers: list[tuple[Controller, int]], starts, cfg, lqr: bool,
+           picks: torch.Tensor | None = None) -> Basin:  # fmt: skip
+    """Run the members' controllers (from their ``picks`` [B, n] of ``starts``, else every
+    one) and the LQR reference (from every start) as one batch, in chunks (ConfigError naming
+    eval.seconds if the horizon is too short for the robot)."""
     steps = check_horizon(cfg.seconds, env.robot, env.dt)
     b, s = sum(c for _, c in controllers), len(starts.q)
     name, reference = reference_controller(env.robot, env.dt) if lqr else ("lqr", None)
+    every = [torch.arange(s).expand(c, s) for _, c in controllers] if picks is None else [picks]
     if reference is not None:
-        controllers = [*controllers, (reference, 1)]
+        controllers, every = [*controllers, (reference, 1)], [*every, torch.arange(s)[None]]
     threads = torch.get_num_threads()
     if b * s < MANY_THREADS_FROM:  # small ops: waking a passive OpenMP team costs more
         torch.set_num_threads(1)
     try:
         tolerance = settle_tolerance(starts, cfg.settle_fraction)
-        runs = closed_loops(env, controllers, starts, steps * env.dt, tolerance)
+        runs = closed_loops(env, controllers, starts, steps * env.dt, tolerance, every)
     finally:
         torch.set_num_threads(threads)
     ref = runs.pop().row(0) if reference is not None else None
     members = Outcome(*(torch.cat([getattr(o, f.name) for o in runs]) for f in fields(Outcome)))
+    tested = None
+    if picks is not None and picks.shape[1] < s:  # each member's own sample: scatter to [B, S]
+        members, tested = _scatter(members, picks, s), torch.zeros(b, s, dtype=torch.bool)
+        tested.scatter_(1, picks, True)
     return Basin(starts, members, ref, name, list(cfg.kicks), round(steps * env.dt, 9), steps,
-                 float(cfg.settle_fraction), env.robot.goal_seconds)  # fmt: skip
+                 float(cfg.settle_fraction), env.robot.goal_seconds, tested)  # fmt: skip
+
+
+def _scatter(outcome: Outcome, picks: torch.Tensor, s: int) -> Outcome:
+    """The [B, n] outcome from starts ``picks`` as [B, S]: untested starts not held, NaN."""
+
+    def put(x: torch.Tensor, fill) -> torch.Tensor:
+        out = torch.full((len(picks), s), fill, dtype=x.dtype)
+        return out.scatter_(1, picks, x)
+
+    return Outcome(put(outcome.held, False), put(outcome.settled, False),
+                   put(outcome.reach, torch.nan), put(outcome.torque, torch.nan))  # fmt: skip
 
 
 def reference_controller(robot, dt: float) -> tuple[str, Controller | None]:

@@ -24,7 +24,7 @@ import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
-from framework.control.evaluation import evaluation_env, member_controller
+from framework.control.closed_loops import evaluation_env, member_controller
 from framework.control.lqr import lqr_controller
 from framework.control.rollout import Controller, closed_loop
 from framework.dynamics import inverse_mass
@@ -130,7 +130,7 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
     r = train(cfg)
     learned = torch.tensor(r.success())
     steps = round(horizon / r.env.dt)
-    controller_for = lambda d: member_controller(r.learner, d)  # noqa: E731
+    controller_for = lambda _: member_controller(r.learner)  # noqa: E731
     ok = fractions(r.env, controller_for, kicks, unit, steps, cfg.num_seeds, push_at)
     fr = np.array([float(o[learned].double().mean()) if learned.any() else np.nan for o in ok])
     fr_all = ok.double().mean(1).numpy()

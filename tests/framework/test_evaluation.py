@@ -77,7 +77,7 @@ def test_unrecorded_rollout_finds_the_same_first_failures_as_the_recorded_one():
     ctrl = lambda obs: learner.policy(obs[None])[0]  # noqa: E731
     q0 = torch.linspace(-0.25, 0.25, 11, dtype=torch.float64)[:, None]
     v0 = torch.linspace(-1, 1, 11, dtype=torch.float64)[:, None]
-    from framework.control.evaluation import evaluation_env
+    from framework.control.closed_loops import evaluation_env
 
     big = evaluation_env(env, 11)
     a = closed_loop(big, ctrl, q0, v0, 300, record=True)
@@ -95,7 +95,7 @@ def test_unrecorded_rollout_finds_the_same_first_failures_as_the_recorded_one():
 def test_a_push_is_the_impulse_over_one_period_and_after_failure_resets_nothing():
     """closed_loop(push=(k, p)): p/dt over step k changes v by about M⁻¹p (the pendulum at
     rest upright, no torque); after_failure=P: the failed robot falls on, P steps, no reset."""
-    from framework.control.evaluation import evaluation_env
+    from framework.control.closed_loops import evaluation_env
 
     env, _ = pendulum_env(1)
     big = evaluation_env(env, 1)

@@ -287,7 +287,7 @@ def test_exported_c_controller_alone_balances_from_starts_spread_over_the_grid(
     import json
 
     from framework.config import EvalConfig
-    from framework.control.evaluation import held_from
+    from framework.control.closed_loops import held_from
     from framework.starts import test_starts
 
     out = tmp_path / "export"

@@ -149,6 +149,8 @@ def test_bad_start_and_push_fields_are_refused():
         (["eval.low=[0.4,0]", "eval.high=[0.5,0]"],
          "allowed: a start set with at least one start that does not already fail"),
         (["eval.samples=0", "eval.starts=sample"], "eval.samples=0 is invalid"),
+        (["eval.starts_per_member=0"],
+         "eval.starts_per_member=0 is invalid; allowed: null (auto) or an integer ≥ 1"),
     ],
 )  # fmt: skip
 def test_bad_training_distribution_and_eval_exit_2_with_one_line(
