@@ -125,3 +125,42 @@ def test_a_residual_on_the_reference_is_refused_on_a_balance_task():
     cfg = train_config("learner=sac", "learner.action_offset=reference", "eval.enabled=false")
     with pytest.raises(ConfigError, match="robot.task='balance' is invalid; allowed: swingup"):
         build(cfg)
+
+
+def test_after_explore_until_the_mean_action_acts_and_nothing_is_learnt():
+    opts = ("learner=sac", "learner.warmup_steps=8", "learner.batch_size=16",
+            "learner.hidden=[16,16]", "eval.enabled=false", "log.members=1")  # fmt: skip
+    r = train(train_config(*opts, "sim_time=0.64", "learner.explore_until=0.5"))
+    half = train(train_config(*opts, "sim_time=0.32"))
+    sac = r.learner
+    assert sac.steps == 32 and sac.updates == half.learner.updates > 0 and not sac.exploring
+    for a, b in zip(sac.params, half.learner.params):  # the weights learnt in the first half
+        assert torch.equal(a, b)
+    assert torch.equal(r.log[:32], half.log[:32])
+    x = r.log[32:, 0, :2]  # the deployed half: u = the mean action at x, σ = 0
+    assert torch.allclose(r.log[32:, 0, 2:3], sac.policy(x[None])[0], rtol=0, atol=1e-12)
+    assert (r.log[32:, 0, 5] == 0).all()  # noise_std
+
+
+@pytest.mark.parametrize("offset", ["equilibrium", "lqr"])
+def test_an_action_offset_adds_the_holding_torque_or_the_lqr_law(offset):
+    from framework.control.linearize import equilibrium
+    from learners.residual import LQROffset
+
+    cfg = train_config("robot=leg_balance", "learner=sac", "learner.hidden=[8]",
+                       f"learner.action_offset={offset}", "num_seeds=2")  # fmt: skip
+    env, sac = build(cfg)
+    sac.bind(env)
+    g = torch.Generator().manual_seed(4)
+    with torch.no_grad():
+        sac.actor_net.weights[-1].normal_(generator=g)
+    x_eq = torch.cat((env.q_init[:1], env.v_init[:1]), -1)
+    obs = x_eq + 0.02 * torch.randn(2, 5, x_eq.shape[-1], generator=g, dtype=torch.float64)
+    base = torch.as_tensor(equilibrium(env.robot).tau, dtype=torch.float64)
+    if offset == "lqr":
+        base = LQROffset(env.robot, env.dt)(obs)
+    mean = sac.u_max * torch.tanh(sac._loc_scale(obs)[0]) + base
+    limit = env.tau_max
+    assert torch.equal(sac.policy(obs), mean.clamp(-limit, limit))
+    exported = sac.export_policy(1, limit)
+    assert torch.allclose(exported(obs[1]), sac.policy(obs)[1], rtol=1e-12, atol=1e-12)
