@@ -1,8 +1,6 @@
 """The package's compiled parts, all optional (without a C compiler the install still
 succeeds): learner.kernel=fused's C passes (learners/_rbf_fused.c), refused in one line
-without them; the torch kernel's passes in C, bit for bit (learners/_rbf_exact.c), which
-the torch kernel runs where they are built and proven identical, and does without otherwise;
-RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), which the
+without them; RK4's stage arithmetic in one call, bit for bit numpy's (framework/_rk4.c), which the
 dynamics use where it is built; the leg chain's CoM and top placement in one call
 (robots/_leg_kinematics.c), which the leg robots use where it is built and proven bit for bit
 the numpy lines'; the ground's wrench on the leg's foot (robots/_ground_wrench.c), which
@@ -31,8 +29,8 @@ EXACT_FLAGS = [
 
 setup(
     ext_modules=[
-        Extension("learners._rbf_fused", ["learners/_rbf_fused.c"],
-                  depends=["learners/_rbf_module.h"], extra_compile_args=FLAGS, optional=True),
+        Extension("learners._rbf_fused", ["learners/_rbf_fused.c"], extra_compile_args=FLAGS,
+                  optional=True),
         Extension("framework._rk4", ["framework/_rk4.c"], depends=["framework/_float64_buffer.h"],
                   extra_compile_args=EXACT_FLAGS, optional=True),
         Extension("robots._leg_kinematics", ["robots/_leg_kinematics.c"],
@@ -44,8 +42,5 @@ setup(
         Extension("framework._contact_admm", ["framework/_contact_admm.c"],
                   depends=["framework/_float64_buffer.h"], extra_compile_args=["-O3"],
                   optional=True),
-        Extension("learners._rbf_exact", ["learners/_rbf_exact.c"],
-                  depends=["learners/_rbf_fused.c", "learners/_rbf_module.h"],
-                  extra_compile_args=EXACT_FLAGS, optional=True),
     ]
 )  # fmt: skip

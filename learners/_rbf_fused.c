@@ -1,16 +1,13 @@
 /* The compiled passes of learner.kernel: fused: phi, the act (eq. 2, 11) and the update
  * (eq. 6, 9, 10) of the paper's RBF actor-critic, one member after the other.
  *
- * Built twice (setup.py). As _rbf_fused with -fassociative-math: the fast passes, not
- * bit-identical to torch. As _rbf_exact (RBF_EXACT, learners/_rbf_exact.c, strict IEEE
- * arithmetic): the torch kernel's own operations, each as ATen computes it on the CPU (its
- * fused multiply-adds, its cascade sum of SumKernel.cpp, its sequential small bmm, MKL's exp
- * and tanh through the pointers torch's library exports), so the same bits; the binding
- * checks that on a probe before it uses them (learners/rbf_exact.py).
+ * Built with -fassociative-math: the same equations as the torch kernel (the reference), its
+ * sums in another order, so equal to it to a tolerance and not bit for bit
+ * (tests/learners/test_rbf_fused.py).
  *
  * Built with the package (setup.py, an optional extension): loading it costs a millisecond,
  * where a JIT's cache costs a process ~0.4 s. ctypes fills the struct (learners/
- * rbf_fused_kernels.py); a step's two passes are the module's act and update (_rbf_module.h).
+ * rbf_fused_kernels.py); a step's two passes are the module's act and update (at the end).
  * kernel_t holds what stays between steps; its layout is mirrored by rbf_fused_kernels.Kernel:
  * the pointers, then the 64-bit integers, then the doubles (no padding anywhere).
  */
@@ -33,19 +30,12 @@ typedef struct {
     double *critic_trace;     /* [B, K], or NULL: no critic trace */
     double *actor_trace;      /* [B, K nu], or NULL: no actor trace */
     double *gain;             /* [nu]: scratch, the actor step's n (times the tanh gradient) */
-    const double *centres;    /* [d, n_max]: the centres per dimension (exact build) */
-    void *vexp, *vtanh;       /* MKL's vmdExp and vmdTanh, as torch calls them (exact build) */
-    double *scratch;          /* [2 K + B d n_max]: a member's direction, its products with w,
-                                 and the batch's logits (exact build) */
-    uint8_t *fresh;           /* [B]: the members whose phi an act computes (exact build) */
-    int64_t *members;         /* [B]: scratch, a list of members (exact build) */
     int64_t b, d, k, nu, n_max, reinit_rows;
-    int64_t clip, mode, normalized, tanh_gradient, lanes;
+    int64_t clip, mode, normalized, tanh_gradient;
     double sigma0, v_max, floor_, u_max, gamma, critic_lr, actor_lr, penalty;
     double critic_decay, actor_decay, alpha;
 } kernel_t;
 
-#ifndef RBF_EXACT /* the exact build's passes are in _rbf_exact.c, which includes this file */
 
 /* phi(x) [K] into out: one normalised 1-D Gaussian per dimension, then their outer product,
  * the last dimension fastest (sec. III). On dimension i the centres are c_j = c_0 + j h and
@@ -257,11 +247,55 @@ void rbf_update(const kernel_t *K, const double *phi, const double *next_obs,
     }
 }
 
-#endif /* !RBF_EXACT */
-
 /* sizeof(kernel_t): the binding checks its mirror against it (a stale build is refused). */
 int64_t rbf_kernel_size(void) { return (int64_t)sizeof(kernel_t); }
 
-#ifndef RBF_EXACT /* the exact build includes the module at its own end, after its passes */
-#include "_rbf_module.h"
-#endif
+
+/* The Python module. The struct and rbf_features are reached through ctypes
+ * (rbf_fused_kernels.py); the two passes of every control step are also module functions
+ * (METH_FASTCALL), whose call costs a tenth of a ctypes call's ~2 us at B = 1. Their arguments
+ * are those of rbf_act and rbf_update, each an address as a Python int (None: NULL) or an
+ * int64 flag; the binding (rbf_fused.py) checks every buffer before it passes its address. */
+
+static int pointer_args(PyObject *const *args, Py_ssize_t n, Py_ssize_t want, const char *name,
+                        void **out) {
+    if (n != want) {
+        PyErr_Format(PyExc_TypeError, "%s takes %zd arguments (%zd given)", name, want, n);
+        return -1;
+    }
+    for (Py_ssize_t i = 0; i < n; i++)
+        out[i] = args[i] == Py_None ? NULL : PyLong_AsVoidPtr(args[i]);
+    return PyErr_Occurred() ? -1 : 0;
+}
+
+/* act(K, obs, cached, phi, noise, value, sigma, u) */
+static PyObject *py_act(PyObject *module, PyObject *const *args, Py_ssize_t n) {
+    void *p[8];
+    (void)module;
+    if (pointer_args(args, n, 8, "act", p) < 0) return NULL;
+    rbf_act(p[0], p[1], (int64_t)(intptr_t)p[2], p[3], p[4], p[5], p[6], p[7]);
+    Py_RETURN_NONE;
+}
+
+/* update(K, phi, next_obs, reward, failed, noise, next_phi, store, direction, delta) */
+static PyObject *py_update(PyObject *module, PyObject *const *args, Py_ssize_t n) {
+    void *p[10];
+    (void)module;
+    if (pointer_args(args, n, 10, "update", p) < 0) return NULL;
+    rbf_update(p[0], p[1], p[2], p[3], p[4], p[5], p[6], (int64_t)(intptr_t)p[7], p[8], p[9]);
+    Py_RETURN_NONE;
+}
+
+static PyMethodDef methods[] = {
+    {"act", (PyCFunction)(void (*)(void))py_act, METH_FASTCALL, "rbf_act, by addresses."},
+    {"update", (PyCFunction)(void (*)(void))py_update, METH_FASTCALL,
+     "rbf_update, by addresses."},
+    {NULL, NULL, 0, NULL},
+};
+
+static struct PyModuleDef module = {
+    PyModuleDef_HEAD_INIT, "_rbf_fused",
+    "learner.kernel=fused's compiled passes (rbf_fused_kernels.py, rbf_fused.py).", -1, methods,
+};
+
+PyMODINIT_FUNC PyInit__rbf_fused(void) { return PyModule_Create(&module); }

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 from torch import nn
 
@@ -74,23 +73,13 @@ class RBFFeatures(nn.Module):
             keep = (keep[:, None] * max(n) + (~pad[i]).nonzero().flatten()).flatten()
         self.register_buffer("keep", keep if pad.any() else None)
 
-        self._arrays: tuple = ()
-        self._numpy = _numpy_matches(self)
-
     @property
     def num_features(self) -> int:
         """K, the number of basis functions."""
         return self.centres.shape[0]
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        """φ(x) [..., K] for x [..., d]."""
-        small = x.dim() == 2 and len(x) <= NUMPY_ROWS
-        if self._numpy and small and x.dtype == torch.float64 and not x.requires_grad:
-            return torch.from_numpy(self.numpy_forward(x.numpy()))
-        return self.torch_forward(x)
-
-    def torch_forward(self, x: torch.Tensor) -> torch.Tensor:
-        """φ(x) in torch ops (any batch shape).
+        """φ(x) [..., K] for x [..., d], in torch ops (any batch shape).
 
         Dimension-major [d, ..., n_max]: each dimension's coordinates contiguous, which makes
         the broadcast over the centres ~3× cheaper at large B; the same ops, the same bits.
@@ -107,56 +96,3 @@ class RBFFeatures(nn.Module):
         for i in range(1, len(p)):
             phi = (phi.unsqueeze(-1) * p[i].unsqueeze(-2)).flatten(-2)
         return phi if self.keep is None else phi[..., self.keep]
-
-    def _numpy_buffers(self) -> tuple:
-        """numpy views of the buffers, made again only if a buffer was replaced (``.to()``)."""
-        b = self._buffers
-        if not self._arrays or self._arrays[-1] is not b["axis_centres"]:
-            pad, keep = b["axis_pad"], b["keep"]
-            self._arrays = (b["axis_centres"].numpy(), b["size"].numpy()[:, None],
-                            None if pad is None else pad.numpy(),
-                            None if keep is None else keep.numpy(), b["axis_centres"])  # fmt: skip
-        return self._arrays[:4]
-
-    def numpy_forward(self, x: np.ndarray, torch_sums: bool = True) -> np.ndarray:
-        """φ(x) [B, K] for x [B, d] in numpy, the same arithmetic as :meth:`torch_forward`
-        (its sums by torch, whose order of addition numpy's does not follow, unless
-        ``torch_sums`` is false), so the same bits where :func:`_numpy_matches` found them
-        equal; numpy costs less per call at small B."""
-        c, s, pad, keep = self._numpy_buffers()
-        z = x[..., None] - c
-        z *= s
-        np.square(z, out=z)
-        np.negative(z, out=z)
-        if pad is not None:
-            z[..., pad] = -np.inf
-        z -= z.max(-1, keepdims=True)
-        p = np.exp(z, out=z)
-        if torch_sums:  # torch's order of addition, for torch's bits
-            p /= torch.from_numpy(p).sum(-1, keepdim=True).numpy()
-        else:
-            p /= p.sum(-1, keepdims=True)
-        phi = p[..., 0, :]
-        for i in range(1, p.shape[-2]):
-            phi = (phi[..., :, None] * p[..., i, None, :]).reshape(
-                len(x), phi.shape[-1] * p.shape[-1]
-            )
-        return phi if keep is None else phi[..., keep]
-
-
-NUMPY_ROWS = 64
-"""Batches of up to this many rows take :meth:`RBFFeatures.numpy_forward` (when it matches)."""
-
-
-def _numpy_matches(features: RBFFeatures) -> bool:
-    """Whether numpy_forward gives torch_forward's bits on a probe batch on this machine
-    (torch's kernels and numpy's exp may round differently elsewhere; then torch is used)."""
-    d, n = features.axis_centres.shape
-    if n < 4 or n >= 256:
-        return False
-    g = torch.Generator().manual_seed(0)
-    lo, hi = features.axis_centres.amin(-1), features.axis_centres.amax(-1)
-    x = lo + (hi - lo) * (3 * torch.rand(NUMPY_ROWS, d, generator=g, dtype=torch.float64) - 1)
-    return torch.equal(
-        features.torch_forward(x), torch.from_numpy(features.numpy_forward(x.numpy()))
-    )

@@ -11,7 +11,7 @@ from tensordict import TensorDictBase
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
-from learners import rbf_exact, rbf_fused, rbf_numpy
+from learners import rbf_fused
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
     linear_value,
@@ -27,7 +27,7 @@ from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
 ACTION_OFFSETS = ("none", "lqr")
-KERNELS = ("torch", "numpy", "fused")
+KERNELS = ("torch", "fused")
 
 
 @dataclass
@@ -72,12 +72,10 @@ class RBFActorCriticConfig(LearnerConfig):
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
     kernel: str = "torch"
-    """torch: its operations, run by their C replica where that is built and proven bit for
-    bit on this machine (learners/rbf_exact.py); numpy: the same step in numpy
-    (learners/rbf_numpy.py, the plain eq. 9–11 only); or fused: one compiled pass per member
-    (learners/rbf_fused.py, a C extension built at install; every switch), the cheapest at
-    every B. numpy and fused run one robot per member and are not bit-identical to torch
-    (docs/results/speed.md)."""
+    """torch: the reference, eq. 9–11 in torch's operations (every switch, K robots per
+    member); or fused: one compiled pass per member and step (learners/rbf_fused.py, a C
+    extension built at install; one robot per member), equal to torch to 1e-12 relative per
+    step, not bit for bit (docs/results/speed.md)."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -108,10 +106,6 @@ class RBFActorCriticConfig(LearnerConfig):
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(ACTION_OFFSETS))
         if self.kernel not in KERNELS:
             raise ConfigError(f"{p}.kernel", self.kernel, ", ".join(KERNELS))
-        switches = ("critic_trace", "actor_trace", "critic_lr_normalized", "actor_tanh_gradient")
-        if self.kernel == "numpy" and any(getattr(self, s) for s in switches):
-            on = next(s for s in switches if getattr(self, s))
-            raise ConfigError(f"{p}.kernel", self.kernel, f"torch when {p}.{on} is set")
         if self.critic_lr_normalized:
             if self.critic_lr >= 2.0:
                 raise ConfigError(f"{p}.critic_lr", self.critic_lr, "< 2 when critic_lr_normalized")
@@ -138,9 +132,7 @@ class RBFActorCritic(Learner):
     pools_envs = True
     without_autograd = True  # analytic updates
 
-    def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo, replica: bool = True):
-        """``replica``: let ``kernel: torch`` run its C replica where proven bit for bit
-        (:mod:`learners.rbf_exact`; false: torch's operations, always)."""
+    def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim)
         self.features = RBFFeatures(cfg.rbf)
@@ -173,16 +165,7 @@ class RBFActorCritic(Learner):
             try:
                 self._fused = rbf_fused.FusedKernel(self)
             except ImportError as e:  # not built (no C compiler), or a stale build
-                raise ConfigError("learner.kernel", cfg.kernel, f"torch or numpy ({e})") from e
-        elif replica:  # kernel: torch, where rbf_exact.replicable covers the config
-            self._fused = rbf_exact.replica(self, env)
-        self.runs_in = (
-            cfg.kernel
-            if cfg.kernel != "torch"
-            else ("torch, in its C replica" if self._fused is not None else "torch, its operations")
-        )
-        """Which passes run the steps (``kernel: torch``: its C replica, where proven the same
-        bits, or torch's operations)."""
+                raise ConfigError("learner.kernel", cfg.kernel, f"torch ({e})") from e
 
     def bind(self, env) -> RBFActorCritic:
         """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""
@@ -244,9 +227,6 @@ class RBFActorCritic(Learner):
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_max·tanh(A(x)) + σ·n (eq. 11), σ from V̂(x)."""
         cfg = self.cfg
-        if cfg.kernel == "numpy":
-            rbf_numpy.act(self, td)
-            return td
         if self._fused is not None:
             self._fused.act(self, td)
             return td
@@ -276,9 +256,6 @@ class RBFActorCritic(Learner):
         Also writes ``td_direction`` = φ(x) − γφ(x'), for the conditioning diagnostic.
         """
         cfg = self.cfg
-        if cfg.kernel == "numpy":
-            rbf_numpy.update(self, td)
-            return td
         if self._fused is not None:
             self._fused.update(self, td)
             return td

@@ -16,10 +16,6 @@ the way two seeds' do. docs/results/speed.md gives its measured effect on result
 The C extension is built with the package (a C compiler at ``pip install``); loading it costs
 about a millisecond. Every switch of the torch kernel runs here (normalized η, traces, the
 tanh gradient), with one robot per member.
-
-:class:`FusedKernel` also binds the torch kernel's C replica (``build="exact"``,
-``learners/_rbf_exact.c``): the same struct and calls, torch's roundings
-(:mod:`learners.rbf_exact`).
 """
 
 from __future__ import annotations
@@ -65,14 +61,9 @@ class FusedKernel:
     the step after (the trainer reads ``features`` and ``td_direction`` in the same step).
     """
 
-    def __init__(
-        self, learner, build: str = "fused", mkl: tuple[int, int] | None = None, lanes: int = 4
-    ):
-        """``build``: fused, or exact (:mod:`learners.rbf_exact`, which passes the addresses
-        of MKL's vmdExp and vmdTanh as ``mkl``, and the vector width of torch's sums found
-        on this machine as ``lanes``)."""
-        self.lib = rbf_fused_kernels.load(build)
-        self.passes = import_module(rbf_fused_kernels.EXTENSIONS[build])  # act, update: FASTCALL
+    def __init__(self, learner):
+        self.lib = rbf_fused_kernels.load()
+        self.passes = import_module(rbf_fused_kernels.EXTENSION)  # act, update: FASTCALL
         feats, b = learner.features, learner.critic_weight.shape[0]
         centres = feats.axis_centres.numpy()
         pad = feats.axis_pad
@@ -99,11 +90,7 @@ class FusedKernel:
             "grid": np.ascontiguousarray(grid), "counts": counts, "p": np.empty((d, n_max)),
             "cache_obs": np.zeros((b, d)), "cache_value": np.zeros(b),
             "cache_pre": np.zeros((b, nu)), "gain": np.empty(nu),
-            "centres": np.ascontiguousarray(centres),
-            "scratch": np.empty(2 * k + b * d * n_max + b * (1 + nu)),  # the exact build's
-            "fresh": np.empty(b, np.uint8), "members": np.empty(b, np.int64),
         }  # fmt: skip
-        vexp, vtanh = mkl or (None, None)
         self.kernel = rbf_fused_kernels.Kernel(
             **{name: x.ctypes.data for name, x in self._own.items()},
             b=b, d=d, k=k, nu=nu, n_max=n_max, clip=bool(c.clip_action),
@@ -115,7 +102,7 @@ class FusedKernel:
             # γλ of the critic trace, γλ_A of the actor's (< 0: none)
             critic_decay=float(c.gamma * c.critic_trace) if c.critic_trace else -1.0,
             actor_decay=float(c.gamma * c.actor_trace) if c.actor_trace else -1.0,
-            vexp=vexp, vtanh=vtanh, lanes=lanes, alpha=1.0 / learner.v_max,  # as noise_std's
+            alpha=1.0 / learner.v_max,  # as noise_std's
         )  # fmt: skip
         self._ref = ctypes.byref(self.kernel)
         self._address = ctypes.addressof(self.kernel)

@@ -1,20 +1,13 @@
 /* The leg chain's batched forward kinematics in one call: the whole robot's CoM and the top
- * body's placement, the arithmetic of robots.leg_balance.LegBalance._kinematics without its
- * numpy temporaries. Each line is the numpy expression it replaces, with the roundings this
- * machine's BLAS gives it (robots/leg_kinematics.py proves them before the C is used):
- * - local = [sin q, 1 - cos q] @ trig + local0 (one dgemm): its dot products add in order,
- *   each a fused multiply-add; joint k's block has two non-zero rows (sin q_k, 1 - cos q_k),
- *   the others add exact zeros: fma(c_k, E2, s_k * E1), then + E0;
- * - the stacked 4 x 4 products frames[k - 1] @ local[k] (dgemm per matrix): fused, in order;
- * - frames[k] @ m_k (c_k, 1) (dgemv): the four products rounded, added (p0 + p2) + (p1 + p3);
- * - the bodies' sum in order from the foot's m c, then / M;
- * - where a reference rotation R is given, cos tilt = clip((einsum("ij,bij->b", R, top) - 1) / 2,
- *   -1, 1): einsum adds each row's three rounded products (p0 + p2) + p1, then the rows in
- *   order.
- * sin and cos are libm's, numpy's own where its float64 ufuncs call libm; where they do not,
- * the caller passes numpy's [sin q, 1 - cos q] instead.
- * Built with -ffp-contract=off: no FMA but the fma() calls written here, which the fma target
- * turns into the instruction where the CPU has it (the same bits as libm's fma()). */
+ * body's placement (and, given a reference rotation R, the cosine of the top rotation's angle
+ * from it), the equations of robots/leg_kinematics.py's numpy lines (the reference) without
+ * their temporaries, row by row:
+ * - joint k's local placement E0 + sin q_k E1 + (1 - cos q_k) E2 (Rodrigues);
+ * - frames[k] = frames[k - 1] @ local[k];
+ * - the CoM: (the foot's m c + sum_k frames[k] @ m_k (c_k, 1)) / M;
+ * - cos tilt = clip((trace(R^T top) - 1) / 2, -1, 1).
+ * Its sums run in its own order: equal to the numpy lines to rounding (1e-14,
+ * tests/robots/test_leg_kinematics.py), and each row's numbers independent of the batch. */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <math.h>
@@ -24,23 +17,21 @@
 
 #define CHAIN_BODY                                                                               \
     for (Py_ssize_t b = 0; b < rows; b++) {                                                      \
-        const double *t = x + b * (own_trig ? n : 2 * n);                                        \
+        const double *t = x + b * n;                                                             \
         double frame[16], local[16], next[16];                                                   \
         double w0 = base[0], w1 = base[1], w2 = base[2];                                        \
         for (int k = 0; k < n; k++) {                                                            \
-            const double s = own_trig ? sin(t[k]) : t[k];                                        \
-            const double c = own_trig ? 1.0 - cos(t[k]) : t[n + k];                              \
+            const double s = sin(t[k]), c = 1.0 - cos(t[k]);                                     \
             const double *e0 = basis + 48 * k, *e1 = e0 + 16, *e2 = e0 + 32;                    \
-            for (int j = 0; j < 16; j++) local[j] = fma(c, e2[j], s * e1[j]) + e0[j];            \
+            for (int j = 0; j < 16; j++) local[j] = e0[j] + s * e1[j] + c * e2[j];               \
             if (k == 0)                                                                          \
                 memcpy(frame, local, sizeof frame);                                              \
             else {                                                                               \
                 for (int i = 0; i < 4; i++)                                                      \
                     for (int j = 0; j < 4; j++) {                                                \
-                        double acc = frame[4 * i] * local[j];                                    \
-                        acc = fma(frame[4 * i + 1], local[4 + j], acc);                          \
-                        acc = fma(frame[4 * i + 2], local[8 + j], acc);                          \
-                        next[4 * i + j] = fma(frame[4 * i + 3], local[12 + j], acc);             \
+                        double acc = 0.0;                                                        \
+                        for (int l = 0; l < 4; l++) acc += frame[4 * i + l] * local[4 * l + j];  \
+                        next[4 * i + j] = acc;                                                   \
                     }                                                                            \
                 memcpy(frame, next, sizeof frame);                                               \
             }                                                                                    \
@@ -48,7 +39,7 @@
             double y[3];                                                                         \
             for (int i = 0; i < 3; i++) {                                                        \
                 const double *r = frame + 4 * i;                                                 \
-                y[i] = (r[0] * m[0] + r[2] * m[2]) + (r[1] * m[1] + r[3] * m[3]);                \
+                y[i] = r[0] * m[0] + r[1] * m[1] + r[2] * m[2] + r[3] * m[3];                    \
             }                                                                                    \
             w0 = w0 + y[0];                                                                      \
             w1 = w1 + y[1];                                                                      \
@@ -62,7 +53,7 @@
             double trace = 0.0;                                                                  \
             for (int i = 0; i < 3; i++) {                                                        \
                 const double *r = reference + 3 * i, *f = frame + 4 * i;                         \
-                trace = trace + ((r[0] * f[0] + r[2] * f[2]) + r[1] * f[1]);                     \
+                trace += r[0] * f[0] + r[1] * f[1] + r[2] * f[2];                                \
             }                                                                                    \
             const double c = (trace - 1.0) / 2.0; /* np.clip's NaN stays NaN */                  \
             cos_tilt[b] = c < -1.0 ? -1.0 : (c > 1.0 ? 1.0 : c);                                 \
@@ -70,44 +61,38 @@
     }
 
 #define CHAIN_ARGS                                                                               \
-    Py_ssize_t rows, int n, int own_trig, const double *x, const double *basis,                \
+    Py_ssize_t rows, int n, const double *x, const double *basis,                              \
         const double *levers, const double *base, double mass, double *com, double *top,       \
         const double *reference, double *cos_tilt
 
-/* The FMA instruction where the CPU has it: fma() inlined, the same bits as the call. */
-__attribute__((target("fma"))) static void chain_fma(CHAIN_ARGS) { CHAIN_BODY }
-static void chain_libm(CHAIN_ARGS) { CHAIN_BODY }
+static void chain_rows(CHAIN_ARGS) { CHAIN_BODY }
 
-/* chain(x, own_trig, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]
- * where own_trig (sin and cos from libm here), else x = [sin q, 1 - cos q] [B, 2n] (the
- * caller's); basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 +
+/* chain(x, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]; basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 +
  * sin q E1 + (1 - cos q) E2, row-major 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the
  * foot's m c, mass = M; writes com [B, 3] and top [B, 16] (the last joint's world placement);
  * reference [9] (a row-major rotation) and cos_tilt [B] both None, or the cosine of the top
  * rotation's angle from the reference. */
 static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
-    if (nargs != 10) {
-        PyErr_Format(PyExc_TypeError, "chain takes 10 arguments (%zd given)", nargs);
+    if (nargs != 9) {
+        PyErr_Format(PyExc_TypeError, "chain takes 9 arguments (%zd given)", nargs);
         return NULL;
     }
-    const int own_trig = PyObject_IsTrue(args[1]);
-    if (own_trig < 0) return NULL;
-    const Py_ssize_t n = float64_groups(args[3], 4);     /* levers: 4 numbers a joint */
-    const Py_ssize_t rows = float64_groups(args[7], 16); /* top: 16 numbers a member */
+    const Py_ssize_t n = float64_groups(args[2], 4);     /* levers: 4 numbers a joint */
+    const Py_ssize_t rows = float64_groups(args[6], 16); /* top: 16 numbers a member */
     if (n < 0 || rows < 0) return NULL;
-    const double mass = PyFloat_AsDouble(args[5]);
+    const double mass = PyFloat_AsDouble(args[4]);
     if (mass == -1.0 && PyErr_Occurred()) return NULL;
     if (n < 1 || n > 64) {
         PyErr_Format(PyExc_ValueError, "chain: levers must hold 1 to 64 joints (%zd)", n);
         return NULL;
     }
-    const int tilt = args[8] != Py_None || args[9] != Py_None; /* both or neither */
+    const int tilt = args[7] != Py_None || args[8] != Py_None; /* both or neither */
     Py_buffer v[8];
     int got = 0;
     PyObject *result = NULL;
-    const int index[8] = {0, 2, 3, 4, 6, 7, 8, 9};
-    const Py_ssize_t size[8] = {rows * (own_trig ? n : 2 * n), n * 48, n * 4, 3, rows * 3,
+    const int index[8] = {0, 1, 2, 3, 5, 6, 7, 8};
+    const Py_ssize_t size[8] = {rows * n, n * 48, n * 4, 3, rows * 3,
                                 rows * 16, 9, rows};
     static const char *names[8] = {"x", "basis", "levers", "base", "com", "top", "reference",
                                    "cos_tilt"};
@@ -117,12 +102,8 @@ static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs
             goto done;
     const double *reference = tilt ? v[6].buf : NULL;
     double *cos_tilt = tilt ? v[7].buf : NULL;
-    if (__builtin_cpu_supports("fma"))
-        chain_fma(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
-                  v[4].buf, v[5].buf, reference, cos_tilt);
-    else
-        chain_libm(rows, (int)n, own_trig, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass,
-                   v[4].buf, v[5].buf, reference, cos_tilt);
+    chain_rows(rows, (int)n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass, v[4].buf, v[5].buf,
+               reference, cos_tilt);
     result = Py_None;
     Py_INCREF(result);
 done:
@@ -132,7 +113,7 @@ done:
 
 static PyMethodDef methods[] = {
     {"chain", (PyCFunction)(void (*)(void))chain, METH_FASTCALL,
-     "chain(x, own_trig, basis, levers, base, mass, com, top, reference, cos_tilt)"},
+     "chain(x, basis, levers, base, mass, com, top, reference, cos_tilt)"},
     {NULL, NULL, 0, NULL},
 };
 

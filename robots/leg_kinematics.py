@@ -9,10 +9,10 @@ by Σ m_k frames_k (c_k, 1) over the bodies and the foot's fixed m c, divided by
 :meth:`ChainKinematics.com_and_top` gives the CoM and the last frame from one C call, and
 :meth:`ChainKinematics.cos_tilt_and_com` the CoM and the top body's tilt
 (``robots/_leg_kinematics.c``), without numpy's ~20 calls and temporaries: at B = 1024, 0.19 ms
-against 0.72 ms, its sin and cos included (AMD EPYC, one thread). Its roundings are those this
-machine's BLAS gives the numpy lines; it is used for a batch size only once it has given their
-bits on random states of that size (at B = 1 numpy's product is a vector-matrix one, which adds
-in another order: the numpy lines run), the numpy lines otherwise, as where the C is not built.
+against 0.72 ms, its sin and cos included (AMD EPYC, one thread). The numpy lines
+(:meth:`ChainKinematics.frames`) are the reference, and run where the C is not built; the C adds
+in its own order, so the two agree to rounding (1e-14), and the C's rows do not depend on the
+batch size.
 """
 
 from __future__ import annotations
@@ -24,12 +24,6 @@ try:
     from robots import _leg_kinematics
 except ImportError:  # built where pip had a C compiler (setup.py)
     _leg_kinematics = None
-
-PROOF_SEED = 20261217
-"""Seed of the random states a batch size's C call is proven on."""
-CALLS = ("libm", "numpy")
-"""The C call's sin and cos, in the order tried: libm's (numpy's own where its float64 ufuncs
-call libm, as here), then numpy's passed in."""
 
 
 class ChainKinematics:
@@ -63,7 +57,6 @@ class ChainKinematics:
         self.basis, self._lever_rows = basis, np.array(self.levers).reshape(n, 4)
         """[n, 3, 16]: joint k's (E0, E1, E2), its placement·exp(q [a]×) = E0 + sin q·E1 +
         (1 − cos q)·E2, row-major 4 × 4."""
-        self._calls: dict = {}  # batch size (and reference) → its C call (c_call)
 
     def trig_rows(self, q: np.ndarray) -> np.ndarray:
         """[sin q, 1 − cos q] [B, 2n], written in place (half the time of a concatenate of new
@@ -90,59 +83,33 @@ class ChainKinematics:
 
     def com_and_top(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(CoM [B, 3], the last joint's world placement [B, 4, 4]) at q [B, n]: the C call
-        where it is proven for this B (:meth:`c_call`), else :meth:`frames`."""
-        call = self.c_call(len(q))
-        if call is not None:
-            return self._chain(q, call)[:2]
+        where it is built, else :meth:`frames`."""
+        if _leg_kinematics is not None:
+            return self.chain(q)[:2]
         com, frames = self.frames(q)
         return com, frames[-1]
 
     def cos_tilt_and_com(self, q: np.ndarray, reference: np.ndarray) -> tuple[np.ndarray, ...]:
         """(cos tilt [B], CoM [B, 3]) at q [B, n]: the top body's :func:`tilt_cosine` from the
-        rotation ``reference`` [3, 3] and the CoM; the C call where it is proven for this B and
-        this reference (:meth:`c_call`), else :meth:`frames`."""
-        call = self.c_call(len(q), reference)
-        if call is not None:
-            com, _, cos = self._chain(q, call, reference)
+        rotation ``reference`` [3, 3] and the CoM; the C call where it is built, else
+        :meth:`frames`."""
+        if _leg_kinematics is not None:
+            com, _, cos = self.chain(q, reference)
             return cos, com
         com, frames = self.frames(q)
         return tilt_cosine(reference, frames[-1][:, :3, :3]), com
 
-    def c_call(self, batch: int, reference: np.ndarray | None = None) -> str | None:
-        """How the C call gives the numpy lines' bits at this batch size (and, given, for the
-        tilt from this reference rotation): ``"libm"`` (its own sin and cos), ``"numpy"``
-        (numpy's, passed in) or None (it does not, or is not built). Tried once per size and
-        reference on random states (each angle uniform in ±π), every number of the CoM, the
-        top placement and the tilt compared."""
-        key = batch if reference is None else (batch, reference.tobytes(), reference.strides)
-        if key not in self._calls:
-            self._calls[key] = None
-            if _leg_kinematics is not None and batch > 0:
-                rng = np.random.default_rng([PROOF_SEED, batch])
-                q = rng.uniform(-np.pi, np.pi, (batch, self.n))
-                com, frames = self.frames(q)
-                want = [com, frames[-1]]
-                if reference is not None:  # the einsum on the caller's array, its strides
-                    want.append(tilt_cosine(reference, frames[-1][:, :3, :3]))
-                for call in CALLS:
-                    got = self._chain(q, call, reference)
-                    if all(x.tobytes() == y.tobytes() for x, y in zip(want, got, strict=False)):
-                        self._calls[key] = call
-                        break
-        return self._calls[key]
-
-    def _chain(self, q: np.ndarray, call: str, reference: np.ndarray | None = None) -> tuple:
-        """The C call (robots/_leg_kinematics.c), its sin and cos libm's or numpy's: (CoM, top
-        placement, cos tilt from ``reference`` or None)."""
+    def chain(self, q: np.ndarray, reference: np.ndarray | None = None) -> tuple:
+        """The C call (robots/_leg_kinematics.c): (CoM, top placement, cos tilt from
+        ``reference`` or None)."""
         b = len(q)
         com, top = np.empty((b, 3)), np.empty((b, 4, 4))
-        own = call == "libm"
-        x = np.ascontiguousarray(q, dtype=np.float64) if own else self.trig_rows(q)
         cos = None if reference is None else np.empty(b)
         if reference is not None:
             reference = np.ascontiguousarray(reference, dtype=np.float64)
-        _leg_kinematics.chain(x, own, self.basis, self._lever_rows, self.base, self.mass, com,
-                              top, reference, cos)  # fmt: skip
+        _leg_kinematics.chain(np.ascontiguousarray(q, dtype=np.float64), self.basis,
+                              self._lever_rows, self.base, self.mass, com, top, reference,
+                              cos)  # fmt: skip
         return com, top, cos
 
 

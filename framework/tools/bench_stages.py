@@ -3,7 +3,7 @@
 A shorter run of the same config with a :class:`framework.stages.StageTimer` in the loop
 (its laps cost ~1 µs a step, so the headline rows are timed without it). The features row is
 one φ(x) of the run's whole batch, timed alone, by the passes the run used (torch's, or the C
-of the fused kernel or of the torch kernel's replica): the part of the learner's time the
+of the fused kernel): the part of the learner's time the
 basis takes (the update computes φ(x') once a step; φ(x) is reused from it). Evaluation is
 the basin and LQR evaluation every run adds after its loop, from the headline runs.
 """
@@ -33,12 +33,12 @@ def stage_us(batch: int, sim_time: float, kernel: str = "torch") -> dict[str, fl
     learner, env = result.learner, result.env
     features, compiled = getattr(learner, "features", None), getattr(learner, "_fused", None)
     obs = env.robot.observation(result.q, result.v).contiguous()
-    if compiled is not None:  # the C passes' own φ (the fused kernel's, or the replica's)
+    if compiled is not None:  # the fused kernel's own φ
         out = torch.empty(len(obs), features.num_features, dtype=torch.float64)
         features = lambda x: compiled.lib.rbf_features(  # noqa: E731
             compiled._ref, x.data_ptr(), len(x), out.data_ptr()
         )
-    if features is not None and kernel != "numpy":  # numpy computes φ inside its step
+    if features is not None:
         features(obs)
         reps = max(20, 20000 // batch)
         t0 = time.perf_counter()

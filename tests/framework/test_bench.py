@@ -5,7 +5,6 @@ from __future__ import annotations
 import csv
 
 from framework.tools import bench, gamma_study
-from learners import rbf_exact, rbf_fused_kernels
 
 
 def test_bench_prints_one_table_with_ratios(capsys):
@@ -16,14 +15,9 @@ def test_bench_prints_one_table_with_ratios(capsys):
     assert "| LQR reference, 0.1 s | 4 |" in out
     assert "| leg_stand (batched, 5 ms steps) | 70 |" in out  # the contact table
     assert "| leg_stand (Pinocchio's ADMM robot by robot) | 70 |" in out
-    assert "| paper run, learner.kernel=numpy, 0.1 s | 1 |" in out
-    assert "| one paper run, learner.kernel=numpy (opt-in) / the numpy loop |" in out
     assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
     assert "| 4-seed paper run, learner.kernel=fused (opt-in) / 4-seed LQR run |" in out
     assert "| the same, with the fused kernel's extra set-up counted |" in out
-    if rbf_fused_kernels.available("exact") and rbf_exact.mkl_functions():  # its probe counted
-        assert "the default paper run ran torch, in its C replica" in out
-        assert "| the same, with the torch kernel's C replica probe counted |" in out
     assert (
         "| one paper run / the numpy loop |" in out
         and "| 4-seed paper run / 4-seed LQR run |" in out

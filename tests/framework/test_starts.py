@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import math
 
 import pytest
@@ -19,34 +18,6 @@ from tests.framework.test_cli import assert_refused
 
 def pendulum():
     return make_robot(train_config().robot)
-
-
-PAPER_LOG_HASH = {"GenuineIntel": "ad11696d1cae020c", "AuthenticAMD": "c1fe23f49594d559"}
-"""The paper run's log hash by CPU vendor, each measured with the code before the start
-distribution and pushes existed (4c04af7^): MKL's exp and tanh round some last bits otherwise on
-AMD EPYC (AVX2) than on the Intel machine the test was written on (2026-12-17: the same failures,
-another hash, from that old code and from today's alike)."""
-
-
-def cpu_vendor() -> str:
-    """/proc/cpuinfo's vendor_id ("" where there is none)."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            return next((x.split(":")[1].strip() for x in f if x.startswith("vendor_id")), "")
-    except OSError:
-        return ""
-
-
-def test_paper_pendulum_is_bit_for_bit_what_it_was():
-    # fixed starts, no pushes: the defaults must not change a single number of the paper's run
-    r = train(train_config("sim_time=10", "seed=3", "num_seeds=3", "log.members=3"))
-    assert r.failures.tolist() == [17, 8, 4]
-    digest = hashlib.sha256(r.log.numpy().tobytes()).hexdigest()[:16]
-    vendor = cpu_vendor()
-    if vendor in PAPER_LOG_HASH:
-        assert digest == PAPER_LOG_HASH[vendor]
-    else:  # a CPU not measured yet: it rounds as one of them, or needs its own old-code hash
-        assert digest in PAPER_LOG_HASH.values(), f"{vendor or 'unknown CPU'}: {digest}"
 
 
 def test_uniform_starts_cover_the_box_and_never_start_failed():

@@ -17,7 +17,6 @@ from tests.conftest import train_config
 RUNS = {
     "rbf torch": ["sim_time=4"],
     "rbf fused": ["sim_time=4", "learner.kernel=fused"],
-    "rbf numpy": ["sim_time=4", "learner.kernel=numpy"],
     "rbf pushes": ["sim_time=4", "pushes.rate=3.0", "pushes.size=[0.4]"],
     "mlp": ["experiment=pendulum_mlp", "sim_time=3"],
     "ppo": ["experiment=pendulum_ppo", "sim_time=3"],

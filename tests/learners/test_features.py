@@ -8,7 +8,7 @@ import pytest
 import torch
 
 from framework.errors import ConfigError
-from learners.features import NUMPY_ROWS, RBFConfig, RBFFeatures
+from learners.features import RBFConfig, RBFFeatures
 
 
 def test_grid_and_hand_computed_values():
@@ -66,25 +66,3 @@ def test_separable_evaluation_equals_the_definition_on_random_grids():
         sq = ((x[:, None, :] - phi.centres) * phi.size).square().sum(-1)
         a = torch.exp(-sq)
         torch.testing.assert_close(phi(x), a / a.sum(-1, keepdim=True), rtol=1e-12, atol=1e-15)
-
-
-@pytest.mark.parametrize(
-    "grid",
-    [
-        ([10, 10], [-0.3, -1.0], [0.3, 1.0]),
-        ([7, 12], [-1, -2], [1, 2]),
-        ([4, 5, 6], [-1] * 3, [1] * 3),
-    ],
-)
-def test_the_small_batch_numpy_kernel_gives_torchs_bits(grid):
-    # at small B the features are computed in numpy (cheaper per call), only where a probe
-    # at construction found its bits equal to torch's; then on any input they must be equal
-    feats = RBFFeatures(RBFConfig(*grid))
-    if not feats._numpy:
-        pytest.skip("numpy's exp rounds differently from torch's on this machine")
-    g = torch.Generator().manual_seed(5)
-    for b in (1, 3, NUMPY_ROWS):
-        x = torch.randn(b, len(grid[0]), generator=g, dtype=torch.float64) * 2
-        assert torch.equal(feats(x), feats.torch_forward(x))
-    x = torch.randn(2, len(grid[0]), generator=g, dtype=torch.float64, requires_grad=True)
-    assert feats(x).requires_grad  # inputs with a gradient stay in torch

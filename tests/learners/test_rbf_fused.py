@@ -87,7 +87,7 @@ def test_the_fused_features_are_the_torch_features(cfg):
     lo, hi = feats.axis_centres.amin(-1).numpy(), feats.axis_centres.amax(-1).numpy()
     x = lo + (hi - lo) * (4 * np.random.default_rng(0).random((2000, len(lo))) - 1.5)
     x[7] = np.nan
-    ref = feats.torch_forward(torch.from_numpy(x)).numpy()
+    ref = feats(torch.from_numpy(x)).numpy()
     out = np.empty_like(ref)
     kernel.lib.rbf_features(kernel._ref, x.ctypes.data, len(x), out.ctypes.data)
     assert np.isnan(out[7]).all() and np.isnan(ref[7]).all()
@@ -114,14 +114,11 @@ def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, me
 
 def test_without_the_extension_fused_is_refused_in_one_line(monkeypatch):
     # an install without a C compiler: the package works, kernel=fused names what it needs
-    builds = {"fused": "learners._not_built", "exact": "learners._not_built_either"}
-    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "EXTENSIONS", builds)
+    monkeypatch.setattr(rbf_fused.rbf_fused_kernels, "EXTENSION", "learners._not_built")
     assert not rbf_fused.available()
     with pytest.raises(ConfigError, match=r"learner\.kernel.*fused needs its C extension"):
         build(train_config("learner.kernel=fused"))
-    build(train_config("learner.kernel=numpy"))  # the other kernels need nothing
-    # and the torch kernel runs its torch operations
-    assert build(train_config())[1].runs_in == "torch, its operations"
+    build(train_config())  # the torch kernel needs nothing
 
 
 @needs_extension

@@ -1,5 +1,6 @@
-"""The leg chain's kinematics in one C call (robots/_leg_kinematics.c): numpy's bits where it
-is proven, numpy's lines where not, and the same trajectories either way."""
+"""The leg chain's kinematics in one C call (robots/_leg_kinematics.c): the numpy lines (the
+reference) to rounding, its rows independent of the batch, and the same trajectories either
+way to rounding."""
 
 from __future__ import annotations
 
@@ -31,13 +32,12 @@ def test_the_c_call_is_the_chains_kinematics_to_rounding(kinematics):
     # CoM and the top joint's placement on the re-rooted model
     robot = _robot().robot
     q = np.random.default_rng(0).uniform(-1.0, 1.0, (5, kinematics.n))
-    for call in leg_kinematics.CALLS:
-        com, top, _ = kinematics._chain(q, call)
-        for i in range(len(q)):
-            assert np.allclose(com[i], _whole_com(robot, q[i]), rtol=0, atol=1e-14)
-            pin.forwardKinematics(robot.model, robot._data, q[i])
-            placement = robot._data.oMi[robot.model.njoints - 1].homogeneous
-            assert np.allclose(top[i], placement, rtol=0, atol=1e-14)
+    com, top, _ = kinematics.chain(q)
+    for i in range(len(q)):
+        assert np.allclose(com[i], _whole_com(robot, q[i]), rtol=0, atol=1e-14)
+        pin.forwardKinematics(robot.model, robot._data, q[i])
+        placement = robot._data.oMi[robot.model.njoints - 1].homogeneous
+        assert np.allclose(top[i], placement, rtol=0, atol=1e-14)
 
 
 def _whole_com(robot, q: np.ndarray) -> np.ndarray:
@@ -47,56 +47,42 @@ def _whole_com(robot, q: np.ndarray) -> np.ndarray:
     return (moving * com + robot.foot.mass * robot.foot.lever) / (moving + robot.foot.mass)
 
 
-@pytest.mark.parametrize("batch", [2, 3, 7, 70, 1024])
-def test_where_proven_the_c_call_gives_numpys_bits_on_other_states(kinematics, batch):
-    call = kinematics.c_call(batch)
-    if call is None:
-        pytest.skip(f"this machine's BLAS rounds otherwise at B = {batch}: numpy's lines run")
-    rng = np.random.default_rng(batch)  # not the proof's states
-    q = rng.uniform(-3.0, 3.0, (batch, kinematics.n))
-    q[0, 1] = np.nan  # a diverged member
-    q[-1] = 0.0  # every sine 0: the exact zeros of the basis
-    com, frames = kinematics.frames(q)
-    for way in leg_kinematics.CALLS[leg_kinematics.CALLS.index(call) :]:
-        c_com, c_top, _ = kinematics._chain(q, way)
-        assert np.array_equal(c_com, com, equal_nan=True)
-        assert np.array_equal(c_top, frames[-1], equal_nan=True)
-    assert np.isnan(com[0]).all() and np.isfinite(com[1:]).all()
-    got = kinematics.com_and_top(q)
-    assert np.array_equal(got[0], com, equal_nan=True)
-
-
-@pytest.mark.parametrize("batch", [2, 7, 1024])
-def test_where_proven_the_c_calls_tilt_gives_the_einsums_bits(kinematics, batch):
+@pytest.mark.parametrize("batch", [1, 3, 70, 1024])
+def test_the_c_call_is_the_numpy_lines_to_rounding_and_its_rows_do_not_depend_on_b(
+    kinematics, batch
+):
     robot = _robot().robot
     reference = robot._r_up  # a strided view, as the robot passes it
-    if kinematics.c_call(batch, reference) is None:
-        pytest.skip(f"this machine's einsum rounds otherwise at B = {batch}: numpy's lines run")
-    rng = np.random.default_rng(batch + 1)
+    rng = np.random.default_rng(batch)
     q = rng.uniform(-3.0, 3.0, (batch, kinematics.n))
-    q[-1, 0] = np.nan
-    cos, com = kinematics.cos_tilt_and_com(q, reference)
-    expected, frames = kinematics.frames(q)
-    want = leg_kinematics.tilt_cosine(reference, frames[-1][:, :3, :3])
-    assert np.array_equal(cos, want, equal_nan=True)
-    assert np.array_equal(com, expected, equal_nan=True)
-    assert np.isnan(cos[-1]) and (np.abs(cos[:-1]) <= 1).all()
+    q[0, 1] = np.nan  # a diverged member
+    q[-1] = 0.0 if batch > 1 else q[-1]  # every sine 0: the exact zeros of the basis
+    com, top, cos = kinematics.chain(q, reference)
+    want, frames = kinematics.frames(q)
+    np.testing.assert_allclose(com, want, rtol=0, atol=1e-14)
+    np.testing.assert_allclose(top, frames[-1], rtol=0, atol=1e-14)
+    tilt = leg_kinematics.tilt_cosine(reference, frames[-1][:, :3, :3])
+    np.testing.assert_allclose(cos, tilt, rtol=0, atol=1e-14)
+    assert np.isnan(com[0]).all() and np.isnan(cos[0]) and np.isfinite(com[1:]).all()
+    for i in range(batch):  # each row alone: the same bits
+        alone = kinematics.chain(q[i : i + 1], reference)
+        assert all(np.array_equal(x[i : i + 1], y, equal_nan=True) for x, y in
+                   zip((com, top, cos), alone))  # fmt: skip
+    got = kinematics.cos_tilt_and_com(q, reference)
+    assert np.array_equal(got[0], cos, equal_nan=True) and np.array_equal(got[1], com, True)
     # the cosine of the angle of R_refᵀ R_top, which Pinocchio's log3 gives
-    angle = [np.linalg.norm(pin.log3(reference.T @ top[:3, :3])) for top in frames[-1][:3]]
-    np.testing.assert_allclose(cos[:3], np.cos(angle), rtol=0, atol=1e-12)
+    angle = [np.linalg.norm(pin.log3(reference.T @ t[:3, :3])) for t in frames[-1][1:4]]
+    np.testing.assert_allclose(cos[1:4], np.cos(angle), rtol=0, atol=1e-12)
 
 
-def test_unproven_sizes_run_numpys_lines(kinematics, monkeypatch):
-    fresh = leg_kinematics.ChainKinematics.__new__(leg_kinematics.ChainKinematics)
-    fresh.__dict__.update(kinematics.__dict__, _calls={})
+def test_without_the_c_the_numpy_lines_run(kinematics, monkeypatch):
     monkeypatch.setattr(leg_kinematics, "_leg_kinematics", None)  # not built
     q = np.random.default_rng(1).uniform(-1.0, 1.0, (16, kinematics.n))
-    assert fresh.c_call(16) is None and fresh._calls == {16: None}
-    com, top = fresh.com_and_top(q)
+    com, top = kinematics.com_and_top(q)
     expected, frames = kinematics.frames(q)
     assert np.array_equal(com, expected) and np.array_equal(top, frames[-1])
     reference = pin.exp3(np.array([0.1, -0.2, 0.3]))
-    cos, com = fresh.cos_tilt_and_com(q, reference)
+    cos, com = kinematics.cos_tilt_and_com(q, reference)
     want = leg_kinematics.tilt_cosine(reference, frames[-1][:, :3, :3])
     assert np.array_equal(cos, want) and np.array_equal(com, expected)
 
@@ -116,11 +102,15 @@ def _trajectory(name: str, batch: int, steps: int = 80) -> list[np.ndarray]:
 
 
 @pytest.mark.parametrize(("name", "batch"), [("leg_balance", 70), ("leg_stand", 5)])
-def test_the_loop_is_the_same_bit_for_bit_with_or_without_the_c(name, batch, monkeypatch):
+def test_the_loop_is_the_same_with_or_without_the_c_to_rounding(name, batch, monkeypatch):
     c = _trajectory(name, batch)
     monkeypatch.setattr(leg_kinematics, "_leg_kinematics", None)
     plain = _trajectory(name, batch)
-    assert all(np.array_equal(x, y, equal_nan=True) for x, y in zip(c, plain, strict=True))
+    for x, y in zip(c, plain, strict=True):  # the same failures; states and sensors to 1e-9
+        if x.dtype == bool:
+            assert np.array_equal(x, y)
+        else:
+            np.testing.assert_allclose(x, y, rtol=1e-9, atol=1e-9)
     assert any(x.dtype == bool and x.any() for x in c)  # members failed: re-initialised rows
 
 
@@ -129,12 +119,12 @@ def test_bad_buffers_are_refused_in_words(kinematics):
     args = (kinematics.basis, kinematics._lever_rows, kinematics.base, kinematics.mass)
     out = (np.empty((4, 3)), np.empty((4, 16)))
     with pytest.raises(TypeError, match="com must be a C-contiguous, writable float64 array"):
-        c_kinematics.chain(q, True, *args, out[0].astype(np.float32), out[1], None, None)
-    with pytest.raises(TypeError, match="x must be"):  # numpy's trig has 2n columns
-        c_kinematics.chain(q, False, *args, *out, None, None)
+        c_kinematics.chain(q, *args, out[0].astype(np.float32), out[1], None, None)
+    with pytest.raises(TypeError, match="x must be"):  # a row per member, n angles each
+        c_kinematics.chain(np.zeros((4, kinematics.n + 1)), *args, *out, None, None)
     with pytest.raises(TypeError, match="reference must be a C-contiguous float64 array of 9"):
-        c_kinematics.chain(q, True, *args, *out, np.eye(3)[:, :2].copy(), np.empty(4))
+        c_kinematics.chain(q, *args, *out, np.eye(3)[:, :2].copy(), np.empty(4))
     with pytest.raises(TypeError, match="cos_tilt must be a C-contiguous, writable float64"):
-        c_kinematics.chain(q, True, *args, *out, np.eye(3), None)
-    with pytest.raises(TypeError, match="chain takes 10 arguments"):
+        c_kinematics.chain(q, *args, *out, np.eye(3), None)
+    with pytest.raises(TypeError, match="chain takes 9 arguments"):
         c_kinematics.chain(q)
