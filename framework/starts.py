@@ -331,10 +331,29 @@ def _is_grid(cfg, robot) -> bool:
     return cfg.starts == "grid" or (cfg.starts == "auto" and robot.model.nv == 1)
 
 
+SAMPLE_FROM = 1 << 24
+"""Robot-steps of an evaluation below which every member is tested from every start."""
+MIN_STARTS = 16
+"""The fewest box starts a sampled member is tested from."""
+
+
+def starts_per_member(cfg, members: int, box_starts: int, steps: int, loop_steps: int) -> int:
+    """How many box starts each member is tested from (``eval.starts_per_member``, an
+    EvalConfig's): all ``box_starts``, unless ``members`` × ``box_starts`` × ``steps``
+    robot-steps exceed both :data:`SAMPLE_FROM` and the loop's ``members`` × ``loop_steps``
+    (robot-steps of the run's loop, 0 if unknown); then as many as fit the loop's (≥ 16)."""
+    if cfg.starts_per_member is not None:
+        return min(box_starts, cfg.starts_per_member)
+    full = box_starts * steps
+    if members * full <= SAMPLE_FROM or not loop_steps or full <= loop_steps:
+        return box_starts
+    return min(box_starts, max(MIN_STARTS, loop_steps // steps))
+
+
 def check_evaluation_size(cfg, robot, controllers: int) -> int:
     """The number S of test starts of ``cfg`` (before those that already fail are left out),
     counted without building them; ConfigError if S × ``controllers`` closed loops exceed
-    ``cfg.max_rollouts``."""
+    ``cfg.max_rollouts`` (the bound of every member from every start, sampled or not)."""
     lo, hi = box(robot, cfg.low, cfg.high, "eval")
     spanned = int((hi > lo).sum())
     kicks = 2 * robot.model.nv * len(cfg.kicks)

@@ -1,14 +1,14 @@
 # @package _global_
-# Balance the Talos leg on a foot that can tip, slide and lift (leg_stand), model-free with PPO,
+# Balance the Talos leg on a foot that can tip, slide and lift (leg_stand), model-free with SAC,
 # from wide starts where the LQR designed on the welded leg tips or unloads the foot; learn
-# 240 s, then deploy 240 s. Why each value, and how far it is from its target:
+# 240 s, then deploy the mean action 240 s. Why each value, and how far it is from its target:
 # docs/guides/contact.md (learned balance on the contact)
 defaults:
   - override /robot: leg_stand
-  - override /learner: ppo
+  - override /learner: sac
 
 sim_time: 480.0
-num_envs: 16
+num_envs: 4
 starts:
   mode: uniform               # over the evaluation box: the learner meets the starts it is tested on
   low: [0, 0, 0, -0.09, -0.09, -0.09, 0, 0, 0, -0.6, -0.6, -0.6]
@@ -20,7 +20,5 @@ learner:
   action_offset: equilibrium  # u = tau_eq + a, a ~ TanhNormal over +-u_max
   u_max: [70.0, 200.0, 150.0] # ankle, knee, hip (N*m around tau_eq)
   gamma: 0.98
-  minibatch_size: 256
-  lr: 0.001
-  init_std: 0.3
+  replay_ratio: 0.25          # one Adam step per control step, on the transitions of its 4 robots
   explore_until: 0.5          # learn for 240 s, then deploy the mean action for 240 s

@@ -27,10 +27,6 @@ from framework.swingup import wrap
 
 CHUNK_ROBOTS = 1 << 16
 """Robots one closed loop of the evaluation simulates at once."""
-SAMPLE_FROM = 1 << 24
-"""Robot-steps of an evaluation below which every member is tested from every start."""
-MIN_STARTS = 16
-"""The fewest box starts a sampled member is tested from."""
 EVAL_STREAM = 13
 """The member generator stream of a member's sample of test starts."""
 
@@ -75,19 +71,6 @@ def settle_tolerance(starts: TestStarts, fraction: float) -> torch.Tensor:
     (inf where the box does not span entry i)."""
     half = (starts.box_high - starts.box_low) / 2
     return torch.where(half > 0, fraction * half, torch.inf)
-
-
-def starts_per_member(cfg, members: int, box_starts: int, steps: int, loop_steps: int) -> int:
-    """How many box starts each member is tested from (``eval.starts_per_member``, an
-    EvalConfig's): all ``box_starts``, unless ``members`` × ``box_starts`` × ``steps``
-    robot-steps exceed both :data:`SAMPLE_FROM` and the loop's ``members`` × ``loop_steps``
-    (robot-steps of the run's loop, 0 if unknown); then as many as fit the loop's (≥ 16)."""
-    if cfg.starts_per_member is not None:
-        return min(box_starts, cfg.starts_per_member)
-    full = box_starts * steps
-    if members * full <= SAMPLE_FROM or not loop_steps or full <= loop_steps:
-        return box_starts
-    return min(box_starts, max(MIN_STARTS, loop_steps // steps))
 
 
 def member_picks(starts: TestStarts, seeds: list[int], n: int) -> torch.Tensor:

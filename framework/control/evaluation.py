@@ -43,7 +43,6 @@ from framework.control.closed_loops import (
     member_controller,
     member_picks,
     settle_tolerance,
-    starts_per_member,
 )
 from framework.control.horizon import check_horizon
 from framework.control.lqr import lqr_controller
@@ -52,7 +51,7 @@ from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
 from framework.learner import Learner
 from framework.outputs import quantiles
-from framework.starts import TestStarts, check_evaluation_size, test_starts
+from framework.starts import TestStarts, check_evaluation_size, starts_per_member, test_starts
 
 
 @dataclass
@@ -214,10 +213,10 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
     info = learner.env_info
     b = info.batch_size
     learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
+    steps, loop = check_horizon(cfg.seconds, env.robot, env.dt), info.steps * info.num_envs
     check_evaluation_size(cfg, env.robot, b + int(lqr))
     starts = test_starts(cfg, env.robot)
-    steps = check_horizon(cfg.seconds, env.robot, env.dt)
-    n = starts_per_member(cfg, b, int(starts.in_box.sum()), steps, info.steps * info.num_envs)
+    n = starts_per_member(cfg, b, int(starts.in_box.sum()), steps, loop)
     picks = member_picks(starts, info.seeds, n)
     return _basin(env, [(member_controller(learner), b)], starts, cfg, lqr, picks)
 

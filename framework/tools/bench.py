@@ -97,7 +97,8 @@ def env_stepping(batch: int, steps: int, repeat: int, robot_overrides: list[str]
     (that timed too): every state is one a run meets. (Chained under a random torque alone the
     robot falls, spins and ends in NaN, whose arithmetic costs other than a run's: the sine of a
     large angle, 4×.) The raw calls evaluate ABA at the initial states."""
-    cfg = compose_train_config([f"num_seeds={batch}", "log.progress=false", *robot_overrides])
+    cfg = compose_train_config([f"num_seeds={batch}", "log.progress=false", "eval.enabled=false",
+                                *robot_overrides])  # fmt: skip
     env, _ = build(cfg)
     g = torch.Generator().manual_seed(0)
     q, v = env.q_init.clone(), env.v_init.clone()

@@ -59,7 +59,7 @@ def steps_to_learn(learner) -> int:
     of a rollout, only in the part of the run it explores (explore_until); SAC after its warm-up;
     the others each step."""
     if learner.name == "sac":
-        return learner.warmup_steps
+        return math.ceil(learner.warmup_steps / learner.explore_until)
     if learner.name != "ppo":
         return 1
     return math.ceil(learner.rollout_steps / learner.explore_until)
