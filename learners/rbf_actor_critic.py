@@ -27,7 +27,7 @@ from learners.residual import LQROffset
 
 FAILURE_VALUES = ("zero", "reinit", "next")
 ACTION_OFFSETS = ("none", "lqr")
-KERNELS = ("torch", "fused")
+KERNELS = ("auto", "torch", "fused")
 
 
 @dataclass
@@ -71,11 +71,14 @@ class RBFActorCriticConfig(LearnerConfig):
     action_offset: str = "none"
     """none (eq. 11), or lqr: u = u_LQR(x) + u_max·tanh(A) + σn, residual learning on the
     robot's LQR (learners/residual.py): with zero weights the policy is the LQR."""
-    kernel: str = "torch"
+    kernel: str = "auto"
     """torch: the reference, eq. 9–11 in torch's operations (every switch, K robots per
-    member); or fused: one compiled pass per member and step (learners/rbf_fused.py, a C
-    extension built at install; one robot per member), equal to torch to 1e-12 relative per
-    step, not bit for bit (docs/results/speed.md)."""
+    member); fused: one compiled pass per member and step (learners/rbf_fused.py, a C
+    extension built at install; one robot per member), the same equations with its sums in
+    another order, so not bit for bit torch's (the same statistics: tests/framework/
+    test_paper_statistics.py); auto: fused where it is built and K = 1 (faster at every B,
+    docs/results/speed.md), else torch. Each kernel is deterministic: member = solo, resume
+    bit for bit."""
 
     def validate(self, obs_dim: int | None = None) -> None:
         """Refuse values outside the algorithm's domain; warn above the stability bound."""
@@ -138,8 +141,8 @@ class RBFActorCritic(Learner):
         self.features = RBFFeatures(cfg.rbf)
         k, b, nu = self.features.num_features, env.batch_size, env.action_dim
         self.num_envs = n_env = env.num_envs
-        if cfg.kernel != "torch" and n_env > 1:
-            raise ConfigError("learner.kernel", cfg.kernel, "torch when num_envs > 1")
+        if cfg.kernel == "fused" and n_env > 1:
+            raise ConfigError("learner.kernel", cfg.kernel, "torch or auto when num_envs > 1")
         self.register_buffer("critic_weight", torch.zeros(b, k, dtype=torch.float64))
         self.register_buffer("actor_weight", torch.zeros(b, k, nu, dtype=torch.float64))
         # member b's generator draws the noise of its K robots: [B, K·nu] per step
@@ -161,11 +164,14 @@ class RBFActorCritic(Learner):
         )
         self.prior: LQROffset | None = None  # u_LQR(x) with action_offset: lqr; set by bind()
         self._fused = None
-        if cfg.kernel == "fused":
+        if cfg.kernel == "fused" or (cfg.kernel == "auto" and n_env == 1):
             try:
                 self._fused = rbf_fused.FusedKernel(self)
             except ImportError as e:  # not built (no C compiler), or a stale build
-                raise ConfigError("learner.kernel", cfg.kernel, f"torch ({e})") from e
+                if cfg.kernel == "fused":
+                    raise ConfigError("learner.kernel", cfg.kernel, f"torch or auto ({e})") from e
+        self.kernel = "torch" if self._fused is None else "fused"
+        """The kernel that runs the steps (``auto`` resolved)."""
 
     def bind(self, env) -> RBFActorCritic:
         """Read the robot's LQR law if ``action_offset: lqr`` asks for it."""

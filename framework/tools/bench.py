@@ -233,7 +233,7 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
         return min(run["beside_s"]) if run.get("beside_s") else numpy_s
 
     lqr, rows = results["lqr"], []
-    for key, label in (("paper", ""), ("paper_fused", ", learner.kernel=fused (opt-in)")):
+    for key, label in (("paper", ""), ("paper_torch", ", learner.kernel=torch (the reference)")):
         run = results.get(key, {})
         if 1 in run:
             rows.append((f"one paper run{label} / the numpy loop",
@@ -246,15 +246,16 @@ def ratio_table(results: dict, sim_time: float, batch: int, repeat: int) -> list
                  run[batch]["wall_s"] / lqr[batch]["wall_s"], TARGETS["lqr"]),
             ]  # fmt: skip
     notes = []
-    if 1 in results.get("paper_fused", {}):  # what the loop times leave out: its set-up
-        extra = setup_seconds(["learner.kernel=fused"], repeat) - setup_seconds([], repeat)
-        fused = results["paper_fused"][1]
-        with_setup = (fused["wall_s"] + extra) / numpy_beside(fused)
-        rows.append(("the same, with the fused kernel's extra set-up counted", with_setup,
-                     TARGETS["b1"]))  # fmt: skip
+    if 1 in results.get("paper_torch", {}) and rbf_fused.available():  # the default runs fused:
+        # what the loop times leave out, its set-up (the C extension loads)
+        extra = setup_seconds([], repeat) - setup_seconds(["learner.kernel=torch"], repeat)
+        paper = results["paper"][1]
+        with_setup = (paper["wall_s"] + extra) / numpy_beside(paper)
+        rows.insert(1, ("the same, with the fused kernel's extra set-up counted", with_setup,
+                        TARGETS["b1"]))  # fmt: skip
         results["fused_extra_setup_s"] = extra
-        notes = [f"learner.kernel=fused sets up {extra:.3f} s longer than the torch kernel in a "
-                 "new process (its C extension loads)", ""]  # fmt: skip
+        notes = [f"the default (learner.kernel=auto: fused) sets up {extra:.3f} s longer than the "
+                 "torch kernel in a new process (its C extension loads)", ""]  # fmt: skip
     results["reference"] = {"numpy_loop_s": numpy_s, "ratios": {r[0]: r[1] for r in rows}}
     beside = ", ".join(f"{numpy_beside(run[b]):.3f}" for key, run in results.items()
                        if key.startswith("paper") and isinstance(run, dict)
@@ -351,10 +352,9 @@ def _main(argv: list[str] | None) -> int | None:
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     runs = [("paper run", "paper", [], (1, args.batch)),
+            ("paper run, learner.kernel=torch (the reference)", "paper_torch",
+             ["learner.kernel=torch"], (1, args.batch)),
             ("LQR reference", "lqr", ["experiment=lqr_pendulum"], (1, args.batch))]  # fmt: skip
-    if rbf_fused.available():  # its C extension built at install
-        runs.insert(2, ("paper run, learner.kernel=fused", "paper_fused",
-                        ["learner.kernel=fused"], (1, args.batch)))  # fmt: skip
     if args.no_runs:
         runs, lines = [], []
     from framework.tools.bench_reference import paper_loop, reference_config

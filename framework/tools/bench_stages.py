@@ -50,13 +50,13 @@ def stage_us(batch: int, sim_time: float, kernel: str = "torch") -> dict[str, fl
 
 
 def stage_table(results: dict, batch: int, sim_time: float = 20.0) -> list[str]:
-    """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``, for the
-    default kernel and (where its C extension is built) ``learner.kernel=fused``."""
+    """Markdown rows: µs per control step per stage at B = 1 and B = ``batch``, for the torch
+    kernel (the reference) and, where its C extension is built, ``fused`` (the default's)."""
     rows = []
     results["stages"] = {}
     kernels = ("torch", "fused") if rbf_fused.available() else ("torch",)
     for kernel in kernels:
-        key = "paper" if kernel == "torch" else f"paper_{kernel}"
+        key = "paper_torch" if kernel == "torch" else "paper"  # the default runs fused
         for b in (1, batch):
             s = stage_us(b, sim_time, kernel)
             results["stages"][f"{kernel} {b}"] = s

@@ -15,8 +15,8 @@ def test_bench_prints_one_table_with_ratios(capsys):
     assert "| LQR reference, 0.1 s | 4 |" in out
     assert "| leg_stand (batched, 5 ms steps) | 70 |" in out  # the contact table
     assert "| leg_stand (Pinocchio's ADMM robot by robot) | 70 |" in out
-    assert "| paper run, learner.kernel=fused, 0.1 s | 4 |" in out
-    assert "| 4-seed paper run, learner.kernel=fused (opt-in) / 4-seed LQR run |" in out
+    assert "| paper run, learner.kernel=torch (the reference), 0.1 s | 4 |" in out
+    assert "| 4-seed paper run, learner.kernel=torch (the reference) / 4-seed LQR run |" in out
     assert "| the same, with the fused kernel's extra set-up counted |" in out
     assert (
         "| one paper run / the numpy loop |" in out

@@ -46,7 +46,7 @@ def test_a_member_of_k_robots_moves_by_the_mean_of_their_single_robot_steps(swit
     n = td["noise"]
     steps = []
     for j in range(2):  # robot j alone, with the noise it drew and the member's weights
-        _, one = build(train_config(*switches))
+        _, one = build(train_config("learner.kernel=torch", *switches))  # the pooled one's
         one.critic_weight.copy_(w0[..., 0])
         one.actor_weight.copy_(w0[..., 1:])
         one.noise.next = lambda j=j: n[j : j + 1]

@@ -138,7 +138,7 @@ def test_the_learner_acts_after_a_run_in_inference_mode():
     from framework.trainer import train
     from tests.conftest import train_config
 
-    r = train(train_config("sim_time=0.5", "num_seeds=2"))
+    r = train(train_config("sim_time=0.5", "num_seeds=2", "learner.kernel=torch"))
     last = r.env.robot.observation(r.q, r.v)  # equal to the cached x' unless a member failed
     obs = torch.cat((last[:1], torch.tensor([[0.02, 0.1]], dtype=torch.float64)))
     td = r.learner.act(TensorDict({"observation": obs}, batch_size=[2]))

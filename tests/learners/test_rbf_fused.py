@@ -104,7 +104,7 @@ def test_the_extension_is_built_where_a_compiler_is():
 @pytest.mark.parametrize(
     "overrides, message",
     [(("learner.kernel=fused", "num_envs=2"),
-      r"learner\.kernel='?fused'?.*allowed: torch when num_envs > 1")],
+      r"learner\.kernel='?fused'?.*allowed: torch or auto when num_envs > 1")],
     ids=["num_envs"],
 )  # fmt: skip
 def test_what_the_fused_kernel_does_not_run_is_refused_in_one_line(overrides, message):
@@ -118,7 +118,7 @@ def test_without_the_extension_fused_is_refused_in_one_line(monkeypatch):
     assert not rbf_fused.available()
     with pytest.raises(ConfigError, match=r"learner\.kernel.*fused needs its C extension"):
         build(train_config("learner.kernel=fused"))
-    build(train_config())  # the torch kernel needs nothing
+    assert build(train_config())[1].kernel == "torch"  # auto: the torch kernel, needing nothing
 
 
 @needs_extension
