@@ -6,6 +6,10 @@ member's deterministic policy is evaluated as ``pinrl-train`` does after learnin
 replace them. Writes ``eval.json`` (the summary fields: basin, basin_lqr, basin_vs_lqr, kicks)
 and ``basin.png`` into ``--out`` (default ``RUN/eval``); eval.json last, so a folder with it is
 complete. A directory that is not a finished run gets one line and nothing is written.
+
+``--strategy`` adds ``strategy.png`` (:mod:`framework.control.strategy_plot`): member
+``--member``'s sensors and torques beside the LQR's from the first box start it holds and the
+LQR loses, for ``--strategy-seconds``; eval.json's ``strategy_start`` is that start's offset.
 """
 
 from __future__ import annotations
@@ -21,7 +25,7 @@ from framework.errors import ConfigError
 from framework.outputs import atomic_write
 from framework.starts import EVAL_STARTS
 from framework.tools.cli import CommandParser, UsageError, run_command
-from framework.tools.loaded_run import load_run
+from framework.tools.loaded_run import check_member, load_run, member_policy
 
 PROG = "pinrl-eval"
 OPTIONS = {
@@ -55,6 +59,14 @@ def parser() -> CommandParser:
     p.add_argument("--kicks", type=float, nargs="*", help="velocity kicks ±k from equilibrium")
     p.add_argument("--no-lqr", action="store_true", help="skip the LQR reference")
     p.add_argument("--out", type=Path, help="output folder (default: RUN/eval)")
+    p.add_argument(
+        "--strategy",
+        action="store_true",
+        help="also strategy.png: the member against the LQR from a start only it holds",
+    )
+    p.add_argument("--member", type=int, default=0, help="the member of --strategy (default 0)")
+    p.add_argument("--strategy-seconds", type=float, default=1.0,
+                   help="the horizon of --strategy, s (default 1)")  # fmt: skip
     return p
 
 
@@ -87,6 +99,12 @@ def _main(argv: list[str] | None) -> int:
     out = args.out or run.run_dir / "eval"
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
+    if args.strategy:
+        check_member(run, args.member)
+        if not args.strategy_seconds > 0:
+            raise UsageError(f"--strategy-seconds={args.strategy_seconds} is invalid; allowed: > 0")
+        if args.no_lqr:
+            raise UsageError("--no-lqr is invalid with --strategy; allowed: the LQR beside it")
     try:
         basin = evaluate(run.env, run.learner, cfg, lqr=not args.no_lqr)
     except NotImplementedError as exc:
@@ -98,6 +116,8 @@ def _main(argv: list[str] | None) -> int:
     basin_figure(basin, run.robot.offset_names(), out / "basin.png")
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
               **basin.summary()}  # fmt: skip
+    if args.strategy:
+        report["strategy_start"] = strategy(run, basin, args.member, args.strategy_seconds, out)
     atomic_write(out / "eval.json", lambda t: t.write_text(json.dumps(report, indent=2) + "\n"))
     ref = basin.reference
     vs, lqr = report.get(f"basin_vs_{ref}_median"), report[f"basin_{ref}"]
@@ -109,6 +129,31 @@ def _main(argv: list[str] | None) -> int:
         + f" → {out}/"
     )
     return 0
+
+
+def strategy(run, basin, member: int, seconds: float, out: Path) -> list[float] | None:
+    """Write ``out/strategy.png`` for ``member``; the offset of its start (None, and a line
+    saying so, if the member holds no start the LQR loses)."""
+    from framework.control.lqr import lqr_controller
+    from framework.control.strategy_plot import strategy_figure, strategy_start, traces
+
+    i = strategy_start(basin, member)
+    if i is None:
+        print(f"{PROG}: member {member} holds no start the LQR loses: no strategy.png")
+        return None
+    q0, v0, robot = basin.starts.q[i], basin.starts.v[i], run.robot
+    runs = {f"member {member} (seed {run.seed_of(member)})":
+            traces(run.env, member_policy(run, member), q0, v0, seconds),
+            "LQR": traces(run.env, lqr_controller(robot, run.env.dt), q0, v0, seconds)}  # fmt: skip
+    offset = [round(x, 6) for x in basin.starts.offset[i].tolist()]
+    strategy_figure(
+        runs,
+        robot.sensor_names(),
+        robot.action_names(),
+        out / "strategy.png",
+        f"from the start δx = {offset}: held by member {member}, lost by the LQR",
+    )
+    return offset
 
 
 if __name__ == "__main__":

@@ -8,6 +8,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 import torch
 
@@ -138,6 +139,16 @@ def test_every_run_has_its_basin_in_summary_and_figure(tmp_path):
     assert e["eval_starts"] == 25 and e["eval_kicks"] == [0.5] and e["seeds"] == [0]
     assert (run_dir / "eval" / "basin.png").is_file()
 
+    st = subprocess.run([PINRL_EVAL, str(run_dir), "--grid-points", "5", "--strategy",
+                         "--out", str(tmp_path / "strategy")], capture_output=True, text=True,
+                        timeout=120)  # fmt: skip
+    assert st.returncode == 0, st.stderr
+    e = json.loads((tmp_path / "strategy" / "eval.json").read_text())
+    drawn = (tmp_path / "strategy" / "strategy.png").is_file()
+    # a figure exactly where the member holds a start the LQR loses (else one line says so)
+    assert drawn == (e["strategy_start"] is not None)
+    assert drawn or "holds no start the LQR loses: no strategy.png" in st.stdout
+
 
 @pytest.mark.parametrize(
     "make,args,expected",
@@ -148,6 +159,13 @@ def test_every_run_has_its_basin_in_summary_and_figure(tmp_path):
         ("run", ["--seconds", "0.5"], "--seconds=0.5 is invalid; allowed: ≥ 0.958 s (10 "),
         ("run", ["--low", "0.1"], "--low=[0.1] is invalid; allowed: 2 finite numbers"),
         ("run", ["--starts", "box"], "--starts='box' is invalid; allowed: auto, grid, sample"),
+        ("run", ["--strategy", "--member", "3"], "--member=3 is invalid; allowed: 0 (num_seeds=1)"),
+        (
+            "run",
+            ["--strategy", "--strategy-seconds", "0"],
+            "--strategy-seconds=0.0 is invalid; allowed: > 0",
+        ),
+        ("run", ["--strategy", "--no-lqr"], "--no-lqr is invalid with --strategy"),
     ],
 )
 def test_pinrl_eval_bad_input_is_one_line_and_writes_nothing(
@@ -245,3 +263,39 @@ def test_an_evaluation_too_large_is_refused_before_training(tmp_path, reliabilit
     reliability("`experiment=leg_balance eval.starts=grid` (11⁶ starts × members)",
                 "refused before training: exit 2, one line with the count and the bound",
                 lines[0].split(": error: ")[1])  # fmt: skip
+
+
+def test_the_strategy_start_is_the_first_box_start_held_by_the_member_and_lost_by_the_lqr():
+    from framework.control.strategy_plot import strategy_start
+
+    env, info = pendulum_env(2)
+    b = evaluate(env, HoldWithin(info, [0.12, 0.07]), EvalConfig(kicks=[0.5]))
+    held = torch.zeros_like(b.held)
+    held[0, [3, 7, 40]] = True
+    held[1, -1] = True  # a kick start: not a box start
+    b.members.held = held
+    b.ref.held = torch.ones_like(b.ref.held)
+    b.ref.held[7] = b.ref.held[40] = False
+    assert strategy_start(b, 0) == 7 and strategy_start(b, 1) is None
+    b.tested = torch.ones_like(held)
+    b.tested[0, 7] = False  # a sampled member that was not tested from 7
+    assert strategy_start(b, 0) == 40
+
+
+def test_a_strategy_trace_reads_the_sensors_as_the_env_does():
+    from framework.control.lqr import lqr_controller
+    from framework.control.strategy_plot import traces
+    from framework.trainer import build
+
+    env, _ = build(train_config("experiment=leg_stand", "num_seeds=1", "eval.enabled=false"))
+    q0, v0 = env.q_init[0], env.v_init[0]
+    r = traces(env, lqr_controller(env.robot, env.dt), q0, v0, 0.2)
+    assert r["failed"] == -1 and r["u"].shape == (20, 3) and len(r["t"]) == 20
+    names = env.robot.sensor_names()
+    tau = torch.from_numpy(env.joint_torques(r["u"][:1]))
+    first = env.robot.sensors(q0[None], v0[None], tau).numpy()[0]
+    assert np.allclose(r["sensors"][0], first, rtol=0, atol=1e-9)
+    weight = -sum(y.mass for y in env.robot.model.inertias) * env.robot.model.gravity.linear[2]
+    fz = r["sensors"][:, names.index("heel_fz")] + r["sensors"][:, names.index("toe_fz")]
+    # the LQR holds it near upright: the foot carries its weight, ± its accelerations (4 %)
+    assert np.allclose(fz, weight, rtol=0.05) and np.allclose(fz[-5:], weight, rtol=0.01)
