@@ -1,7 +1,8 @@
 """``pinrl-disturbance``: how hard a push the learned controllers recover from (the paper's claim).
 
-Each preset is trained over ``--seeds`` seeds; the *learned* seeds are those with no failure
-in the last half of the run. Their deterministic policies (no noise, no learning) are then
+Each preset is trained over ``--seeds`` seeds, or ``--runs`` names finished runs (their
+checkpoints, nothing retrained); the *learned* seeds are those with no failure in the last half
+of the run. Their deterministic policies (no noise, no learning) are then
 started at the robot's equilibrium (upright) with a push on one joint at a time, both signs,
 and run for ``--horizon`` s on the Pinocchio dynamics; a seed recovers from size k if it fails
 after none of them. ``--unit velocity``: the push is a kick Δv = ±k rad/s (for the pendulum,
@@ -17,6 +18,7 @@ bound allows a good linear controller.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -137,10 +139,36 @@ def measure(preset: str, seeds: int, seed: int, kicks: np.ndarray, horizon: floa
     return row(preset, int(learned.sum()), seeds, kicks, fr, fr_all)
 
 
-def reference(preset: str, kicks: np.ndarray, horizon: float, unit: str,
+def measure_run(run_dir: str, kicks: np.ndarray, horizon: float, unit: str = "velocity",
+                push_at: str | None = None) -> tuple[dict, PinocchioEnv]:  # fmt: skip
+    """The recovery fraction of a finished run's learned seeds (its summary.json's success),
+    and the run's env (for its LQR row)."""
+    from framework.tools.loaded_run import load_run
+
+    path = Path(run_dir) / "summary.json"
+    if not path.is_file():
+        raise UsageError(f"--runs: {run_dir!r} has no summary.json; allowed: a finished run")
+    summary = json.loads(path.read_text())
+    r = load_run(run_dir)
+    learned = torch.tensor(summary["success"], dtype=torch.bool)
+    steps = round(horizon / r.env.dt)
+    controller_for = lambda _: member_controller(r.learner)  # noqa: E731
+    ok = fractions(r.env, controller_for, kicks, unit, steps, r.cfg.num_seeds, push_at)
+    fr = np.array([float(o[learned].double().mean()) if learned.any() else np.nan for o in ok])
+    label = summary.get("experiment") or r.robot.cfg.name
+    name = f"{label} (seeds {r.cfg.seed}–{r.cfg.seed + r.cfg.num_seeds - 1})"
+    return row(
+        name, int(learned.sum()), r.cfg.num_seeds, kicks, fr, ok.double().mean(1).numpy()
+    ), r.env
+
+
+def reference(preset: str | PinocchioEnv, kicks: np.ndarray, horizon: float, unit: str,
               push_at: str | None = None) -> dict:  # fmt: skip
-    """The row of ``preset``'s robot's LQR (model-based), saturated at the torque bound."""
-    env, _ = build(compose_train_config([f"experiment={preset}", "log.progress=false"]))
+    """The row of the LQR (model-based, saturated at the torque bound) of ``preset``'s robot, or
+    of an env's robot."""
+    env = preset
+    if isinstance(preset, str):
+        env, _ = build(compose_train_config([f"experiment={preset}", "log.progress=false"]))
     law = lqr_controller(env.robot, env.dt)
     if law is None:
         name = env.robot.cfg.name
@@ -199,16 +227,24 @@ def _main(argv: list[str] | None) -> int | None:
     p.add_argument("--horizon", type=float, default=5.0, help="s to survive after the kick")
     p.add_argument("--sim-time", type=float, help="override every preset's sim_time (s)")
     p.add_argument("--presets", default=",".join(PRESETS))
+    p.add_argument("--runs", help="finished run directories (a,b,…) to push instead of training "
+                   "--presets; --reference then uses the first run's experiment")  # fmt: skip
     p.add_argument("--out", help="folder for disturbance.md and disturbance.png")
     a = p.parse_args(argv)
     if a.push_at is not None and a.unit != "impulse":
         raise UsageError(f"--push-at={a.push_at!r} pushes an impulse; allowed: with --unit impulse")
     kicks = np.round(np.arange(0.0, a.max_kick + 1e-9, a.step), 6)
-    presets = a.presets.split(",")
-    rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit, a.sim_time, a.push_at)
-            for pr in presets]  # fmt: skip
+    if a.runs:
+        runs = a.runs.split(",")
+        measured = [measure_run(d, kicks, a.horizon, a.unit, a.push_at) for d in runs]
+        rows, first = [m[0] for m in measured], measured[0][1]
+    else:
+        presets = a.presets.split(",")
+        rows = [measure(pr, a.seeds, a.seed, kicks, a.horizon, a.unit, a.sim_time, a.push_at)
+                for pr in presets]  # fmt: skip
+        first = presets[0]
     if a.reference:
-        rows.append(reference(presets[0], kicks, a.horizon, a.unit, a.push_at))
+        rows.append(reference(first, kicks, a.horizon, a.unit, a.push_at))
     what = "kick Δv" if a.unit == "velocity" else "push p on one joint"
     unit = UNITS[a.unit]
     if a.push_at is not None:
@@ -217,9 +253,12 @@ def _main(argv: list[str] | None) -> int | None:
     flags += f" --push-at {a.push_at}" * (a.push_at is not None)
     if a.sim_time is not None:
         flags += f" --sim-time {a.sim_time:g}"
+    what_ran = (
+        f"--runs {a.runs}" if a.runs else f"--seeds {a.seeds} --seed {a.seed} --presets {a.presets}"
+    )
     lines = [
-        f"`pinrl-disturbance --seeds {a.seeds} --seed {a.seed} --max-kick {a.max_kick:g} "
-        f"--step {a.step:g} --horizon {a.horizon:g} --presets {a.presets}{flags}`",
+        f"`pinrl-disturbance {what_ran} --max-kick {a.max_kick:g} --step {a.step:g} "
+        f"--horizon {a.horizon:g}{flags}`",
         "",
         f"| preset | learned seeds | largest {what} that ≥ 95 % of learned seeds recover from "
         f"({unit}) | … of all seeds |",

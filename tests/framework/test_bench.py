@@ -183,3 +183,30 @@ def test_the_numpy_reference_is_pinrls_paper_run_written_plainly():
                            for _ in range(3)])[:3000, 0].numpy()  # fmt: skip
         steps = paper_loop(reference_config(30.0), seed, noise=draws)
         assert len(steps) > 10 and steps == result.failure_steps[0]
+
+
+def test_pushing_a_finished_run_measures_what_training_it_again_measures(tmp_path):
+    """``--runs`` loads the run's checkpoint and its summary's success: its row equals the row
+    of the same preset and seeds trained afresh (every fraction); a directory without a
+    summary.json is one line naming --runs."""
+    import numpy as np
+    import pytest
+
+    from framework.tools import disturbance
+    from framework.tools.cli import UsageError
+    from tests.framework.test_cli import run
+
+    run_dir = tmp_path / "run"
+    proc = run(tmp_path, "experiment=pendulum_mlp", "num_seeds=3", "sim_time=30",
+               "log.progress=false", "log.figures=false", f"hydra.run.dir={run_dir}")  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    kicks = np.array([0.0, 1.0, 2.0, 3.0])
+    loaded, env = disturbance.measure_run(str(run_dir), kicks, 1.0)
+    fresh = disturbance.measure("pendulum_mlp", 3, 0, kicks, 1.0, sim_time=30)
+    assert loaded["learned"] == fresh["learned"] and loaded["seeds"] == 3
+    np.testing.assert_array_equal(loaded["fractions_all"], fresh["fractions_all"])
+    np.testing.assert_array_equal(loaded["fractions"], fresh["fractions"])
+    assert loaded["fractions_all"][0] > loaded["fractions_all"][-1]  # 3 rad/s loses some
+    assert env.robot.cfg.name == "pendulum"
+    with pytest.raises(UsageError, match="--runs"):
+        disturbance.measure_run(str(tmp_path), kicks, 1.0)
