@@ -48,27 +48,33 @@ class RobotLoadError(ValueError):
 
 
 def load_urdf(
-    path: str | Path, field: str = "robot.urdf", gravity: float | None = None
+    path: str | Path,
+    field: str = "robot.urdf",
+    gravity: float | None = None,
+    root: type | None = None,
+    check_meshes: bool = True,
 ) -> pin.Model:
     """``pin.buildModelFromUrdf`` with the mistakes users make turned into one-line errors.
 
-    Checks that the file exists and parses, and that every mesh it references exists
-    (``package://`` paths are looked up above the URDF's folder). ``gravity``: g in m/s² along
-    −z instead of Pinocchio's 9.81 (a benchmark's own value).
+    Checks that the file exists and parses, and (``check_meshes``) that every mesh it references
+    exists (``package://`` paths are looked up above the URDF's folder). ``gravity``: g in m/s²
+    along −z instead of Pinocchio's 9.81 (a benchmark's own value). ``root``: a Pinocchio joint
+    class (e.g. ``pin.JointModelFreeFlyer``) for the root, instead of the URDF's fixed one.
     """
     path = Path(path)
     if not path.is_file():
         raise RobotLoadError(f"{field}={str(path)!r}: no such URDF file")
     try:
-        root = ElementTree.parse(path).getroot()
+        tree = ElementTree.parse(path).getroot()
     except ElementTree.ParseError as exc:
         raise RobotLoadError(f"{field}={str(path)!r}: malformed URDF ({exc})") from None
-    for mesh in root.iter("mesh"):
+    for mesh in tree.iter("mesh") if check_meshes else ():
         name = mesh.get("filename", "")
         if not _mesh_path(name, path).is_file():
             raise RobotLoadError(f"{field}={str(path)!r}: mesh {name!r} not found")
     try:
-        model = pin.buildModelFromUrdf(str(path))
+        args = (str(path),) if root is None else (str(path), root())
+        model = pin.buildModelFromUrdf(*args)
     except Exception as exc:  # Pinocchio's parser: ValueError / RuntimeError with its reason
         raise RobotLoadError(f"{field}={str(path)!r}: Pinocchio cannot build it ({exc})") from None
     if gravity is not None:
@@ -229,6 +235,11 @@ class Robot:
         [2 nv] that form the surrogate's state). LQR gains are then designed on the surrogate
         and act on those entries (e.g. ``leg_stand``: while its foot sticks flat, its leg moves as
         ``leg_balance``'s). None (the default): there is none."""
+        return None
+
+    def lqr_weights(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """(Q [2 nv, 2 nv], R [nu, nu]) of the LQR reference's cost on (δx, δu); None (the
+        default): Q = I, R = I."""
         return None
 
     def check_period(self, dt: float) -> None:

@@ -27,6 +27,7 @@ from framework.control.lqr import (
     lqr_gain,
     solve_care,
     solve_dare,
+    uncontrollable_modes,
 )
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
@@ -41,9 +42,10 @@ class LQRConfig(LearnerConfig):
     name: str = "lqr"
     q_weights: list[float] | None = None
     """Diagonal of Q, one weight ≥ 0 per entry of the state's tangent space (δq [nv], then
-    v [nv]: the entries of (q, v) when nq = nv, 2·nv of them); null: Q = I."""
+    v [nv]: the entries of (q, v) when nq = nv, 2·nv of them); null: Q = I, or the robot's
+    own Q and R (``Robot.lqr_weights``, e.g. robot=urdf's Bryson rule)."""
     r_weight: float = 1.0
-    """R = r_weight·I on the torques (> 0)."""
+    """R = r_weight·I on the torques (> 0), or r_weight times the robot's own R."""
     discrete: bool = True
     """Gain of the discrete Riccati equation on the zero-order hold at the control period
     (exact for the sampled loop); false: of the continuous one, applied every period."""
@@ -81,6 +83,9 @@ class LQR(Learner):
         self.linear_model: Linearization | None = None
         self.space: ConfigurationSpace | None = None  # the robot's q manifold; set by bind()
         self.design_index: np.ndarray | None = None  # a contact robot's surrogate entries
+        self.robot_weights = None  # the robot's (Q, R) (Robot.lqr_weights), set by bind()
+        self.state_labels: list[str] | None = None
+        self.actuated_joints: list[str] | None = None
         # derived from the model and cfg alone, so not saved in checkpoints
         for name in ("gain", "cost_to_go", "x_eq", "u_eq"):
             self.register_buffer(name, None, persistent=False)
@@ -90,6 +95,9 @@ class LQR(Learner):
         robot = env.robot
         target, index = design_target(robot)  # a contact robot: its linear surrogate
         self.space = ConfigurationSpace(target.model)
+        self.robot_weights = target.lqr_weights()
+        self.state_labels = target.offset_names()  # (δq, δv), to name an uncontrollable mode
+        self.actuated_joints = target.cfg.actuated_joints
         try:
             lin = linearize(target, dt=env.dt)
         except ValueError as exc:  # e.g. an equilibrium the actuated joints cannot hold
@@ -126,9 +134,18 @@ class LQR(Learner):
         weights = np.ones(nx) if cfg.q_weights is None else np.asarray(cfg.q_weights, float)
         if index is not None and cfg.q_weights is not None:
             weights = weights[index]
+        q_w, r_w = np.diag(weights), np.eye(nu)
+        if cfg.q_weights is None and self.robot_weights is not None:  # the robot's own (Q, R)
+            q_w, r_w = self.robot_weights
         try:
-            k, p = lqr_gain(lin, np.diag(weights), cfg.r_weight * np.eye(nu), cfg.discrete)
+            k, p = lqr_gain(lin, q_w, cfg.r_weight * r_w, cfg.discrete)
         except RiccatiError as exc:
+            names = self.state_labels if index is None else None
+            modes = [] if names is None else uncontrollable_modes(lin, names)
+            if modes:
+                raise ConfigError("robot.actuated_joints", self.actuated_joints,
+                                  f"joints that reach every mode ({'; '.join(modes)} is "
+                                  "uncontrollable)") from exc  # fmt: skip
             allowed = f"weights with (A, Q) detectable (no stabilising {exc.what} LQR gain)"
             raise ConfigError("learner.q_weights", cfg.q_weights, allowed) from exc
         u_max = info.action_max.numpy()

@@ -18,12 +18,17 @@ MIN_PERIODS = 10
 MIN_TIME_SCALES = 3
 """… and at least this many time scales τ: a deviation along the slowest unstable mode grows
 e³ ≈ 20-fold."""
+SLOWEST_RATE = 1e-3
+"""Modes with |λ| below this (1/s: time scales over 1000 s) are left out of τ. A joint gravity
+does not load (a horizontal arm's, a wrist's) is a double integrator, whose zero eigenvalues
+come out of a Jordan block's rounding at up to ~1e-5; no evaluation horizon would see them."""
 
 
 def time_scale(robot) -> tuple[float, str] | None:
     """(τ in s, what it is): 1/Re λ of the slowest unstable mode of the open-loop linearisation at
     the robot's equilibrium (the time a small deviation along it takes to grow e-fold); without an
-    unstable mode, 1/|λ| of its slowest moving one; None where the robot cannot be linearised
+    unstable mode, 1/|λ| of its slowest moving one (modes slower than :data:`SLOWEST_RATE` left
+    out); None where the robot cannot be linearised
     (the LQR's design target is used for robots with a linear surrogate) or nothing moves."""
     from framework.control.linearize import linearize
     from framework.control.lqr import design_target
@@ -32,10 +37,10 @@ def time_scale(robot) -> tuple[float, str] | None:
         eig = linearize(design_target(robot)[0]).eigenvalues()
     except (ValueError, np.linalg.LinAlgError):
         return None
-    growing = eig.real[eig.real > 1e-9]
+    growing = eig.real[eig.real > SLOWEST_RATE]
     if len(growing):
         return float(1.0 / growing.min()), "its slowest unstable mode's e-folding time"
-    moving = np.abs(eig)[np.abs(eig) > 1e-9]
+    moving = np.abs(eig)[np.abs(eig) > SLOWEST_RATE]
     return (float(1.0 / moving.min()), "1/|λ| of its slowest mode") if len(moving) else None
 
 

@@ -117,6 +117,23 @@ def design_target(robot) -> tuple[object, np.ndarray | None]:
     return target, np.asarray(index, dtype=np.int64)
 
 
+def uncontrollable_modes(lin: Linearization, names: list[str]) -> list[str]:
+    """The modes of A no input reaches that do not decay, each as "λ along <its largest state
+    entries>": by the PBH test, a left null vector w of [A − λI, B] (wᴴ(A − λI) = 0, wᴴB = 0)
+    at an eigenvalue λ with Re λ ≥ 0 (from the SVD, so a repeated λ's Jordan block is covered)."""
+    a, b = lin.A, lin.B
+    n = a.shape[0]
+    scale = max(1.0, float(np.abs(a).max()), float(np.abs(b).max()))
+    found: dict[str, complex] = {}
+    lams = np.linalg.eigvals(a)
+    for lam in np.unique(np.round(lams[lams.real >= -1e-9], 3)):  # a Jordan block's rounding
+        u, sv, _ = np.linalg.svd(np.hstack([a - lam * np.eye(n), b]))
+        for w in u[:, sv <= 1e-6 * scale].T:
+            w = np.abs(w) / np.abs(w).max()
+            found.setdefault(", ".join(names[k] for k in np.nonzero(w >= 0.5)[0]), lam)
+    return [f"λ = {lam.real:.3g} along {entries}" for entries, lam in found.items()]
+
+
 def embed_gain(k: np.ndarray, index: np.ndarray, nx: int) -> np.ndarray:
     """The gain [nu, nx] acting only on the entries ``index`` of the tangent state δx [nx]
     (K on them, 0 elsewhere)."""
@@ -126,7 +143,8 @@ def embed_gain(k: np.ndarray, index: np.ndarray, nx: int) -> np.ndarray:
 
 
 def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(K, x_eq, u_eq) of the discrete LQR (Q = I, R = I) of ``robot`` at the control period
+    """(K, x_eq, u_eq) of the discrete LQR (Q = I, R = I, or the robot's
+    :meth:`~framework.robot.Robot.lqr_weights`) of ``robot`` at the control period
     ``dt``, for u = u_eq − K(x − x_eq); raises ValueError saying why there is none (the robot
     cannot be linearised, observes something other than x = (q, v), or has no stabilising gain).
     A robot with a linear surrogate gets the surrogate's gain on the surrogate's entries.
@@ -142,8 +160,12 @@ def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         raise ValueError("its observation is not x = (q, v), on which the gain acts")
     nx, nu = lin.B.shape
     try:
-        k, _ = lqr_gain(lin, np.eye(nx), np.eye(nu), discrete=True)
+        weights = target.lqr_weights() or (np.eye(nx), np.eye(nu))
+        k, _ = lqr_gain(lin, *weights, discrete=True)
     except (RiccatiError, np.linalg.LinAlgError) as exc:
+        modes = uncontrollable_modes(lin, target.offset_names())
+        if modes:
+            raise ValueError(f"no actuator reaches its modes {'; '.join(modes)}") from None
         raise ValueError(f"it has no stabilising LQR gain ({exc})") from None
     if index is None:
         return k, lin.x_eq, lin.tau_eq.copy()
