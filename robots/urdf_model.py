@@ -62,7 +62,7 @@ def erd_paths(name: str) -> tuple[str, str | None, list[str]] | None:
     sub = join(cls.path, cls.urdf_subpath, cls.urdf_filename)
     base = erd.getModelPath(sub)
     srdf = join(base, cls.path, cls.srdf_subpath, cls.srdf_filename) if cls.srdf_filename else None
-    return join(base, sub), srdf, [base, join(base, "..")]
+    return join(base, sub), srdf, [join(base, "../..")]  # package://example-robot-data/…
 
 
 def read_model(cfg) -> tuple[pin.Model, str, str | None, list[str]]:
