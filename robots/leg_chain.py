@@ -9,15 +9,14 @@ kept joints, a serial chain listed from the hip outward, are what the plugins ac
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass, field
-from os.path import join
 
 import numpy as np
 import pinocchio as pin
 
 from framework.errors import ConfigError
 from framework.robot import RobotConfig, RobotLoadError
+from robots.erd import erd_paths
 
 DEFAULT_JOINTS = ["leg_left_3_joint", "leg_left_4_joint", "leg_left_5_joint"]
 """Talos's left hip pitch, knee and ankle pitch (JointModelRY, effort 160/300/160 N·m)."""
@@ -63,25 +62,14 @@ def load_model(name: str, field: str = "robot.source_robot") -> pin.Model:
     """
     import example_robot_data.robots_loader as erd
 
-    if name not in erd.ROBOTS:
-        close = difflib.get_close_matches(name, erd.ROBOTS, n=3, cutoff=0.5)
-        examples = close or ["talos", "talos_full", "romeo", "icub", "g1"]
-        raise RobotLoadError(
-            f"{field}={name!r}: not an example-robot-data robot; e.g. {', '.join(examples)} "
-            f"({len(erd.ROBOTS)} in all)"
-        )
-    cls = erd.ROBOTS[name]
-    if cls.__init__ is not erd.RobotLoader.__init__ or not cls.urdf_filename or cls.sdf_filename:
+    files = erd_paths(name, field)
+    if files is None:
         model = erd.load(name).model.copy()
     else:
-        sub = join(cls.path, cls.urdf_subpath, cls.urdf_filename)
-        base = erd.getModelPath(sub)
-        root = pin.JointModelFreeFlyer() if cls.free_flyer else None
-        args = (join(base, sub),) if root is None else (join(base, sub), root)
-        model = pin.buildModelFromUrdf(*args)
-        if cls.srdf_filename:
-            srdf = join(base, cls.path, cls.srdf_subpath, cls.srdf_filename)
-            erd.readParamsFromSrdf(model, srdf, False, cls.has_rotor_parameters, None)
+        root = (pin.JointModelFreeFlyer(),) if files.free_flyer else ()
+        model = pin.buildModelFromUrdf(files.urdf, *root)
+        if files.srdf:
+            erd.readParamsFromSrdf(model, files.srdf, False, files.rotor_parameters, None)
     model.lowerVelocityLimit = -model.upperVelocityLimit  # pin 4 sets lower = +upper
     return model
 

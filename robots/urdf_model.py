@@ -11,9 +11,7 @@ actuated joint needs (``robot.effort_limit``).
 
 from __future__ import annotations
 
-import difflib
 from dataclasses import dataclass
-from os.path import join
 from pathlib import Path
 
 import numpy as np
@@ -21,6 +19,7 @@ import pinocchio as pin
 
 from framework.errors import ConfigError
 from framework.robot import RobotLoadError, load_urdf
+from robots.erd import erd_paths
 
 ROOTS = {"fixed": None, "free": pin.JointModelFreeFlyer, "planar": pin.JointModelPlanar}
 """robot.root: the URDF's own root (fixed to the world), a free-flyer or a planar joint."""
@@ -44,29 +43,9 @@ class LoadedModel:
     """The SRDF's named postures, as configurations of the reduced model."""
 
 
-def erd_paths(name: str) -> tuple[str, str | None, list[str]] | None:
-    """(URDF, SRDF or None, package dirs) of example-robot-data's ``name``; None if its loader
-    does more than read them (a reduced variant: it is then loaded through ``erd.load``)."""
-    import example_robot_data.robots_loader as erd
-
-    if name not in erd.ROBOTS:
-        close = difflib.get_close_matches(name, erd.ROBOTS, n=3, cutoff=0.5)
-        examples = close or ["ur5", "panda", "z1", "double_pendulum", "talos_arm"]
-        raise RobotLoadError(
-            f"robot.erd={name!r}: not an example-robot-data robot; e.g. {', '.join(examples)} "
-            f"({len(erd.ROBOTS)} in all: {', '.join(sorted(erd.ROBOTS))})"
-        )
-    cls = erd.ROBOTS[name]
-    if cls.__init__ is not erd.RobotLoader.__init__ or not cls.urdf_filename or cls.sdf_filename:
-        return None
-    sub = join(cls.path, cls.urdf_subpath, cls.urdf_filename)
-    base = erd.getModelPath(sub)
-    srdf = join(base, cls.path, cls.srdf_subpath, cls.srdf_filename) if cls.srdf_filename else None
-    return join(base, sub), srdf, [join(base, "../..")]  # package://example-robot-data/…
-
-
-def read_model(cfg) -> tuple[pin.Model, str, str | None, list[str]]:
-    """The full model of ``cfg`` (root as asked), its URDF, SRDF and package dirs."""
+def read_model(cfg) -> tuple[pin.Model, str, list[str]]:
+    """The full model of ``cfg`` (root as asked, SRDF postures read), its URDF and package
+    dirs."""
     root = ROOTS[cfg.root]
     if cfg.urdf is not None:
         path = Path(cfg.urdf)
@@ -74,18 +53,20 @@ def read_model(cfg) -> tuple[pin.Model, str, str | None, list[str]]:
         dirs = list(cfg.package_dirs or [str(path.parent), str(path.parent.parent)])
         model = load_urdf(path, "robot.urdf", cfg.gravity, root=root, check_meshes=False)
     else:
-        found = erd_paths(cfg.erd)
-        if found is None:  # a loader that builds its own model (e.g. a reduced variant)
+        files = erd_paths(cfg.erd)
+        if files is None:  # a loader that builds its own model (e.g. a reduced variant)
             import example_robot_data as erd
 
             model = erd.load(cfg.erd).model.copy()
             if (model.joints[1].shortname() == "JointModelFreeFlyer") != (cfg.root == "free"):
                 raise ConfigError("robot.root", cfg.root, f"the root {cfg.erd}'s loader builds")
-            urdf, srdf, dirs = "", None, []
-        else:
-            urdf, srdf, dirs = found
-            model = load_urdf(urdf, "robot.erd", cfg.gravity, root=root, check_meshes=False)
-        path = urdf
+            return model, "", []  # its meshes come from erd.load too (geometry)
+        model = load_urdf(files.urdf, "robot.erd", cfg.gravity, root=root, check_meshes=False)
+        if files.srdf:
+            import example_robot_data.robots_loader as erd
+
+            erd.readParamsFromSrdf(model, files.srdf, False, files.rotor_parameters, None)
+        path, srdf, dirs = files.urdf, None, files.package_dirs
     if srdf is not None:
         if not Path(srdf).is_file():
             raise RobotLoadError(f"robot.srdf={str(srdf)!r}: no such SRDF file")
@@ -96,7 +77,7 @@ def read_model(cfg) -> tuple[pin.Model, str, str | None, list[str]]:
             raise RobotLoadError(f"robot.srdf={str(srdf)!r}: cannot be read ({first})") from None
     if model.njoints < 2 or (cfg.root != "fixed" and model.njoints < 3):
         raise RobotLoadError(f"robot.{'urdf' if cfg.urdf else 'erd'}: the model has no joint")
-    return model, str(path), srdf, dirs
+    return model, str(path), dirs
 
 
 def open_limits(model: pin.Model) -> None:
@@ -137,7 +118,7 @@ def load(cfg) -> LoadedModel:
         raise ConfigError("robot.root", cfg.root, ", ".join(ROOTS))
     if cfg.urdf is None and cfg.erd is None:
         raise ConfigError("robot.urdf", None, "a URDF path, or robot.erd=NAME")
-    full, urdf, _, dirs = read_model(cfg)
+    full, urdf, dirs = read_model(cfg)
     refs = {e.key(): pin.normalize(full, e.data().copy()) for e in full.referenceConfigurations}
     reference = refs.get(DEFAULT_POSTURE, pin.neutral(full))
     locked = joint_ids(full, list(cfg.locked_joints), "robot.locked_joints")
