@@ -24,7 +24,7 @@ lint: $(STAMP)
 	$(BIN)/ruff format --check .
 
 test: lint
-	$(BIN)/pytest -q $(PYTEST_ARGS)
+	$(BIN)/pytest -q -n auto $(PYTEST_ARGS)  # one worker per core (pytest-xdist)
 
 # docs/reliability.md: every bad-input and fault case, expected and observed, from the tests
 reliability-table: $(STAMP)
