@@ -59,7 +59,7 @@ class LogConfig:
     backend: str = "csv"
     """csv: metrics.csv and stats.csv only; tensorboard or wandb: also stream the learning
     signals, the config, the summary and the figures to TorchRL's logger of that name in the
-    run directory (framework/monitor.py)."""
+    run directory (framework/ecosystem/monitor.py)."""
     scalars_every: int = 100
     """With backend tensorboard or wandb: send the scalars every this many control steps."""
 
@@ -192,7 +192,8 @@ class TrainConfig:
 
 
 BACKENDS = {"csv": None, "tensorboard": "tensorboard", "wandb": "wandb"}
-"""log.backend → the package it needs (and pinrl's extra of that name; framework/monitor.py)."""
+"""log.backend → the package it needs (and pinrl's extra of that name;
+framework/ecosystem/monitor.py)."""
 
 
 def check_backend(backend: str) -> None:

@@ -17,7 +17,6 @@ entry-point group, and declare a config dataclass whose ``name`` is that key.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
@@ -26,9 +25,6 @@ from torch import nn
 
 from framework.errors import ConfigError
 from framework.registry import Registry
-
-if TYPE_CHECKING:
-    from framework.control.c_source import ExportInfo
 
 LEARNERS: Registry[type[Learner]] = Registry("learner", "pinrl.learners", "learners")
 
@@ -69,9 +65,10 @@ class ExportedPolicy(nn.Module):
     :meth:`example_obs` (the states the export is checked at).
     """
 
-    def c_sources(self, info: ExportInfo) -> dict[str, str]:
-        """{file name: text} of the controller as C99 (helpers in
-        :mod:`framework.control.c_source`). Default: NotImplementedError, there is no C form."""
+    def c_sources(self, info) -> dict[str, str]:
+        """{file name: text} of the controller as C99, for ``info``, an
+        :class:`framework.control.c_source.ExportInfo` (the export's origin and units; helpers
+        in the same module). Default: NotImplementedError, there is no C form."""
         raise NotImplementedError(f"{type(self).__name__} has no C form")
 
     def example_obs(self) -> torch.Tensor | None:

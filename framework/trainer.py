@@ -259,7 +259,8 @@ def train(
     (:data:`framework.stages.STAGES`).
 
     Every ``cfg.checkpoint_every`` steps, ``on_checkpoint`` gets :func:`checkpoint` of the run;
-    every ``monitor.every`` steps a :class:`framework.monitor.Monitor` records the signals.
+    every ``monitor.every`` steps a :class:`framework.ecosystem.monitor.Monitor` records the
+    signals.
     """
     torch.manual_seed(cfg.seed)
     env, learner = build(cfg)

@@ -8,17 +8,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from framework.errors import ConfigError
+from robots.leg_balance_config import LegBalanceConfig
 from robots.leg_chain import REVOLUTE, Source
 from robots.reroot import ground_frame, joint_axis
-
-if TYPE_CHECKING:
-    from robots.leg_balance import LegBalanceConfig
 
 
 @dataclass

@@ -20,7 +20,7 @@ import numpy as np  # noqa: E402
 from framework.atomic import atomic_write  # noqa: E402
 
 if TYPE_CHECKING:
-    from framework.control.evaluation import Basin
+    from framework.control.basin import Basin
 
 
 REFERENCE_TITLES = {"lqr": "LQR (Q = I, R = I)", "reference": "energy swing-up + LQR catch"}

@@ -27,7 +27,6 @@ import io
 import math
 import sys
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -45,7 +44,7 @@ from framework.tools.loaded_run import (
     load_run,
     member_policy,
 )
-from framework.tools.side_view import camera_distance, gif_animation
+from framework.tools.side_view import Geometry, camera_distance, gif_animation
 
 PROG = "pinrl-animate"
 HTML_FPS = 30
@@ -54,15 +53,6 @@ GIF_FPS = 25
 
 
 # --- geometry ---------------------------------------------------------------------------------
-@dataclass
-class Geometry:
-    """The robot's model with its visual and collision GeometryModels."""
-
-    model: pin.Model
-    visual: pin.GeometryModel
-    collision: pin.GeometryModel
-
-
 def robot_geometry(robot: Robot) -> Geometry:
     """Visual and collision models of a robot, from its own ``geometry_models()`` or its URDF.
 

@@ -4,7 +4,8 @@
 [overrides …]`` composes the same config as ``pinrl-train`` with the same overrides (e.g.
 ``experiment=pendulum_ppo``) and trains SB3 on that task, one seed after another:
 
-- the robot, its fields, ``env.*`` and ``starts.mode`` go to :class:`framework.sb3.PinocchioVecEnv`
+- the robot, its fields, ``env.*`` and ``starts.mode`` go to
+  :class:`framework.ecosystem.sb3.PinocchioVecEnv`
   (``num_envs`` robots per seed in one batched env, as pinrl's members have);
 - the budget is pinrl's: ``sim_time / dt`` control steps of every one of the ``num_envs``
   robots (SB3 finishes its last rollout, so it may take up to one rollout more: reported);
@@ -44,7 +45,8 @@ ALGOS = ("ppo", "sac")
 
 
 def robot_kwargs(cfg: TrainConfig) -> dict:
-    """The ``make`` kwargs of :mod:`framework.gym` that describe ``cfg``'s robot and env."""
+    """The ``make`` kwargs of :mod:`framework.ecosystem.gym` that describe ``cfg``'s robot and
+    env."""
     if cfg.pushes.rate > 0:
         raise UsageError("pushes.rate > 0 is not in the Gymnasium env; allowed: pushes.rate=0")
     s = cfg.starts
@@ -89,7 +91,7 @@ def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: 
     ``offset``: (u₀, r) of :func:`action_offset` (u = a·u_max without)."""
     from stable_baselines3 import PPO, SAC
 
-    from framework.sb3 import PinocchioVecEnv
+    from framework.ecosystem.sb3 import PinocchioVecEnv
 
     vec = PinocchioVecEnv(cfg.robot.name, cfg.num_envs, action_offset=offset[0],
                           action_range=offset[1], **robot_kwargs(cfg))  # fmt: skip

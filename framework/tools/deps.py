@@ -25,21 +25,18 @@ def module_name(path: Path, root: Path = ROOT) -> str:
 
 
 def imports(path: Path, known: set[str]) -> list[tuple[str, bool]]:
-    """(imported pinrl module, lazy) for every import in ``path`` that runs (not the ones
-    under ``if TYPE_CHECKING:``, which only type checkers read)."""
+    """(imported pinrl module, lazy) for every import in ``path``, those under ``if
+    TYPE_CHECKING:`` included: a circle of type-only imports is still a circle."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
     top = {id(n) for n in tree.body}
-    typing_only = {
-        id(n)
-        for block in ast.walk(tree)
+    top |= {
+        id(stmt)
+        for block in tree.body
         if isinstance(block, ast.If) and "TYPE_CHECKING" in ast.unparse(block.test)
         for stmt in block.body
-        for n in ast.walk(stmt)
     }
     found = []
     for node in ast.walk(tree):
-        if id(node) in typing_only:
-            continue
         names = []
         if isinstance(node, ast.Import):
             names = [a.name for a in node.names]
@@ -101,21 +98,24 @@ def cycles(g: dict[str, dict[str, bool]]) -> list[list[str]]:
 
 
 def layer(module: str) -> str:
-    """core, control, tools, robots or learners."""
+    """core, control, ecosystem, tools, robots or learners."""
     parts = module.split(".")
     if parts[0] != "framework":
         return parts[0]
-    return parts[1] if len(parts) > 2 and parts[1] in ("control", "tools") else "core"
+    rooms = ("control", "ecosystem", "tools")
+    return parts[1] if len(parts) > 1 and parts[1] in rooms else "core"
 
 
 ALLOWED = {
     "core": {"core"},
     "control": {"core", "control"},
-    "tools": {"core", "control", "tools", "robots", "learners"},
+    "ecosystem": {"core", "control", "ecosystem"},
+    "tools": {"core", "control", "ecosystem", "tools", "robots", "learners"},
     "robots": {"core", "control", "robots"},
     "learners": {"core", "control", "learners"},
 }
-"""Which layers each layer may import: tools → control → core; robots, learners → core."""
+"""Which layers each layer may import: tools → ecosystem → control → core; robots, learners →
+core."""
 
 
 def violations(g: dict[str, dict[str, bool]]) -> list[tuple[str, str, bool]]:
@@ -136,7 +136,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"cycles: {len(found)}")
     for comp in found:
         print("  " + " ↔ ".join(comp))
-    print(f"imports against the layering (tools → control → core; plugins → core): {len(bad)}")
+    rule = "tools → ecosystem → control → core; plugins → core"
+    print(f"imports against the layering ({rule}): {len(bad)}")
     for s, d, lazy in bad:
         print(f"  {s} → {d}{' (inside a function)' if lazy else ''}")
     if a.edges:

@@ -7,16 +7,22 @@ distance is shared with the 3-D view.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
 import pinocchio as pin
 
 from framework.tools.loaded_run import Rollout, joint_units
 
-if TYPE_CHECKING:
-    from framework.tools.animate import Geometry
+
+@dataclass
+class Geometry:
+    """The robot's model with its visual and collision GeometryModels."""
+
+    model: pin.Model
+    visual: pin.GeometryModel
+    collision: pin.GeometryModel
 
 
 def camera_distance(geom: Geometry, qs: np.ndarray) -> float:

@@ -178,7 +178,7 @@ def lqr_trace(result):
 def _run(cfg: DictConfig) -> dict:
     """The Hydra task: one run into Hydra's output directory."""
     from framework.control.evaluation import evaluate_run
-    from framework.monitor import open_monitor
+    from framework.ecosystem.monitor import open_monitor
     from framework.outputs import write_run
     from framework.robot import make_robot
     from framework.trainer import train
@@ -226,10 +226,24 @@ def _run(cfg: DictConfig) -> dict:
         + ("" if basin is None else f"basin_vs_{ref} (median) {basin:.2f}; ")
         + f"→ {run_dir}"
     )
+    if (
+        meta["experiment"] in (None, "paper_pendulum")
+        and (meta["robot"], meta["learner"]) == PAPER_RUN
+    ):
+        print(PAPER_NOTE)
     if missed := summary.get("contact_unconverged_total"):
         print(f"warning: {missed} contact solve(s) stopped short of robot.contact_tolerance "
               f"within robot.contact_iterations (summary.json: contact_unconverged)")  # fmt: skip
     return summary
+
+
+PAPER_RUN = ("pendulum", "rbf_actor_critic")
+PAPER_NOTE = (
+    "note: this is the seed paper's protocol, run faithfully: one start, 120 s, and about 10 % "
+    "of seeds stop failing (100 seeds: docs/results/paper_pendulum.md); basin_vs_lqr tests a "
+    "wider box than it trains on. A preset that balances: pinrl-train experiment=pendulum_ppo"
+)
+"""Printed after the default run (the paper's experiment), so its 0.00s are read as they are."""
 
 
 def same_config(tc, payload: dict, path: Path) -> None:

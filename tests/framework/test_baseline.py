@@ -9,8 +9,8 @@ import pytest
 import torch
 from stable_baselines3.common.vec_env import DummyVecEnv
 
-import framework.gym  # noqa: F401  (registers the Gymnasium ids)
-from framework.sb3 import PinocchioVecEnv
+import framework.ecosystem.gym  # noqa: F401  (registers the Gymnasium ids)
+from framework.ecosystem.sb3 import PinocchioVecEnv
 from framework.tools import baseline
 
 
@@ -107,7 +107,7 @@ def test_sac_runs_through_the_same_path(tmp_path):
 
 
 def test_the_vec_env_keeps_the_swingups_time_limit():
-    from framework.sb3 import PinocchioVecEnv
+    from framework.ecosystem.sb3 import PinocchioVecEnv
 
     vec = PinocchioVecEnv("pendulum", 2, task="swingup", dt=0.05, starts="uniform")
     assert vec.max_episode_steps == 200  # episode_seconds 10 s, as pinrl-train's

@@ -25,12 +25,14 @@ def test_cycles_and_layering_violations_are_found(tmp_path):
         (tmp_path / name).write_text(text)
     g = deps.graph(tmp_path)
     assert g["framework.core_b"] == {"framework.core_a": True, "learners.x": True}  # lazy
-    assert g["robots.typed"] == {}  # a TYPE_CHECKING import does not run
+    assert g["robots.typed"] == {"learners.x": False}  # a type-only import counts, at top level
     assert deps.cycles(g) == [["framework.core_a", "framework.core_b"]]
     bad = {(s, d) for s, d, _ in deps.violations(g)}
-    assert bad == {("framework.core_b", "learners.x"), ("learners.x", "framework.tools.t")}
+    assert bad == {("framework.core_b", "learners.x"), ("learners.x", "framework.tools.t"),
+                   ("learners.x", "framework.tools"), ("robots.typed", "learners.x")}  # fmt: skip
 
 
 def test_pinrl_has_no_import_cycle_and_keeps_its_layers(capsys):
-    """tools → control → core, plugins → core: the repository's own graph is clean."""
+    """tools → ecosystem → control → core, plugins → core, type-only imports included: the
+    repository's own graph is clean."""
     assert deps.main([]) == 0, capsys.readouterr().out

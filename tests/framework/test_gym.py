@@ -11,7 +11,7 @@ import pytest
 import torch
 from gymnasium.utils.env_checker import check_env
 
-import framework.gym as pg
+import framework.ecosystem.gym as pg
 from framework.env import PinocchioEnv
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, make_robot
@@ -151,7 +151,8 @@ def test_an_unknown_id_is_gymnasiums_error_naming_it_and_the_pinrl_ids(reliabili
         gym.make("pinrl/nosuch-v0")
     with pytest.raises(gym.error.NameNotFound) as err:
         pg.make("pinrl/nosuch-v0")
-    reliability("framework.gym.make('pinrl/nosuch-v0')", "Gymnasium's NameNotFound naming the "
+    reliability("framework.ecosystem.gym.make('pinrl/nosuch-v0')",
+                "Gymnasium's NameNotFound naming the "
                 "id, with the pinrl ids", str(err.value))  # fmt: skip
     assert "pinrl ids: pinrl/acrobot-v0, " in str(err.value)
     assert all(ident in str(err.value) for ident in pg.IDS)

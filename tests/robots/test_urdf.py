@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 import torch
 
-import framework.gym  # noqa: F401  (registers pinrl/urdf-v0)
+import framework.ecosystem.gym  # noqa: F401  (registers pinrl/urdf-v0)
 from framework.config import compose_train_config
 from framework.control.evaluation import evaluate_run
 from framework.control.lqr import lqr_controller

@@ -1,9 +1,9 @@
-"""pinrl's robots as Gymnasium envs: ``import framework.gym``, then ``gymnasium.make``.
+"""pinrl's robots as Gymnasium envs: ``import framework.ecosystem.gym``, then ``gymnasium.make``.
 
 Importing this module registers ``pinrl/<robot>-v0`` for every registered robot, in-tree and
 third-party (entry points) alike::
 
-    import gymnasium, framework.gym
+    import gymnasium, framework.ecosystem.gym
     env = gymnasium.make("pinrl/pendulum-v0", effort_limit=3.0)      # one robot
     envs = gymnasium.make_vec("pinrl/leg_balance-v0", num_envs=64)   # one batched PinocchioEnv
 

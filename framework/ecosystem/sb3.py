@@ -3,7 +3,7 @@
 SB3 drives its n envs through its own ``VecEnv`` API, not Gymnasium's ``VectorEnv``; this
 adapter gives it pinrl's batched env directly (one physics call per step for all n robots, no
 Python loop per env, no subprocesses), built from the same ``make`` kwargs as
-:mod:`framework.gym`'s envs, with SB3's semantics:
+:mod:`framework.ecosystem.gym`'s envs, with SB3's semantics:
 
 - actions are normalised, a ∈ [−1, 1]^nu, u = a·u_max (SB3's advice for Box actions), or
   u = clip(u₀ + a·r) around a given ``action_offset`` u₀ over ``action_range`` r (e.g. the
@@ -13,7 +13,7 @@ Python loop per env, no subprocesses), built from the same ``make`` kwargs as
   ``infos[i]["TimeLimit.truncated"]`` tells a time limit from a failure; the time limit is
   ``max_episode_steps``, by default the task's own (a swing-up's ``episode_seconds``, as in
   ``pinrl-train``), else none;
-- episodes start as :mod:`framework.gym`'s do (the first at the initial state, then the
+- episodes start as :mod:`framework.ecosystem.gym`'s do (the first at the initial state, then the
   re-initial one, or drawn from the start box); env i of ``seed(s)`` takes seed s + i.
 
 :attr:`PinocchioVecEnv.failure_steps` keeps, per env, the global steps at which it failed,
@@ -29,7 +29,7 @@ import torch
 from gymnasium import spaces
 from stable_baselines3.common.vec_env.base_vec_env import VecEnv
 
-from framework.gym import Episodes, build, observation_box, step_batch
+from framework.ecosystem.gym import Episodes, build, observation_box, step_batch
 
 
 class PinocchioVecEnv(VecEnv):
