@@ -55,6 +55,10 @@ class EnvInfo:
     """K robots per member: act/update see B·K rows, row b·K + j is member b's robot j."""
     steps: int = 0
     """Control steps the run takes (sim_time / dt); 0 if not known."""
+    obs_centre: torch.Tensor | None = None
+    """[obs_dim] the equilibrium's observation (:func:`framework.starts.observation_scale`)."""
+    obs_scale: torch.Tensor | None = None
+    """[obs_dim] the start box's half-widths in observation space (1 where it spans nothing)."""
 
 
 class ExportedPolicy(nn.Module):

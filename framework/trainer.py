@@ -26,7 +26,13 @@ from framework.learner import EnvInfo, Learner, make_learner
 from framework.record import LOG_NAME, STATS_NAME, open_record, sync
 from framework.robot import make_robot
 from framework.stages import StageTimer
-from framework.starts import Pushes, StartDistribution, check_evaluation_size, test_starts
+from framework.starts import (
+    Pushes,
+    StartDistribution,
+    check_evaluation_size,
+    observation_scale,
+    test_starts,
+)
 from framework.step_log import StepLog
 
 
@@ -165,6 +171,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         num_envs=k,
         steps=round(cfg.sim_time / e.dt),
     )
+    info.obs_centre, info.obs_scale = observation_scale(robot)
     learner = make_learner(cfg.learner, info)
     learner.bind(env)  # e.g. the LQR linearises env.robot at env.dt
     return env, learner

@@ -15,7 +15,9 @@ class RBFConfig:
     """A regular grid of Gaussian centres over the observation box."""
 
     num_centres: list[int] = field(default_factory=lambda: [10, 10])
-    """Centres per observation dimension (the paper's 10×10 basis)."""
+    """Centres per observation dimension (the paper's 10×10 basis). The whole default grid is
+    the paper's (x, ẋ); on a robot with other observations it becomes n per dimension over its
+    start box (n^d ≤ 1000: ``learners.rbf_actor_critic.sized_grid``)."""
     low: list[float] = field(default_factory=lambda: [-0.3, -1.0])
     """Lowest centre per dimension: x at the failure angle, ẋ (the paper is silent)."""
     high: list[float] = field(default_factory=lambda: [0.3, 1.0])

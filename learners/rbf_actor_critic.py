@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import warnings
 from dataclasses import dataclass, field
@@ -122,6 +123,25 @@ class RBFActorCriticConfig(LearnerConfig):
             )
 
 
+MAX_GRID = 20_000
+"""The most features a default grid may have (B × K weights per member and joint)."""
+
+
+def sized_grid(centre: torch.Tensor, scale: torch.Tensor) -> RBFConfig:
+    """The default grid of a robot whose observation is not the paper's (x, ẋ): n centres per
+    dimension (n^d ≤ 1000, 2 ≤ n ≤ 10) over the start box, centre ± half-width; a ConfigError
+    if even n = 2 gives more than :data:`MAX_GRID` features."""
+    d = len(centre)
+    n = max(2, min(10, math.floor(1000 ** (1 / d) + 1e-9)))
+    if n**d > MAX_GRID:
+        least = f"2^{d} = {2**d} features at the least, over {MAX_GRID}"
+        raise ConfigError("learner.rbf.num_centres", [10, 10], f"a grid for the robot's {d} "
+                          f"observations ({least}), or a learner without one: mlp_actor_critic, "
+                          "ppo, sac")  # fmt: skip
+    low, high = (centre - scale).tolist(), (centre + scale).tolist()
+    return RBFConfig(num_centres=[n] * d, low=low, high=high)
+
+
 @LEARNERS.register("rbf_actor_critic")
 class RBFActorCritic(Learner):
     """Critic V̂ = φᵀw by residual gradient, actor u = u_max·tanh(φᵀw_a) + σn; weights 0 at start.
@@ -136,6 +156,9 @@ class RBFActorCritic(Learner):
     without_autograd = True  # analytic updates
 
     def __init__(self, cfg: RBFActorCriticConfig, env: EnvInfo):
+        if cfg.rbf == RBFConfig() and env.obs_dim != 2 and env.obs_centre is not None:
+            # a copy: the run's config (and its checkpoint) keep the default, which resizes alike
+            cfg = dataclasses.replace(cfg, rbf=sized_grid(env.obs_centre, env.obs_scale))
         super().__init__(cfg, env)
         cfg.validate(env.obs_dim)
         self.features = RBFFeatures(cfg.rbf)

@@ -66,3 +66,28 @@ def test_separable_evaluation_equals_the_definition_on_random_grids():
         sq = ((x[:, None, :] - phi.centres) * phi.size).square().sum(-1)
         a = torch.exp(-sq)
         torch.testing.assert_close(phi(x), a / a.sum(-1, keepdim=True), rtol=1e-12, atol=1e-15)
+
+
+def test_the_paper_learner_gets_a_grid_sized_to_a_robot_with_more_joints():
+    """rbf_actor_critic's default 10×10 grid is the paper's (x, ẋ); on the acrobot (4
+    observations) it becomes 5⁴ centres over the start box (centre ± half-width), and a robot
+    whose grid would exceed MAX_GRID even at 2 per dimension is refused in one line."""
+    import pytest
+
+    from framework.errors import ConfigError
+    from framework.starts import observation_scale
+    from framework.trainer import build
+    from tests.conftest import train_config
+
+    env, learner = build(train_config("robot=acrobot", "learner=rbf_actor_critic",
+                                      "eval.enabled=false"))  # fmt: skip
+    grid = learner.cfg.rbf  # the learner's copy; the run's config keeps the default
+    centre, scale = observation_scale(env.robot)
+    assert grid.num_centres == [5, 5, 5, 5] and learner.features.num_features == 625
+    assert grid.low == (centre - scale).tolist() and grid.high == (centre + scale).tolist()
+    assert learner.actor_weight.shape == (1, 625, 1)
+    _, paper = build(train_config("eval.enabled=false"))
+    assert paper.cfg.rbf.num_centres == [10, 10] and paper.cfg.rbf.low == [-0.3, -1.0]
+    with pytest.raises(ConfigError, match="learner.rbf.num_centres.*25 observations"):
+        build(train_config("robot=leg_stand_3d", "learner=rbf_actor_critic",
+                           "eval.enabled=false"))  # fmt: skip
