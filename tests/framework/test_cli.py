@@ -252,3 +252,17 @@ def test_a_launcher_without_its_plugin_names_the_extra(monkeypatch):
     with pytest.raises(UsageError, match=r"needs Hydra's hydra-absent-launcher plugin; allowed: "
                                          r"pip install 'pinrl\[launchers\]'"):  # fmt: skip
         train.check_launcher(["-m", "hydra/launcher=local_parallel"])
+
+
+def test_the_default_run_says_what_its_zeros_mean(tmp_path):
+    """After the paper's experiment pinrl-train says it is the paper's protocol (about 10 % of
+    seeds balance) and names a preset that balances; after another run it does not."""
+    from framework.tools.train import PAPER_NOTE
+
+    common = ("sim_time=0.5", "log.progress=false", "log.figures=false", "eval.enabled=false")
+    paper = run(tmp_path, *common)
+    other = run(tmp_path, "experiment=lqr_pendulum", *common)
+    assert paper.returncode == other.returncode == 0, paper.stderr + other.stderr
+    assert paper.stdout.strip().splitlines()[-1] == PAPER_NOTE
+    assert "10 %" in PAPER_NOTE and "experiment=pendulum_ppo" in PAPER_NOTE
+    assert "note:" not in other.stdout
