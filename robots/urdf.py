@@ -147,7 +147,8 @@ def positive(value, name: str, allow_none: bool = False) -> None:
 
 @ROBOTS.register("urdf")
 class UrdfRobot(Robot):
-    """A robot read from a URDF; this class is its ``balance`` task (see the module doc)."""
+    """A robot read from a URDF, holding ``robot.posture``: the base of its tasks (hold, and
+    balance and reach in robots/urdf_tasks.py, which find another equilibrium)."""
 
     config_class = UrdfConfig
 
@@ -166,18 +167,14 @@ class UrdfRobot(Robot):
         self.check_held()
         self.episode_seconds = cfg.failure.time_limit
         self.task_tolerance = float(cfg.hold_tolerance)
-        self._q_star_t = torch.from_numpy(self.q_star.copy())
         n = self.model.nv
         offset = cfg.initial_offset
         if offset is None:  # half the box's δq, towards the middle of each joint's range
             side = np.ones(n)
             if self.model.nq == n:
                 low, high = self.model.lowerPositionLimit, self.model.upperPositionLimit
-                finite = np.isfinite(low) & np.isfinite(high)
-                mid = np.where(
-                    finite, (np.where(finite, low, 0) + np.where(finite, high, 0)) / 2, 0
-                )
-                side[finite & (mid < self.q_star)] = -1.0
+                finite = np.nonzero(np.isfinite(low) & np.isfinite(high))[0]
+                side[finite[(low[finite] + high[finite]) / 2 < self.q_star[finite]]] = -1.0
             offset = [*(side * np.asarray(self.start_box()[1][:n]) / 2).tolist(), *[0.0] * n]
         if len(offset) != 2 * n or not all(math.isfinite(x) for x in offset):
             raise ConfigError("robot.initial_offset", list(offset), f"{2 * n} numbers (δq, δv)")
