@@ -9,6 +9,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from framework.dynamics import INTEGRATORS
+from framework.plant_dynamics import PlantDynamics, Plants
 from framework.robot import Robot
 from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
@@ -32,6 +33,7 @@ class PinocchioEnv(EnvBase):
         max_acceleration: a mean |Δv|/dt above this over one period counts as diverged.
         starts: where members start and are re-initialised; default: the robot's fixed states.
         pushes: the random pushes the trainer applies; default: none.
+        plants: each robot's own plant (model errors: framework/plant.py); default: the model.
     """
 
     def __init__(
@@ -45,6 +47,7 @@ class PinocchioEnv(EnvBase):
         max_acceleration: float = 1e4,
         starts: StartDistribution | None = None,
         pushes: Pushes | None = None,
+        plants: Plants | None = None,
     ):
         if integrator not in INTEGRATORS:
             raise ValueError(f"env.integrator={integrator!r}; allowed: {', '.join(INTEGRATORS)}")
@@ -53,7 +56,15 @@ class PinocchioEnv(EnvBase):
         self.dt, self.integrator, self.substeps = float(dt), integrator, int(substeps)
         robot.check_period(self.dt / self.substeps)
         self.max_acceleration = float(max_acceleration)
-        self.dynamics = robot.make_dynamics(batch_size, parallel_threshold)
+        self.plants = plants
+        """Each robot's plant, its pending commands and sensor noise; None: the model itself."""
+        table = None if plants is None else plants.table
+        if table is not None and (table.cfg.inertias or table.cfg.damping or table.cfg.friction):
+            self.dynamics = PlantDynamics(robot.model, batch_size, table, plants.plant_of_row,
+                                          parallel_threshold)  # fmt: skip
+        else:
+            self.dynamics = robot.make_dynamics(batch_size, parallel_threshold)
+        self._rows = isinstance(self.dynamics, PlantDynamics)
         model = robot.model
         self.nq, self.nv, self.nu = model.nq, model.nv, robot.nu
         self._dofs = robot.actuated_dofs
@@ -104,24 +115,33 @@ class PinocchioEnv(EnvBase):
 
     # --- the fast path, shared by _step and the trainer ------------------------------------
     def transition(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
-                   reward: bool = True, external: np.ndarray | None = None):  # fmt: skip
+                   reward: bool = True, external: np.ndarray | None = None,
+                   rows: np.ndarray | None = None):  # fmt: skip
         """One control period: (q', v', reward [B], failure [B]); u [B, nu] is clipped to the
-        limits and acts as τ = Sᵀu.
+        limits and acts as τ = Sᵀu (on a perturbed plant: the command of ``latency`` periods
+        before, times the plant's gain).
 
         ``reward=False`` (a closed loop that learns nothing) returns None for the reward.
         ``external``: a generalized force [B, nv] added to Sᵀu over the period (a push).
+        ``rows``: the batch rows (q, v) are (a closed loop's live robots); None: all B.
 
         The robot's sensors are read at (q, v, τ) into :attr:`last_sensors`; the transition
         fails if the state reached fails or the sensors do (:meth:`Robot.sensor_failure`).
         """
         # the ufuncs np.clip calls, without its ~5 µs of argument checks per call
-        tau = self.joint_torques(np.minimum(np.maximum(tau.numpy(), self._tau_low), self._tau_high))
+        u = np.minimum(np.maximum(tau.numpy(), self._tau_low), self._tau_high)
+        if self.plants is not None:
+            u = self.plants.act(u, rows)
+        tau = self.joint_torques(u)
         robot = self.robot
         if external is not None:
             tau = tau + external
         if self.sensor_names:
             self.last_sensors = robot.sensors(q, v, torch.from_numpy(tau))
-        q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
+        if self._rows:
+            q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps, rows)
+        else:
+            q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps)
         failed = robot.failure(q, v)
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
@@ -167,8 +187,17 @@ class PinocchioEnv(EnvBase):
         return torch.from_numpy(bad) if bad.any() else None
 
     def reinit(self, q: torch.Tensor, v: torch.Tensor, mask: torch.Tensor):
-        """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where)."""
+        """(q, v) with the members in ``mask`` [B] re-initialised (:attr:`starts` decides where;
+        a randomised plant is drawn anew)."""
+        if self.plants is not None:
+            self.plants.restart(mask.numpy())
         return self.starts.reinit(q, v, mask)
+
+    def observe(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
+        """The observation [B, d] the controller sees: the robot's, plus the plant's sensor
+        noise."""
+        obs = self.robot.observation(q, v)
+        return obs if self.plants is None else self.plants.sense(obs)
 
     # --- EnvBase ------------------------------------------------------------------------
     def _state_td(self, q, v, done: torch.Tensor, diverged: torch.Tensor | None = None):
@@ -179,7 +208,7 @@ class PinocchioEnv(EnvBase):
                 "q": q,
                 "v": v,
                 "diverged": diverged,
-                "observation": self.robot.observation(q, v),
+                "observation": self.observe(q, v),
                 "done": done.clone(),
                 "terminated": done.clone(),
                 "truncated": torch.zeros_like(done),
@@ -193,6 +222,8 @@ class PinocchioEnv(EnvBase):
     def _reset(self, tensordict: TensorDictBase | None = None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
         if mask is None:
+            if self.plants is not None:
+                self.plants.restart()
             self._q, self._v = self.starts.initial()
         else:
             self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))

@@ -18,6 +18,7 @@ import torch
 
 from framework.dynamics import Dynamics
 from framework.errors import ConfigError
+from framework.plant import PlantConfig
 from framework.registry import Registry
 from framework.tasks import BALANCE, SwingUpConfig, task_class
 
@@ -41,6 +42,9 @@ class RobotConfig:
     (framework/tasks.py), e.g. swingup (from hanging or anywhere on the circle to upright)."""
     swingup: SwingUpConfig = field(default_factory=SwingUpConfig)
     """The swing-up task's fields (used when task=swingup)."""
+    randomize: PlantConfig = field(default_factory=PlantConfig)
+    """Model errors drawn in training: each robot's own plant (link masses, friction, gain,
+    latency, sensor noise), drawn anew at each of its starts (framework/plant.py)."""
 
 
 class RobotLoadError(ValueError):

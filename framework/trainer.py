@@ -23,6 +23,7 @@ from framework.config import TrainConfig
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import EnvInfo, Learner, make_learner
+from framework.plant_dynamics import check_plant, training_plants
 from framework.record import LOG_NAME, STATS_NAME, open_record, sync
 from framework.robot import make_robot
 from framework.stages import StageTimer
@@ -156,9 +157,12 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         # here, before training (pinrl-train also checks the horizon, control/horizon.py)
         check_evaluation_size(cfg.eval, robot, b + 1)
         test_starts(cfg.eval, robot)
+        if cfg.eval.perturb.active:
+            check_plant(cfg.eval.perturb, "eval.perturb", robot, e.dt)
+    plants = training_plants(cfg.robot.randomize, robot, seeds, k, e.dt)
     env = PinocchioEnv(
         robot, b * k, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,
-        starts, pushes,
+        starts, pushes, plants,
     )  # fmt: skip
     info = EnvInfo(
         batch_size=b,
@@ -279,6 +283,8 @@ def train(
         torch.set_rng_state(resume["torch_rng_state"])
         env.starts.load_state_dict(resume["starts"])
         env.pushes.load_state_dict(resume["pushes"])
+        if env.plants is not None:
+            env.plants.load_state_dict(resume["plants"])
     log_shape, stats_shape = record_shapes(cfg, env)
     path = (lambda name: None) if record_dir is None else (lambda name: Path(record_dir) / name)
     records = [open_record(path(LOG_NAME), log_shape, resume is not None)]
@@ -319,6 +325,7 @@ def checkpoint(cfg: TrainConfig, env: PinocchioEnv, learner: Learner, state: Loo
         "learner": learner.state_dict(),
         "starts": env.starts.state_dict(),
         "pushes": env.pushes.state_dict(),
+        "plants": None if env.plants is None else env.plants.state_dict(),
         "config": OmegaConf.to_yaml(OmegaConf.structured(cfg)),
         "torch_rng_state": torch.get_rng_state(),
     }
@@ -351,7 +358,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
     calm = torch.zeros(n, dtype=torch.bool)  # no robot diverged (logged; never written)
     q, v = state.q, state.v
     episode = None if state.age is None else max(1, round(robot.episode_seconds / env.dt))
-    obs = robot.observation(q, v)
+    obs = env.observe(q, v)
     td = TensorDict({}, batch_size=[n])
     nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)
     td.set("next", nxt)
@@ -387,7 +394,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
                 reward = torch.where(diverged, nan, reward)
                 q_next, v_next = env.reinit(q_next, v_next, diverged)
             q, v = q_next, v_next
-            obs = robot.observation(q, v)
+            obs = env.observe(q, v)
             nxt.set("observation", obs)
             nxt.set("reward", reward)
             nxt.set("terminated", failed)
@@ -429,17 +436,17 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
                 for i in members.tolist():
                     state.failure_steps[i].append(k)
                 q, v = env.reinit(q, v, failed)
-                obs = robot.observation(q, v)
+                obs = env.observe(q, v)
             if state.age is not None and truncated.any():  # a new episode from a start
                 q, v = env.reinit(q, v, truncated)
-                obs = robot.observation(q, v)
+                obs = env.observe(q, v)
             if lap:
                 lap("physics")
             if monitor is not None and k % monitor.every == 0:
                 monitor.record(k, td, state.failures, state.failure_steps, stats)
             if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p
                 v = pushes.apply(q, v, push)
-                obs = robot.observation(q, v)
+                obs = env.observe(q, v)
             bar.update()
             if lap:
                 lap("loop")

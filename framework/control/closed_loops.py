@@ -12,6 +12,7 @@ starts, sized to cost no more robot-steps than the run's loop (``eval.starts_per
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import torch
@@ -21,6 +22,7 @@ from framework.control.linearize import state_offset
 from framework.control.rollout import Controller, closed_loop
 from framework.env import PinocchioEnv
 from framework.learner import Learner
+from framework.plant_dynamics import Plants
 from framework.seeding import member_generator
 from framework.starts import TestStarts, equilibrium_state
 from framework.swingup import wrap
@@ -29,6 +31,8 @@ CHUNK_ROBOTS = 1 << 16
 """Robots one closed loop of the evaluation simulates at once."""
 EVAL_STREAM = 13
 """The member generator stream of a member's sample of test starts."""
+PlantsFor = Callable[[list[tuple[Controller, torch.Tensor]]], Plants]
+"""A chunk's jobs (controller, [copies, w] start indices) → its robots' plants."""
 
 
 @dataclass
@@ -60,10 +64,11 @@ def member_controller(learner: Learner) -> Controller:
     return controller
 
 
-def evaluation_env(src: PinocchioEnv, n: int) -> PinocchioEnv:
-    """A batch of ``n`` robots simulated as ``src`` is (same robot, dt, integrator)."""
+def evaluation_env(src: PinocchioEnv, n: int, plants: Plants | None = None) -> PinocchioEnv:
+    """A batch of ``n`` robots simulated as ``src`` is (same robot, dt, integrator), each on
+    its plant of ``plants`` (None: the model)."""
     return PinocchioEnv(src.robot, n, src.dt, src.integrator, src.substeps,
-                        max_acceleration=src.max_acceleration)  # fmt: skip
+                        max_acceleration=src.max_acceleration, plants=plants)  # fmt: skip
 
 
 def settle_tolerance(starts: TestStarts, fraction: float) -> torch.Tensor:
@@ -97,13 +102,15 @@ def closed_loops(
     tolerance: torch.Tensor | None = None,
     picks: list[torch.Tensor] | None = None,
     chunk_robots: int = CHUNK_ROBOTS,
+    plants: PlantsFor | None = None,
 ) -> list[Outcome]:
     """Per (controller, copies): its :class:`Outcome` [copies, n] from the starts ``picks[i]``
     ([copies, n] indices into ``starts``; default every start for every copy): each held for
     ``seconds`` (and, where the robot has a goal, in it from ``robot.goal_seconds`` on), and
     held with every |δx_i| ≤ ``tolerance`` [2 nv] at the end (settled is held where
     ``tolerance`` is None). A controller sees obs [copies · w, d], copy-major, w ≤ n, with
-    at most ``chunk_robots`` robots in one closed loop (or one start per copy).
+    at most ``chunk_robots`` robots in one closed loop (or one start per copy). ``plants``
+    (a perturbed evaluation) gives each chunk's robots their plants.
     """
     s = len(starts.q)
     if picks is None:
@@ -114,17 +121,17 @@ def closed_loops(
     for j in range(0, width, w):
         live = [i for i, p in enumerate(picks) if p.shape[1] > j]
         jobs = [(controllers[i][0], picks[i][:, j : j + w]) for i in live]
-        for i, out in zip(live, _chunk(env_src, jobs, starts, seconds, tolerance)):
+        for i, out in zip(live, _chunk(env_src, jobs, starts, seconds, tolerance, plants)):
             parts[i].append(out)
     return [Outcome(*(torch.cat([getattr(o, f.name) for o in ps], 1) for f in fields(Outcome)))
             for ps in parts]  # fmt: skip
 
 
-def _chunk(env_src, jobs, starts, seconds, tolerance) -> list[Outcome]:
+def _chunk(env_src, jobs, starts, seconds, tolerance, plants=None) -> list[Outcome]:
     """One batched closed loop: job i's controller from the starts of its [copies, w] indices."""
     sizes = [cols.numel() for _, cols in jobs]
     rows = torch.cat([cols.reshape(-1) for _, cols in jobs])
-    env = evaluation_env(env_src, len(rows))
+    env = evaluation_env(env_src, len(rows), None if plants is None else plants(jobs))
     steps = max(1, round(seconds / env.dt))
     q0, v0 = starts.q[rows], starts.v[rows]
 

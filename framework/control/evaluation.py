@@ -46,7 +46,7 @@ from framework.control.closed_loops import (
     settle_tolerance,
 )
 from framework.control.horizon import check_horizon
-from framework.control.lqr import lqr_controller
+from framework.control.reference import reference_controller
 from framework.control.rollout import Controller
 from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
@@ -119,16 +119,6 @@ def _scatter(outcome: Outcome, picks: torch.Tensor, s: int) -> Outcome:
                    put(outcome.reach, torch.nan), put(outcome.torque, torch.nan))  # fmt: skip
 
 
-def reference_controller(robot, dt: float) -> tuple[str, Controller | None]:
-    """(name, controller) of the robot's model-based reference: the energy swing-up for a task
-    with a goal region (``reference``), else the LQR (``lqr``; None if it has none)."""
-    if robot.goal_seconds is not None:
-        from framework.control.energy import EnergySwingUp
-
-        return "reference", EnergySwingUp(robot, dt)
-    return "lqr", lqr_controller(robot, dt)
-
-
 def evaluate_run(result, figures: Path | None = None) -> dict:
     """The evaluation's summary fields of a finished run (``result``: a RunResult), and
     ``figures/basin.png`` if ``figures`` is a folder; {} if ``eval.enabled`` is false or the
@@ -144,4 +134,9 @@ def evaluate_run(result, figures: Path | None = None) -> dict:
         from framework.control.basin_plot import basin_figure
 
         basin_figure(basin, result.env.robot.offset_names(), figures / "basin.png")
-    return basin.summary()
+    out = basin.summary()
+    if cfg.perturb.active:  # the same policies on mismatched plants, beside the nominal LQR
+        from framework.control.robustness import perturbed_basin
+
+        out.update(perturbed_basin(result.env, result.learner, cfg).summary())
+    return out

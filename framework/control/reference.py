@@ -1,4 +1,5 @@
-"""The LQR reference in every run's figures: a model-based controller on the same robot.
+"""The model-based reference: the LQR in every run's figures, and the evaluation's controller
+(:func:`reference_controller`) beside the learned one.
 
 The robot is linearised at its equilibrium (Pinocchio ABA derivatives), the discrete LQR
 gain (Q = I, R = I) is applied from the run's initial state for the run's length, on the
@@ -12,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from framework.control.lqr import lqr_controller
-from framework.control.rollout import closed_loop
+from framework.control.rollout import Controller, closed_loop
 from framework.env import PinocchioEnv
 
 
@@ -36,3 +37,13 @@ def lqr_reference(env: PinocchioEnv, steps: int) -> Reference | None:
     t = roll.trajectory(0)
     obs = env.robot.observation(t.q[:-1], t.v[:-1]).numpy()
     return Reference(obs, t.u.numpy(), t.failure_steps, controller.gain)
+
+
+def reference_controller(robot, dt: float) -> tuple[str, Controller | None]:
+    """(name, controller) of the robot's model-based reference: the energy swing-up for a task
+    with a goal region (``reference``), else the LQR (``lqr``; None if it has none)."""
+    if robot.goal_seconds is not None:
+        from framework.control.energy import EnergySwingUp
+
+        return "reference", EnergySwingUp(robot, dt)
+    return "lqr", lqr_controller(robot, dt)

@@ -113,7 +113,7 @@ def closed_loop(
     end = steps
     with torch.no_grad():
         for k in range(steps):
-            u = torch.as_tensor(controller(env.robot.observation(q, v)), dtype=torch.float64)
+            u = torch.as_tensor(controller(env.observe(q, v)), dtype=torch.float64)
             u = torch.maximum(torch.minimum(u.reshape(n, env.nu), env.tau_max), -env.tau_max)
             kick = None
             if push is not None and k == push[0]:
@@ -156,12 +156,12 @@ def _until_failure(env: PinocchioEnv, controller: Controller, q0, v0, steps: int
     live = torch.arange(n)
     with torch.no_grad():
         for k in range(steps):
-            u = torch.as_tensor(controller(robot.observation(q, v)), dtype=torch.float64)
+            u = torch.as_tensor(controller(env.observe(q, v)), dtype=torch.float64)
             u = u.reshape(n, env.nu)[live]
             u = torch.maximum(torch.minimum(u, env.tau_max), -env.tau_max)
             effort[live] += u.abs().mean(-1)
             ql, vl = q[live], v[live]
-            q_next, v_next, _, failed = env.transition(ql, vl, u, reward=False)
+            q_next, v_next, _, failed = env.transition(ql, vl, u, reward=False, rows=live.numpy())
             failed = failed | env.diverged(vl, u, q_next, v_next)
             first[live[failed]] = k
             ok = ~failed

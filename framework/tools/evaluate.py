@@ -7,6 +7,13 @@ replace them. Writes ``eval.json`` (the summary fields: basin, basin_lqr, basin_
 and ``basin.png`` into ``--out`` (default ``RUN/eval``); eval.json last, so a folder with it is
 complete. A directory that is not a finished run gets one line and nothing is written.
 
+``--perturb FIELD=VALUE …`` (the fields of ``eval.perturb``, framework/plant.py) also runs every
+member and the nominal LQR on ``--plants`` perturbed plants per member
+(:mod:`framework.control.robustness`); ``--scales`` repeats that with the ranges' deviations
+from the nominal model scaled (0: the model itself) and draws ``robustness.png``. eval.json's
+``perturbed`` lists each scale's fields; the run's own ``eval.perturb`` is used without
+``--perturb``.
+
 ``--strategy`` adds ``strategy.png`` (:mod:`framework.control.strategy_plot`): member
 ``--member``'s sensors and torques beside the LQR's from the first box start it holds and the
 LQR loses, for ``--strategy-seconds``; eval.json's ``strategy_start`` is that start's offset.
@@ -16,13 +23,18 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import sys
 from pathlib import Path
 
 from framework.control.basin_plot import basin_figure
 from framework.control.evaluation import evaluate
+from framework.control.robustness import perturbed_basin, scaled
+from framework.control.robustness_plot import describe, robustness_figure
 from framework.errors import ConfigError
 from framework.outputs import atomic_write
+from framework.plant import SCALES, TORQUES, PlantConfig
+from framework.plant_dynamics import check_plant
 from framework.starts import EVAL_STARTS
 from framework.tools.cli import CommandParser, UsageError, run_command
 from framework.tools.loaded_run import check_member, load_run, member_policy
@@ -58,6 +70,19 @@ def parser() -> CommandParser:
     p.add_argument("--high", type=float, nargs="+", help="box upper corner (δq, δv)")
     p.add_argument("--kicks", type=float, nargs="*", help="velocity kicks ±k from equilibrium")
     p.add_argument("--no-lqr", action="store_true", help="skip the LQR reference")
+    p.add_argument(
+        "--perturb",
+        nargs="+",
+        metavar="FIELD=VALUE",
+        help="test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01",
+    )
+    p.add_argument("--plants", type=int, help="perturbed test plants per member (default 8)")
+    p.add_argument(
+        "--scales",
+        type=float,
+        nargs="+",
+        help="evaluate the ranges scaled by each (0: nominal; default 1)",
+    )
     p.add_argument("--out", type=Path, help="output folder (default: RUN/eval)")
     p.add_argument(
         "--strategy",
@@ -70,15 +95,43 @@ def parser() -> CommandParser:
     return p
 
 
+def perturb_config(base: PlantConfig, items: list[str] | None) -> PlantConfig:
+    """``base`` with the ``--perturb`` FIELD=VALUE items set (raises UsageError)."""
+    if not items:
+        return base
+    fields = {f.name: f for f in dataclasses.fields(PlantConfig)}
+    given = {}
+    for item in items:
+        name, _, value = item.partition("=")
+        if name not in fields or not value:
+            raise UsageError(f"--perturb {item!r} is invalid; allowed: FIELD=VALUE with FIELD "
+                             f"one of {', '.join(fields)}")  # fmt: skip
+        try:
+            if name == "links":
+                given[name] = value.split(",")
+            elif name in (*SCALES, *TORQUES):
+                given[name] = [float(x) for x in value.split(",")]
+            else:
+                given[name] = float(value)
+        except ValueError:
+            raise UsageError(f"--perturb {item!r} is invalid; allowed: numbers (a range: "
+                             f"LOW,HIGH)") from None  # fmt: skip
+    return dataclasses.replace(base, **given)
+
+
 def eval_config(run, args):
     """The run's EvalConfig with the options given on the command line (raises UsageError)."""
     given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
+    given["perturb"] = perturb_config(run.cfg.eval.perturb, args.perturb)
+    if args.plants is not None:
+        given["perturb_plants"] = args.plants
     cfg = dataclasses.replace(run.cfg.eval, **given)
     try:
         cfg.validate()
+        if cfg.perturb.active:
+            check_plant(cfg.perturb, "eval.perturb", run.robot, run.env.dt)
     except ConfigError as exc:
-        option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
-        raise UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
+        raise usage(exc) from exc
     return cfg
 
 
@@ -99,6 +152,7 @@ def _main(argv: list[str] | None) -> int:
     out = args.out or run.run_dir / "eval"
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
+    scales = perturb_scales(run, cfg, args.scales)
     if args.strategy:
         check_member(run, args.member)
         if not args.strategy_seconds > 0:
@@ -110,12 +164,22 @@ def _main(argv: list[str] | None) -> int:
     except NotImplementedError as exc:
         raise UsageError(str(exc)) from exc
     except ConfigError as exc:
-        option = OPTIONS.get(exc.field.removeprefix("eval."), exc.field)
-        raise UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}") from exc
+        raise usage(exc) from exc
+    perturbed = []
+    for scale in scales:  # the same members and the nominal LQR on mismatched plants
+        scaled_cfg = dataclasses.replace(cfg, perturb=scaled(cfg.perturb, scale))
+        summary = perturbed_basin(run.env, run.learner, scaled_cfg).summary()
+        perturbed.append({"perturb_scale": scale, **summary})
     out.mkdir(parents=True, exist_ok=True)
     basin_figure(basin, run.robot.offset_names(), out / "basin.png")
+    if len(scales) > 1:
+        robustness_figure(perturbed, out / "robustness.png")
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
               **basin.summary()}  # fmt: skip
+    if perturbed:
+        report["perturbed"] = perturbed
+        given = next((r for r in perturbed if r["perturb_scale"] == 1.0), {})
+        report.update({k: v for k, v in given.items() if k != "perturb_scale"})
     if args.strategy:
         report["strategy_start"] = strategy(run, basin, args.member, args.strategy_seconds, out)
     atomic_write(out / "eval.json", lambda t: t.write_text(json.dumps(report, indent=2) + "\n"))
@@ -128,7 +192,37 @@ def _main(argv: list[str] | None) -> int:
         + ("" if vs is None else f", basin_vs_{ref} (median) {vs:.2f}")
         + f" → {out}/"
     )
+    for r in perturbed:
+        base = r.get(f"basin_perturbed_{ref}_median")
+        print(f"{PROG}: perturbed × {r['perturb_scale']:g} ({describe(r['eval_perturb'])}): "
+              f"basin_perturbed (median) {r['basin_perturbed_median']:.2f}"
+              + ("" if base is None else f", {ref.upper()} {base:.2f}"))  # fmt: skip
     return 0
+
+
+def usage(exc: ConfigError) -> UsageError:
+    """A config error of the evaluation as the option that set the field."""
+    name = exc.field.removeprefix("eval.")
+    option = f"--perturb {name.removeprefix('perturb.')}" if name.startswith("perturb.") else (
+        OPTIONS.get(name, "--plants" if name == "perturb_plants" else exc.field))  # fmt: skip
+    return UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}")
+
+
+def perturb_scales(run, cfg, scales: list[float] | None) -> list[float]:
+    """The scales of the perturbed evaluation (none without ``eval.perturb``), each range
+    checked at each scale before anything runs (raises UsageError)."""
+    if scales is None:
+        return [1.0] if cfg.perturb.active else []
+    if not cfg.perturb.active:
+        raise UsageError("--scales is invalid without --perturb; allowed: --perturb FIELD=VALUE")
+    for s in scales:
+        if not (math.isfinite(s) and s >= 0):
+            raise UsageError(f"--scales {s!r} is invalid; allowed: finite numbers ≥ 0")
+        try:
+            check_plant(scaled(cfg.perturb, s), "eval.perturb", run.robot, run.env.dt)
+        except ConfigError as exc:
+            raise usage(exc) from exc
+    return list(scales)
 
 
 def strategy(run, basin, member: int, seconds: float, out: Path) -> list[float] | None:

@@ -1,0 +1,209 @@
+"""Robots on their own plants (framework/plant.py) in one batch: the stepper and the env's part.
+
+:class:`PlantDynamics` is :class:`~framework.dynamics.Dynamics` where each row r steps its plant
+``plant_of_row[r]`` of a :class:`~framework.plant.PlantTable`: the rows that share a plant (an
+evaluation's starts of one member's test plant) step in one ``pin.abaInParallel`` call on that
+plant's model, from :data:`GROUP_PARALLEL` rows on, the rest one ``pin.aba`` each; the friction
+torque of each row's plant is added to τ in every integrator stage.
+
+:class:`Plants` is what the env keeps besides: which plant each row steps, the commands waiting
+out the latency, the actuator gains, and the sensor noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pinocchio as pin
+import torch
+
+from framework.dynamics import Dynamics
+from framework.errors import ConfigError
+from framework.plant import PLANT_STREAM, SENSOR_STREAM, PlantConfig, PlantTable, friction_torque
+from framework.robot import Robot
+from framework.seeding import NoiseTable
+from framework.starts import row_generators
+
+GROUP_PARALLEL = 16
+"""Rows of one plant from which its ABA is one ``pin.abaInParallel`` call (~12 µs a call here,
+against ~4 µs a robot: at 16 rows the call costs 1.2× the robot's share)."""
+
+
+class PlantDynamics(Dynamics):
+    """ẍ = ABA_r(q, v, Sᵀ(g u) + τ_f(v)) of B robots, row r on its own plant (module doc).
+
+    Args:
+        model: the nominal model.
+        batch_size: B.
+        table: the plants.
+        plant_of_row: [B] the plant each row steps.
+    """
+
+    def __init__(self, model: pin.Model, batch_size: int, table: PlantTable,
+                 plant_of_row: np.ndarray, parallel_threshold: int = 64):  # fmt: skip
+        super().__init__(model, batch_size, parallel_threshold)
+        self.table, self.plant_of_row = table, np.asarray(plant_of_row, dtype=np.int64)
+        self.rows: np.ndarray | None = None
+        """The rows being stepped (a closed loop may step only its live robots); None: all."""
+        self._cache: dict[int, tuple] = {}  # plant → (its model, a data, its pool or None)
+        cfg = table.cfg
+        self._friction = cfg.damping is not None or cfg.friction is not None
+
+    def step(self, q, v, tau, dt, integrator="rk4", substeps=1, rows=None):
+        """:meth:`Dynamics.step` of the rows ``rows`` (indices into the batch; None: all)."""
+        self.rows = None if rows is None else np.asarray(rows)
+        try:
+            return super().step(q, v, tau, dt, integrator, substeps)
+        finally:
+            self.rows = None
+
+    def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
+        """Each row's ABA on its plant, τ plus the plant's friction torque."""
+        plants = self.plant_of_row if self.rows is None else self.plant_of_row[self.rows]
+        t = self.table
+        if self._friction:
+            v_c = t.cfg.friction_velocity
+            tau = tau + friction_torque(v, t.damping[plants], t.friction[plants], v_c)
+        if not t.cfg.inertias:
+            return super().acceleration(q, v, tau)
+        a = np.empty_like(v)
+        order = np.argsort(plants, kind="stable")
+        cuts = np.flatnonzero(np.diff(plants[order])) + 1
+        for idx in np.split(order, cuts):
+            model, data, pool = self._plant(int(plants[idx[0]]), len(idx))
+            if pool is not None:
+                out = np.empty((len(idx), self.model.nv))
+                pin.abaInParallel(1, pool, q[idx].T, v[idx].T, tau[idx].T, out.T)
+                a[idx] = out
+            else:
+                for i in idx.tolist():
+                    a[i] = pin.aba(model, data, q[i], v[i], tau[i])
+        return a
+
+    def _plant(self, p: int, rows: int) -> tuple:
+        """(model, data, pool or None) of plant p, rebuilt after the plant is drawn anew."""
+        model = self.table.plant_model(p)
+        held = self._cache.get(p)
+        if held is None or held[0] is not model or (held[2] is None and rows >= GROUP_PARALLEL):
+            pool = pin.ModelPool(model, 1) if rows >= GROUP_PARALLEL else None
+            held = (model, model.createData(), pool)
+            self._cache[p] = held
+        return held
+
+
+class Plants:
+    """The env's plant state: each row's plant, its pending commands and its sensor noise.
+
+    Args:
+        table: the plants' parameters.
+        plant_of_row: [B] the plant of each row.
+        latency: k, the commands' delay in control periods.
+        u_start: [nu] the command a robot gets in its first k periods after a start.
+        noise_generators: one per row, for the sensor noise (used if the noise σ > 0).
+        obs_dim: the observation's size.
+        redraw: draw a row's plant anew at each of its starts (training); else keep it.
+    """
+
+    def __init__(self, table: PlantTable, plant_of_row: np.ndarray, latency: int,
+                 u_start: np.ndarray, noise_generators: list[torch.Generator], obs_dim: int,
+                 redraw: bool):  # fmt: skip
+        self.table, self.redraw = table, redraw
+        self.plant_of_row = np.asarray(plant_of_row, dtype=np.int64)
+        b = len(self.plant_of_row)
+        self.latency, self.u_start = int(latency), np.asarray(u_start, dtype=np.float64)
+        self.pending = np.broadcast_to(self.u_start, (b, self.latency, len(self.u_start))).copy()
+        """[B, k, nu]: each row's commands not yet acting, oldest first."""
+        self.sigma = float(table.cfg.noise)
+        self.noise = NoiseTable([], obs_dim, generators=noise_generators) if self.sigma else None
+        self._eps = None if self.noise is None else self.noise.next()
+        """The sensor noise ε [B, d] of the current period: every observation until the next
+        command reads it (so a re-initialised robot's or a resumed run's is the same)."""
+
+    @property
+    def gains(self) -> bool:
+        """Whether the actuator gains vary."""
+        return self.table.cfg.gain is not None
+
+    def act(self, u: np.ndarray, rows: np.ndarray | None = None) -> np.ndarray:
+        """The commands acting now [n, nu] on ``rows`` (None: all), given the new ones u: those
+        of k periods before (:attr:`pending`), times each row's plant gain. The period's end
+        is read with new sensor noise."""
+        if self.noise is not None:
+            self._eps = self.noise.next()
+        if self.latency:
+            sel = slice(None) if rows is None else rows
+            queue = self.pending[sel]
+            acting = queue[:, 0].copy()
+            queue = np.concatenate((queue[:, 1:], u[:, None]), axis=1)
+            self.pending[sel] = queue
+            u = acting
+        if self.gains:
+            plants = self.plant_of_row if rows is None else self.plant_of_row[rows]
+            u = u * self.table.gain[plants]
+        return u
+
+    def sense(self, obs: torch.Tensor) -> torch.Tensor:
+        """The observation [B, d] the controller sees: x + σ ε (x itself without noise)."""
+        if self._eps is None:
+            return obs
+        return obs + self.sigma * self._eps
+
+    def restart(self, mask: np.ndarray | None = None) -> None:
+        """Rows in ``mask`` (None: all) start again: their pending commands are u*, and (while
+        training) their plants are drawn anew."""
+        rows = np.arange(len(self.plant_of_row)) if mask is None else np.flatnonzero(mask)
+        if self.latency:
+            self.pending[rows] = self.u_start
+        if self.redraw and len(rows):
+            self.table.draw(self.plant_of_row[rows])
+
+    def state_dict(self) -> dict:
+        """The plants, the pending commands and the noise's state (resume bit for bit)."""
+        return {"table": self.table.state_dict(), "pending": torch.tensor(self.pending),
+                "noise": None if self.noise is None else self.noise.get_extra_state(),
+                "eps": None if self._eps is None else self._eps.clone()}  # fmt: skip
+
+    def load_state_dict(self, state: dict) -> None:
+        """Inverse of :meth:`state_dict`."""
+        self.table.load_state_dict(state["table"])
+        self.pending[...] = state["pending"].numpy()
+        if self.noise is not None:
+            self.noise.set_extra_state(state["noise"])
+            self._eps = state["eps"].clone()
+
+
+def check_plant(cfg: PlantConfig, prefix: str, robot, dt: float) -> list[int]:
+    """:meth:`PlantConfig.validate`, and refuse per-robot dynamics on a robot that steps its own
+    (a contact model, a stepper with its own sensors): the bodies whose inertias are drawn."""
+    bodies = cfg.validate(prefix, robot.model, dt)
+    if type(robot).make_dynamics is not Robot.make_dynamics:
+        for name in ("mass", "com", "inertia", "damping", "friction"):
+            if getattr(cfg, name) is not None:
+                why = f"{robot.cfg.name} steps its own dynamics, with no per-robot plant yet"
+                raise ConfigError(f"{prefix}.{name}", list(getattr(cfg, name)),
+                                  f"null ({why}; latency, gain and noise apply)")  # fmt: skip
+    return bodies
+
+
+def start_command(robot) -> np.ndarray:
+    """u* [nu], the command a robot gets while its first commands wait out the latency: the
+    equilibrium's (gravity compensation S·RNEA(q*, 0, 0) by default, as the linearisation's)."""
+    q, v, *u = robot.equilibrium()
+    if u:
+        return np.asarray(u[0], dtype=np.float64).reshape(-1).copy()
+    q, v = np.asarray(q, dtype=np.float64), np.asarray(v, dtype=np.float64)
+    return pin.rnea(robot.model, robot.model.createData(), q, v, 0 * v)[robot.actuated_dofs]
+
+
+def training_plants(cfg: PlantConfig, robot, seeds: list[int], num_envs: int,
+                    dt: float) -> Plants | None:  # fmt: skip
+    """``robot.randomize``: row b·K + j's plant drawn at each of its starts from its own stream
+    (member b's robot j), its sensor noise from another; None if nothing is randomised."""
+    if not cfg.active:
+        return None
+    bodies = check_plant(cfg, "robot.randomize", robot, dt)
+    table = PlantTable(cfg, robot.model, bodies, robot.actuated_dofs,
+                       row_generators(seeds, num_envs, PLANT_STREAM))  # fmt: skip
+    obs = robot.observation(*[x[None] for x in robot.initial_state()])
+    noise = row_generators(seeds, num_envs, SENSOR_STREAM) if cfg.noise else []
+    return Plants(table, np.arange(len(table)), cfg.latency_steps(dt), start_command(robot),
+                  noise, obs.shape[-1], redraw=True)  # fmt: skip

@@ -1,0 +1,183 @@
+"""Per-robot plants (framework/plant.py): a batch of different plants steps as each alone, the
+latency is exactly k periods, no randomisation is the nominal run bit for bit, resume is exact."""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from framework.env import PinocchioEnv
+from framework.errors import ConfigError
+from framework.plant import PlantConfig, PlantTable
+from framework.plant_dynamics import GROUP_PARALLEL, Plants, check_plant, training_plants
+from framework.robot import make_robot
+from framework.seeding import member_generator
+from framework.trainer import train
+from tests.conftest import train_config
+
+F64 = torch.float64
+RANDOM = ("robot.randomize.mass=[0.7,1.3]", "robot.randomize.com=[0.9,1.1]",
+          "robot.randomize.damping=[0,0.1]", "robot.randomize.friction=[0,0.05]",
+          "robot.randomize.gain=[0.8,1.2]", "robot.randomize.latency=0.01",
+          "robot.randomize.noise=0.01")  # fmt: skip
+
+
+def acrobot():
+    return make_robot(train_config("robot=acrobot").robot)
+
+
+def table_of(robot, cfg: PlantConfig, n: int, seed: int = 0) -> PlantTable:
+    bodies = check_plant(cfg, "robot.randomize", robot, 0.01)
+    gens = [member_generator(seed + i, 99) for i in range(n)]
+    return PlantTable(cfg, robot.model, bodies, robot.actuated_dofs, gens)
+
+
+def env_on(robot, table: PlantTable, plant_of_row, latency: int = 0) -> PinocchioEnv:
+    u0 = np.zeros(robot.nu)
+    plants = Plants(table, np.asarray(plant_of_row), latency, u0, [], 4, redraw=False)
+    return PinocchioEnv(robot, len(plant_of_row), 0.01, "rk4", plants=plants)
+
+
+def roll(env: PinocchioEnv, q, v, torques: torch.Tensor):
+    out = []
+    for u in torques:
+        q, v, _, _ = env.transition(q, v, u, reward=False)
+        out.append(torch.cat((q, v), -1))
+    return torch.stack(out)
+
+
+def start(robot, b: int, seed: int = 0):
+    g = torch.Generator().manual_seed(seed)
+    q = 0.05 * torch.randn(b, robot.model.nq, generator=g, dtype=F64)
+    v = 0.2 * torch.randn(b, robot.model.nv, generator=g, dtype=F64)
+    return q, v
+
+
+@pytest.mark.parametrize("rows", [1, GROUP_PARALLEL + 4])
+def test_a_batch_of_different_plants_steps_as_each_plant_alone(rows):
+    """Three plants (masses, levers, inertias, friction, gains) in one batch, `rows` robots each
+    (one pin.aba each, or one pin.abaInParallel call per plant): each robot's trajectory is
+    the one it has alone on its plant."""
+    robot = acrobot()
+    cfg = PlantConfig(mass=[0.5, 1.5], com=[0.8, 1.2], inertia=[0.7, 1.3], damping=[0, 0.2],
+                      friction=[0, 0.1], gain=[0.7, 1.3])  # fmt: skip
+    table = table_of(robot, cfg, 3)
+    assert not np.allclose(table.scale["mass"][0], table.scale["mass"][1])
+    of_row = np.repeat(np.arange(3), rows)
+    q, v = start(robot, len(of_row))
+    u = 2.0 * torch.randn(30, len(of_row), robot.nu, generator=torch.Generator().manual_seed(1),
+                          dtype=F64)  # fmt: skip
+    batch = roll(env_on(robot, table, of_row), q, v, u)
+    for r in [0, rows, 3 * rows - 1]:
+        p, alone_table = of_row[r], table_of(robot, cfg, 1, seed=50)  # then given plant p's
+        for name, x in table.scale.items():
+            alone_table.scale[name][0] = x[p]
+        alone_table.damping[0], alone_table.friction[0] = table.damping[p], table.friction[p]
+        alone_table.gain[0] = table.gain[p]
+        alone = roll(env_on(robot, alone_table, [0]), q[r : r + 1], v[r : r + 1], u[:, r : r + 1])
+        assert torch.allclose(batch[:, r], alone[:, 0], rtol=0, atol=1e-12), r
+    nominal = roll(PinocchioEnv(robot, len(of_row), 0.01, "rk4"), q, v, u)
+    assert not torch.allclose(batch, nominal, atol=1e-3)  # the plants are not the model
+
+
+def test_a_plant_model_scales_the_links_inertias_as_documented():
+    robot = acrobot()
+    table = table_of(robot, PlantConfig(mass=[2.0, 2.0], com=[0.5, 0.5], inertia=[3.0, 3.0]), 1)
+    model, nominal = table.plant_model(0), robot.model
+    for j in table.bodies:
+        a, b = model.inertias[j], nominal.inertias[j]
+        assert a.mass == pytest.approx(2 * b.mass)
+        assert np.allclose(a.lever, 0.5 * b.lever)
+        assert np.allclose(a.inertia, 6 * b.inertia)
+
+
+def test_the_latency_delays_the_command_by_exactly_k_periods():
+    """With latency k·dt the robot gets u_{t−k} (u* before): the nominal env driven by the
+    shifted commands gives the same states, bit for bit."""
+    robot = acrobot()
+    k, steps = 3, 25
+    table = table_of(robot, PlantConfig(latency=0.03), 2)
+    q, v = start(robot, 2)
+    u = torch.randn(steps, 2, robot.nu, generator=torch.Generator().manual_seed(2), dtype=F64)
+    delayed = roll(env_on(robot, table, [0, 1], latency=k), q, v, u)
+    shifted = torch.cat((torch.zeros(k, 2, robot.nu, dtype=F64), u[:-k]))
+    assert torch.equal(delayed, roll(PinocchioEnv(robot, 2, 0.01, "rk4"), q, v, shifted))
+    assert not torch.equal(delayed, roll(PinocchioEnv(robot, 2, 0.01, "rk4"), q, v, u))
+
+
+PPO = ("experiment=pendulum_ppo", "num_envs=2", "learner.rollout_steps=16",
+       "learner.minibatch_size=16", "learner.epochs=1", "sim_time=0.6", "num_seeds=2")  # fmt: skip
+NEUTRAL = ("robot.randomize.mass=[1,1]", "robot.randomize.com=[1,1]",
+           "robot.randomize.inertia=[1,1]", "robot.randomize.damping=[0,0]",
+           "robot.randomize.friction=[0,0]", "robot.randomize.gain=[1,1]")  # fmt: skip
+
+
+def test_plants_that_equal_the_model_give_todays_run_bit_for_bit():
+    """Every randomised parameter at its nominal value (the per-robot plant path: own models,
+    friction term, gains): the same log and weights as the run without randomisation."""
+    plain = train(train_config(*PPO))
+    neutral = train(train_config(*PPO, *NEUTRAL))
+    assert neutral.env.plants is not None and neutral.env._rows  # it took the plant path
+    assert torch.equal(plain.log, neutral.log)
+    for a, b in zip(plain.learner.params, neutral.learner.params):
+        assert torch.equal(a, b)
+
+
+def test_a_randomised_run_resumes_bit_for_bit():
+    cfg = train_config(*PPO, *RANDOM, "starts.mode=uniform", "checkpoint_every=25")
+    saved = []
+    full = train(cfg, on_checkpoint=lambda c: saved.append(copy.deepcopy(c)))
+    resumed = train(cfg, resume=saved[0])
+    assert saved[0]["plants"] is not None
+    assert torch.equal(full.log[25:], resumed.log[25:])
+    for a, b in zip(full.learner.params, resumed.learner.params):
+        assert torch.equal(a, b)
+    assert np.array_equal(full.env.plants.table.gain, resumed.env.plants.table.gain)
+
+
+def test_training_draws_each_robots_plant_anew_at_each_start_from_its_own_stream():
+    robot = make_robot(train_config("robot=pendulum", *RANDOM).robot)
+    cfg = train_config("robot=pendulum", *RANDOM).robot.randomize
+    two = training_plants(cfg, robot, [5, 6], 2, 0.01)
+    one = training_plants(cfg, robot, [6], 2, 0.01)
+    assert np.array_equal(two.table.gain[2:], one.table.gain)  # member 6's, in either batch
+    before = two.table.gain.copy()
+    two.restart(np.array([False, True, False, False]))
+    assert np.array_equal(two.table.gain[[0, 2, 3]], before[[0, 2, 3]])
+    assert not np.array_equal(two.table.gain[1], before[1])
+
+
+@pytest.mark.parametrize(
+    "field, value, needle",
+    [
+        ("mass", "[0,1.3]", "0 < low ≤ high"),
+        ("mass", "[1.3,0.7]", "0 < low ≤ high"),
+        ("inertia", "[-1,1]", "0 < low ≤ high"),
+        ("damping", "[-0.1,0]", "0 ≤ low ≤ high"),
+        ("latency", "-0.01", "whole number of periods"),
+        ("latency", "0.015", "whole number of periods"),
+        ("noise", "-1", "σ ≥ 0"),
+        ("links", "[nolink]", "bodies of the model"),
+    ],
+)
+def test_bad_plant_ranges_are_one_line_naming_the_field(field, value, needle):
+    cfg = train_config("robot=pendulum", f"robot.randomize.{field}={value}")
+    if field != "links":
+        with pytest.raises(ConfigError, match=needle) as err:
+            train(cfg)
+    else:
+        cfg = train_config("robot=pendulum", "robot.randomize.mass=[0.9,1.1]",
+                           f"robot.randomize.{field}={value}")  # fmt: skip
+        with pytest.raises(ConfigError, match=needle) as err:
+            train(cfg)
+    assert f"robot.randomize.{field}" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_a_robot_with_its_own_dynamics_refuses_per_robot_inertias_in_one_line():
+    cfg = train_config("experiment=leg_balance", "robot.randomize.mass=[0.7,1.3]")
+    with pytest.raises(ConfigError, match="steps its own dynamics") as err:
+        train(cfg)
+    assert "robot.randomize.mass" in str(err.value)
