@@ -104,10 +104,8 @@ class EvalConfig:
     summary.json: eval_starts_per_member."""
     perturb: PlantConfig = field(default_factory=PlantConfig)
     """Model errors of the test plants: each member's policy and the nominal LQR are also run
-    on ``perturb_plants`` plants drawn from these ranges (summary.json: basin_perturbed,
+    on ``perturb.plants`` plants drawn from these ranges (summary.json: basin_perturbed,
     basin_perturbed_lqr, basin_perturbed_vs_lqr; framework/control/robustness.py)."""
-    perturb_plants: int = 8
-    """Test plants per member, with ``perturb`` set."""
 
     def validate(self) -> None:
         """Refuse values the evaluation cannot use (the box is checked against the robot)."""
@@ -127,8 +125,6 @@ class EvalConfig:
             raise ConfigError("eval.starts_per_member", n, "null (auto) or an integer ≥ 1")
         if self.samples < 1:
             raise ConfigError("eval.samples", self.samples, "an integer ≥ 1")
-        if not (isinstance(self.perturb_plants, int) and self.perturb_plants >= 1):
-            raise ConfigError("eval.perturb_plants", self.perturb_plants, "an integer ≥ 1")
         if not all(math.isfinite(k) and k > 0 for k in self.kicks):
             raise ConfigError("eval.kicks", list(self.kicks), "finite numbers > 0 (rad/s)")
 

@@ -9,7 +9,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from framework.dynamics import INTEGRATORS
-from framework.plant_dynamics import PlantDynamics, Plants
+from framework.plant_dynamics import PlantDynamics, Plants, groups
 from framework.robot import Robot
 from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
@@ -60,11 +60,11 @@ class PinocchioEnv(EnvBase):
         """Each robot's plant, its pending commands and sensor noise; None: the model itself."""
         table = None if plants is None else plants.table
         if table is not None and (table.cfg.inertias or table.cfg.damping or table.cfg.friction):
-            self.dynamics = PlantDynamics(robot.model, batch_size, table, plants.plant_of_row,
-                                          parallel_threshold)  # fmt: skip
+            self.dynamics = PlantDynamics(robot.model, batch_size, plants, parallel_threshold)
         else:
             self.dynamics = robot.make_dynamics(batch_size, parallel_threshold)
         self._rows = isinstance(self.dynamics, PlantDynamics)
+        self._plant_robots: dict[int, tuple] = {}  # plant → (its model, the robot on it)
         model = robot.model
         self.nq, self.nv, self.nu = model.nq, model.nv, robot.nu
         self._dofs = robot.actuated_dofs
@@ -137,7 +137,7 @@ class PinocchioEnv(EnvBase):
         if external is not None:
             tau = tau + external
         if self.sensor_names:
-            self.last_sensors = robot.sensors(q, v, torch.from_numpy(tau))
+            self.last_sensors = self.read_sensors(q, v, torch.from_numpy(tau), rows)
         if self._rows:
             q, v = self.dynamics.step(q, v, tau, self.dt, self.integrator, self.substeps, rows)
         else:
@@ -146,6 +146,25 @@ class PinocchioEnv(EnvBase):
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
         return q, v, robot.reward(q, v) if reward else None, failed
+
+    def read_sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
+                     rows: np.ndarray | None = None) -> torch.Tensor:  # fmt: skip
+        """The robot's sensors at (q, v, τ) of ``rows``; on plants with their own inertias each
+        plant's rows are read by the robot on that plant (:meth:`Robot.for_plant`)."""
+        plants = self.plants
+        if plants is None or not plants.table.cfg.inertias:
+            return self.robot.sensors(q, v, tau)
+        which = plants.of(rows)
+        out = torch.empty(len(q), len(self.sensor_names), dtype=torch.float64)
+        for idx in groups(which):
+            p = int(which[idx[0]])
+            model = plants.table.plant_model(p)
+            held = self._plant_robots.get(p)
+            if held is None or held[0] is not model:
+                held = self._plant_robots[p] = (model, self.robot.for_plant(model))
+            i = torch.from_numpy(idx)
+            out[i] = held[1].sensors(q[i], v[i], tau[i])
+        return out
 
     def solver_misses(self) -> np.ndarray | None:
         """Each robot's contact solves that stopped short of their tolerance since the last
@@ -228,7 +247,7 @@ class PinocchioEnv(EnvBase):
         else:
             self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))
         if self.sensor_names:  # at a reset no torque has acted yet: the sensors under τ = 0
-            self.last_sensors = self.robot.sensors(self._q, self._v, torch.zeros_like(self._v))
+            self.last_sensors = self.read_sensors(self._q, self._v, torch.zeros_like(self._v))
         return self._state_td(self._q, self._v, torch.zeros(self.batch_size, dtype=torch.bool))
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:

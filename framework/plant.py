@@ -17,9 +17,12 @@ A plant is the nominal model with:
   its first k periods after a start, the equilibrium's u*;
 - **sensor noise**: the controller sees x + σ ε, ε ~ N(0, I) per observation entry.
 
-Every draw of robot r comes from its own generator (:func:`row_generators`, or a member's
-evaluation stream), so a plant does not depend on the batch it is drawn in. Training draws a
-robot's plant at every start; an evaluation draws each member's test plants once.
+The plants are a sample of ``plants`` drawn from ``seed``, shared by every member and run, as
+the evaluation's test starts are (``eval.seed``): an evaluation tests every controller on each of
+them (``eval.perturb``); in training (``robot.randomize``) each robot takes one of them at each
+of its starts, picked from its own stream (so a member does not depend on its batch). Robots on
+one plant step in one batched call. ``plants: null`` (training only) draws a new plant for each
+start instead, from the robot's own stream: exact, at one ABA call per robot.
 """
 
 from __future__ import annotations
@@ -32,9 +35,11 @@ import pinocchio as pin
 import torch
 
 from framework.errors import ConfigError
+from framework.seeding import member_generator
 
-PLANT_STREAM, SENSOR_STREAM = 14, 15
-"""Stream numbers of the training plants and the sensor noise (framework/seeding.py)."""
+PLANT_STREAM, PICK_STREAM, SENSOR_STREAM = 14, 15, 16
+"""Stream numbers of the plants, a robot's picks among them and its sensor noise
+(framework/seeding.py)."""
 SCALES = ("mass", "com", "inertia", "gain")
 """The fields that scale a nominal value (a range of factors > 0)."""
 TORQUES = ("damping", "friction")
@@ -66,6 +71,11 @@ class PlantConfig:
     """Seconds from an observation to its command acting: a whole number of control periods."""
     noise: float = 0.0
     """σ of the Gaussian noise on every observation entry the controller sees (≥ 0)."""
+    plants: int | None = 16
+    """How many plants are drawn (from ``seed``): the evaluation's test plants, or the ones a
+    training robot picks from at each start; null (training only): a new plant at each start."""
+    seed: int = 0
+    """Seed of the plants: every member and run gets the same ones."""
 
     @property
     def active(self) -> bool:
@@ -96,6 +106,10 @@ class PlantConfig:
         noise = self.noise
         if not (isinstance(noise, int | float) and math.isfinite(noise) and noise >= 0):
             raise ConfigError(f"{prefix}.noise", noise, "a finite σ ≥ 0")
+        n, training = self.plants, prefix == "robot.randomize"
+        if not ((n is None and training) or (isinstance(n, int) and n >= 1)):
+            allowed = "an integer ≥ 1" + ", or null (a new plant per start)" * training
+            raise ConfigError(f"{prefix}.plants", n, allowed)
         massive = [j for j in range(1, model.njoints) if model.inertias[j].mass > 0]
         if self.links is None:
             return massive
@@ -108,6 +122,10 @@ class PlantConfig:
                                   f"their joint's name) with mass: {allowed}")  # fmt: skip
             bodies.append(names.index(link))
         return bodies
+
+    def bank(self) -> list[torch.Generator]:
+        """One generator per plant of the shared sample (``plants`` of them, from ``seed``)."""
+        return [member_generator(self.seed, PLANT_STREAM + 1000 * p) for p in range(self.plants)]
 
     def latency_steps(self, dt: float) -> int:
         """k: the latency in control periods."""

@@ -18,8 +18,14 @@ import torch
 
 from framework.dynamics import Dynamics
 from framework.errors import ConfigError
-from framework.plant import PLANT_STREAM, SENSOR_STREAM, PlantConfig, PlantTable, friction_torque
-from framework.robot import Robot
+from framework.plant import (
+    PICK_STREAM,
+    PLANT_STREAM,
+    SENSOR_STREAM,
+    PlantConfig,
+    PlantTable,
+    friction_torque,
+)
 from framework.seeding import NoiseTable
 from framework.starts import row_generators
 
@@ -28,24 +34,31 @@ GROUP_PARALLEL = 16
 against ~4 µs a robot: at 16 rows the call costs 1.2× the robot's share)."""
 
 
+def groups(plants: np.ndarray) -> list[np.ndarray]:
+    """The row indices of each plant in ``plants`` [n] (ascending plant, rows in order)."""
+    if len(plants) and plants.min() == plants.max():
+        return [np.arange(len(plants))]
+    order = np.argsort(plants, kind="stable")
+    return np.split(order, np.flatnonzero(np.diff(plants[order])) + 1)
+
+
 class PlantDynamics(Dynamics):
     """ẍ = ABA_r(q, v, Sᵀ(g u) + τ_f(v)) of B robots, row r on its own plant (module doc).
 
     Args:
         model: the nominal model.
         batch_size: B.
-        table: the plants.
-        plant_of_row: [B] the plant each row steps.
+        plants: the env's :class:`Plants` (which plant each row steps, as it changes).
     """
 
-    def __init__(self, model: pin.Model, batch_size: int, table: PlantTable,
-                 plant_of_row: np.ndarray, parallel_threshold: int = 64):  # fmt: skip
+    def __init__(self, model: pin.Model, batch_size: int, plants: Plants,
+                 parallel_threshold: int = 64):  # fmt: skip
         super().__init__(model, batch_size, parallel_threshold)
-        self.table, self.plant_of_row = table, np.asarray(plant_of_row, dtype=np.int64)
+        self.plants, self.table = plants, plants.table
         self.rows: np.ndarray | None = None
         """The rows being stepped (a closed loop may step only its live robots); None: all."""
         self._cache: dict[int, tuple] = {}  # plant → (its model, a data, its pool or None)
-        cfg = table.cfg
+        cfg = self.table.cfg
         self._friction = cfg.damping is not None or cfg.friction is not None
 
     def step(self, q, v, tau, dt, integrator="rk4", substeps=1, rows=None):
@@ -58,7 +71,7 @@ class PlantDynamics(Dynamics):
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """Each row's ABA on its plant, τ plus the plant's friction torque."""
-        plants = self.plant_of_row if self.rows is None else self.plant_of_row[self.rows]
+        plants = self.plants.of(self.rows)
         t = self.table
         if self._friction:
             v_c = t.cfg.friction_velocity
@@ -66,9 +79,7 @@ class PlantDynamics(Dynamics):
         if not t.cfg.inertias:
             return super().acceleration(q, v, tau)
         a = np.empty_like(v)
-        order = np.argsort(plants, kind="stable")
-        cuts = np.flatnonzero(np.diff(plants[order])) + 1
-        for idx in np.split(order, cuts):
+        for idx in groups(plants):
             model, data, pool = self._plant(int(plants[idx[0]]), len(idx))
             if pool is not None:
                 out = np.empty((len(idx), self.model.nv))
@@ -100,14 +111,18 @@ class Plants:
         u_start: [nu] the command a robot gets in its first k periods after a start.
         noise_generators: one per row, for the sensor noise (used if the noise σ > 0).
         obs_dim: the observation's size.
-        redraw: draw a row's plant anew at each of its starts (training); else keep it.
+        picks: one generator per row: at each of its starts the row picks one of the table's
+            plants from it (training on a sample of plants).
+        redraw: at each of its starts the row's own plant (``plant_of_row`` = its index) is
+            drawn anew (training with ``plants: null``).
     """
 
     def __init__(self, table: PlantTable, plant_of_row: np.ndarray, latency: int,
                  u_start: np.ndarray, noise_generators: list[torch.Generator], obs_dim: int,
-                 redraw: bool):  # fmt: skip
-        self.table, self.redraw = table, redraw
-        self.plant_of_row = np.asarray(plant_of_row, dtype=np.int64)
+                 picks: list[torch.Generator] | None = None, redraw: bool = False):  # fmt: skip
+        self.table, self.picks, self.redraw = table, picks, redraw
+        self.plant_of_row = np.array(plant_of_row, dtype=np.int64)
+        """[B] the plant each row steps."""
         b = len(self.plant_of_row)
         self.latency, self.u_start = int(latency), np.asarray(u_start, dtype=np.float64)
         self.pending = np.broadcast_to(self.u_start, (b, self.latency, len(self.u_start))).copy()
@@ -117,6 +132,17 @@ class Plants:
         self._eps = None if self.noise is None else self.noise.next()
         """The sensor noise ε [B, d] of the current period: every observation until the next
         command reads it (so a re-initialised robot's or a resumed run's is the same)."""
+        if picks is not None:
+            self._pick(np.arange(b))
+
+    def of(self, rows: np.ndarray | None = None) -> np.ndarray:
+        """The plants of ``rows`` (None: every row's)."""
+        return self.plant_of_row if rows is None else self.plant_of_row[rows]
+
+    def _pick(self, rows: np.ndarray) -> None:
+        n = len(self.table)
+        for r in rows.tolist():
+            self.plant_of_row[r] = int(torch.randint(n, (1,), generator=self.picks[r]))
 
     @property
     def gains(self) -> bool:
@@ -137,8 +163,7 @@ class Plants:
             self.pending[sel] = queue
             u = acting
         if self.gains:
-            plants = self.plant_of_row if rows is None else self.plant_of_row[rows]
-            u = u * self.table.gain[plants]
+            u = u * self.table.gain[self.of(rows)]
         return u
 
     def sense(self, obs: torch.Tensor) -> torch.Tensor:
@@ -148,17 +173,21 @@ class Plants:
         return obs + self.sigma * self._eps
 
     def restart(self, mask: np.ndarray | None = None) -> None:
-        """Rows in ``mask`` (None: all) start again: their pending commands are u*, and (while
-        training) their plants are drawn anew."""
+        """Rows in ``mask`` (None: all) start again: their pending commands are u*, and (in
+        training) they pick a plant, or their own is drawn anew."""
         rows = np.arange(len(self.plant_of_row)) if mask is None else np.flatnonzero(mask)
         if self.latency:
             self.pending[rows] = self.u_start
-        if self.redraw and len(rows):
+        if self.picks is not None:
+            self._pick(rows)
+        elif self.redraw and len(rows):
             self.table.draw(self.plant_of_row[rows])
 
     def state_dict(self) -> dict:
-        """The plants, the pending commands and the noise's state (resume bit for bit)."""
+        """The plants, each row's, its pending commands, the picks' and the noise's state."""
         return {"table": self.table.state_dict(), "pending": torch.tensor(self.pending),
+                "plant_of_row": torch.tensor(self.plant_of_row),
+                "picks": [g.get_state() for g in self.picks or []],
                 "noise": None if self.noise is None else self.noise.get_extra_state(),
                 "eps": None if self._eps is None else self._eps.clone()}  # fmt: skip
 
@@ -166,19 +195,22 @@ class Plants:
         """Inverse of :meth:`state_dict`."""
         self.table.load_state_dict(state["table"])
         self.pending[...] = state["pending"].numpy()
+        self.plant_of_row[...] = state["plant_of_row"].numpy()
+        for g, st in zip(self.picks or [], state["picks"]):
+            g.set_state(st)
         if self.noise is not None:
             self.noise.set_extra_state(state["noise"])
             self._eps = state["eps"].clone()
 
 
 def check_plant(cfg: PlantConfig, prefix: str, robot, dt: float) -> list[int]:
-    """:meth:`PlantConfig.validate`, and refuse per-robot dynamics on a robot that steps its own
-    (a contact model, a stepper with its own sensors): the bodies whose inertias are drawn."""
+    """:meth:`PlantConfig.validate`, and refuse per-robot dynamics on a robot whose stepper is
+    not ABA (:attr:`Robot.plant_dynamics`: a contact model): the bodies whose inertias are drawn."""
     bodies = cfg.validate(prefix, robot.model, dt)
-    if type(robot).make_dynamics is not Robot.make_dynamics:
+    if not robot.plant_dynamics:
         for name in ("mass", "com", "inertia", "damping", "friction"):
             if getattr(cfg, name) is not None:
-                why = f"{robot.cfg.name} steps its own dynamics, with no per-robot plant yet"
+                why = f"{robot.cfg.name} steps its own dynamics (not ABA), with no per-robot plant"
                 raise ConfigError(f"{prefix}.{name}", list(getattr(cfg, name)),
                                   f"null ({why}; latency, gain and noise apply)")  # fmt: skip
     return bodies
@@ -196,14 +228,18 @@ def start_command(robot) -> np.ndarray:
 
 def training_plants(cfg: PlantConfig, robot, seeds: list[int], num_envs: int,
                     dt: float) -> Plants | None:  # fmt: skip
-    """``robot.randomize``: row b·K + j's plant drawn at each of its starts from its own stream
-    (member b's robot j), its sensor noise from another; None if nothing is randomised."""
+    """``robot.randomize``: at each of its starts, row b·K + j (member b's robot j) picks one
+    of the ``plants`` shared plants from its own stream, or (``plants: null``) draws its own anew
+    from it; its sensor noise comes from another of its streams. None if nothing is randomised."""
+    bodies = check_plant(cfg, "robot.randomize", robot, dt)  # refused even where unused
     if not cfg.active:
         return None
-    bodies = check_plant(cfg, "robot.randomize", robot, dt)
-    table = PlantTable(cfg, robot.model, bodies, robot.actuated_dofs,
-                       row_generators(seeds, num_envs, PLANT_STREAM))  # fmt: skip
+    own = cfg.plants is None
+    gens = row_generators(seeds, num_envs, PLANT_STREAM) if own else cfg.bank()
+    table = PlantTable(cfg, robot.model, bodies, robot.actuated_dofs, gens)
     obs = robot.observation(*[x[None] for x in robot.initial_state()])
     noise = row_generators(seeds, num_envs, SENSOR_STREAM) if cfg.noise else []
-    return Plants(table, np.arange(len(table)), cfg.latency_steps(dt), start_command(robot),
-                  noise, obs.shape[-1], redraw=True)  # fmt: skip
+    picks = None if own else row_generators(seeds, num_envs, PICK_STREAM)
+    rows = len(seeds) * num_envs
+    return Plants(table, np.arange(rows) if own else np.zeros(rows), cfg.latency_steps(dt),
+                  start_command(robot), noise, obs.shape[-1], picks, redraw=own)  # fmt: skip

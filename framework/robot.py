@@ -8,6 +8,7 @@ re-initial states, the reward and the failure predicate; all work on batched ten
 
 from __future__ import annotations
 
+import copy
 from dataclasses import dataclass, field
 from pathlib import Path
 from xml.etree import ElementTree
@@ -255,6 +256,19 @@ class Robot:
         the integrators) by default. A robot with contacts returns its own object with the same
         ``step(q, v, tau, dt, integrator, substeps) -> (q', v')`` method."""
         return Dynamics(self.model, batch_size, parallel_threshold)
+
+    plant_dynamics: bool = True
+    """Whether ABA on each robot's own model (framework/plant_dynamics.py) steps this robot, so
+    that its link inertias and joint friction may differ per robot (``robot.randomize``,
+    ``eval.perturb``); False for a robot with its own stepper (a contact model)."""
+
+    def for_plant(self, model: pin.Model) -> Robot:
+        """This robot on a plant's ``model`` (its inertias changed), for the sensors the env
+        reads on that plant: by default a shallow copy reading ``model``. A robot whose
+        sensors keep the model's inertias elsewhere rebuilds them."""
+        other = copy.copy(self)
+        other.model = model
+        return other
 
     package_dirs: list[str] | None = None
     """Folders searched for ``package://`` meshes of ``cfg.urdf``; None: the URDF's folder and

@@ -157,8 +157,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         # here, before training (pinrl-train also checks the horizon, control/horizon.py)
         check_evaluation_size(cfg.eval, robot, b + 1)
         test_starts(cfg.eval, robot)
-        if cfg.eval.perturb.active:
-            check_plant(cfg.eval.perturb, "eval.perturb", robot, e.dt)
+        check_plant(cfg.eval.perturb, "eval.perturb", robot, e.dt)
     plants = training_plants(cfg.robot.randomize, robot, seeds, k, e.dt)
     env = PinocchioEnv(
         robot, b * k, e.dt, e.integrator, e.substeps, e.parallel_threshold, e.max_acceleration,

@@ -24,6 +24,7 @@ the ground plane, 7.9 cm to the side (no contact is modelled there).
 
 from __future__ import annotations
 
+import copy
 import math
 
 import numpy as np
@@ -105,6 +106,18 @@ class LegBalance(Robot):
         """The ground's wrench on the foot at (q, v, a) (:class:`GroundWrench`)."""
         self._pools: dict[int, pin.ModelPool] = {}  # threads → the chain's pool
         self._last_aba: tuple | None = None  # (key(q, v, τ), a) of the last batched sensors
+
+    def for_plant(self, model: pin.Model) -> LegBalance:
+        """This leg on a plant's ``model`` (framework/plant.py), for its sensors: the CoM and
+        the ground's wrench from the plant's inertias, and their ABA (the failure and reward
+        keep the nominal CoM: a bound on the joint angles)."""
+        other = copy.copy(self)
+        other.model, other._data = model, model.createData()
+        axes = [joint_axis(j) for j in model.joints[1:]]
+        other.kinematics = ChainKinematics(model, axes, self.foot.mass, self.foot.lever)
+        other.ground_wrench = GroundWrench(model, axes, other.kinematics.basis, self.foot)
+        other._pools, other._cache, other._start_cache, other._last_aba = {}, None, None, None
+        return other
 
     def make_dynamics(self, batch_size: int, parallel_threshold: int = 64) -> Dynamics:
         """:class:`Dynamics`; parallel, one whose ABA at the sensors' last (q, v, τ) is theirs."""

@@ -116,6 +116,7 @@ class LegStand(Robot):
 
     config_class = LegStandConfig
     linearizable = False  # its dynamics are the contact solver's, not the model's ABA
+    plant_dynamics = False  # nor may its bodies' inertias differ per robot (no per-robot solver)
 
     def __init__(self, cfg: LegStandConfig):
         if cfg.base not in BASES:

@@ -18,6 +18,8 @@ def describe(perturb: dict) -> str:
     """A short line of the ranges (``eval_perturb`` of summary.json)."""
     parts = []
     for name, value in perturb.items():
+        if name in ("plants", "seed"):
+            continue
         if isinstance(value, list):
             parts.append(f"{name} [{value[0]:.3g}, {value[1]:.3g}]")
         elif name != "links":
@@ -46,7 +48,7 @@ def robustness_figure(rows: list[dict], out: Path) -> None:
     ax.set_ylim(-0.02, 1.02)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    ax.set_title(f"basin on perturbed plants ({rows[0]['eval_perturb_plants']} per member)")
+    ax.set_title(f"basin on {rows[0]['eval_perturb']['plants']} perturbed plants per scale")
     fig.tight_layout()
     atomic_write(out, lambda p: fig.savefig(p, format="png", dpi=110))
     plt.close(fig)

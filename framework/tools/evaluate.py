@@ -8,7 +8,7 @@ and ``basin.png`` into ``--out`` (default ``RUN/eval``); eval.json last, so a fo
 complete. A directory that is not a finished run gets one line and nothing is written.
 
 ``--perturb FIELD=VALUE …`` (the fields of ``eval.perturb``, framework/plant.py) also runs every
-member and the nominal LQR on ``--plants`` perturbed plants per member
+member and the nominal LQR on ``--plants`` perturbed test plants
 (:mod:`framework.control.robustness`); ``--scales`` repeats that with the ranges' deviations
 from the nominal model scaled (0: the model itself) and draws ``robustness.png``. eval.json's
 ``perturbed`` lists each scale's fields; the run's own ``eval.perturb`` is used without
@@ -76,7 +76,7 @@ def parser() -> CommandParser:
         metavar="FIELD=VALUE",
         help="test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01",
     )
-    p.add_argument("--plants", type=int, help="perturbed test plants per member (default 8)")
+    p.add_argument("--plants", type=int, help="perturbed test plants (default 16)")
     p.add_argument(
         "--scales",
         type=float,
@@ -124,7 +124,7 @@ def eval_config(run, args):
     given = {f: getattr(args, f) for f in OPTIONS if getattr(args, f) is not None}
     given["perturb"] = perturb_config(run.cfg.eval.perturb, args.perturb)
     if args.plants is not None:
-        given["perturb_plants"] = args.plants
+        given["perturb"] = dataclasses.replace(given["perturb"], plants=args.plants)
     cfg = dataclasses.replace(run.cfg.eval, **given)
     try:
         cfg.validate()
@@ -203,8 +203,12 @@ def _main(argv: list[str] | None) -> int:
 def usage(exc: ConfigError) -> UsageError:
     """A config error of the evaluation as the option that set the field."""
     name = exc.field.removeprefix("eval.")
-    option = f"--perturb {name.removeprefix('perturb.')}" if name.startswith("perturb.") else (
-        OPTIONS.get(name, "--plants" if name == "perturb_plants" else exc.field))  # fmt: skip
+    if name == "perturb.plants":
+        option = "--plants"
+    elif name.startswith("perturb."):
+        option = f"--perturb {name.removeprefix('perturb.')}"
+    else:
+        option = OPTIONS.get(name, exc.field)
     return UsageError(f"{option}={exc.value!r} is invalid; allowed: {exc.allowed}")
 
 

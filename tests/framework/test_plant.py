@@ -138,9 +138,28 @@ def test_a_randomised_run_resumes_bit_for_bit():
     assert np.array_equal(full.env.plants.table.gain, resumed.env.plants.table.gain)
 
 
-def test_training_draws_each_robots_plant_anew_at_each_start_from_its_own_stream():
-    robot = make_robot(train_config("robot=pendulum", *RANDOM).robot)
+def test_training_robots_pick_shared_plants_at_each_start_from_their_own_streams():
+    """The plants are one sample from robot.randomize.seed; row r picks among them at each of
+    its starts from its member's stream: member 6's picks are the same alone as beside 5."""
     cfg = train_config("robot=pendulum", *RANDOM).robot.randomize
+    robot = make_robot(train_config("robot=pendulum", *RANDOM).robot)
+    two = training_plants(cfg, robot, [5, 6], 2, 0.01)
+    one = training_plants(cfg, robot, [6], 2, 0.01)
+    assert len(two.table) == cfg.plants and np.array_equal(two.table.gain, one.table.gain)
+    picks = [two.of().copy()]
+    for _ in range(20):
+        two.restart(np.array([False, False, True, False]))
+        one.restart(np.array([True, False]))
+        assert np.array_equal(two.of()[2:], one.of())
+        picks.append(two.of().copy())
+    picks = np.stack(picks)
+    assert (picks[:, [0, 1, 3]] == picks[0, [0, 1, 3]]).all()  # only row 2 started again
+    assert len(set(picks[:, 2].tolist())) > 5  # and it picked among the 16 plants
+
+
+def test_with_plants_null_each_start_draws_the_robots_own_plant():
+    cfg = train_config("robot=pendulum", *RANDOM, "robot.randomize.plants=null").robot.randomize
+    robot = make_robot(train_config("robot=pendulum").robot)
     two = training_plants(cfg, robot, [5, 6], 2, 0.01)
     one = training_plants(cfg, robot, [6], 2, 0.01)
     assert np.array_equal(two.table.gain[2:], one.table.gain)  # member 6's, in either batch
@@ -160,6 +179,7 @@ def test_training_draws_each_robots_plant_anew_at_each_start_from_its_own_stream
         ("latency", "-0.01", "whole number of periods"),
         ("latency", "0.015", "whole number of periods"),
         ("noise", "-1", "σ ≥ 0"),
+        ("plants", "0", "an integer ≥ 1, or null"),
         ("links", "[nolink]", "bodies of the model"),
     ],
 )
@@ -176,8 +196,31 @@ def test_bad_plant_ranges_are_one_line_naming_the_field(field, value, needle):
     assert f"robot.randomize.{field}" in str(err.value) and "\n" not in str(err.value)
 
 
-def test_a_robot_with_its_own_dynamics_refuses_per_robot_inertias_in_one_line():
-    cfg = train_config("experiment=leg_balance", "robot.randomize.mass=[0.7,1.3]")
+def test_a_contact_robot_refuses_per_robot_inertias_in_one_line():
+    cfg = train_config("experiment=leg_stand", "robot.randomize.mass=[0.7,1.3]")
     with pytest.raises(ConfigError, match="steps its own dynamics") as err:
         train(cfg)
-    assert "robot.randomize.mass" in str(err.value)
+    assert "robot.randomize.mass" in str(err.value) and "\n" not in str(err.value)
+
+
+def test_leg_balance_reads_its_sensors_on_each_robots_own_plant():
+    """The ZMP and ground force come from each robot's plant (its masses in the ground's
+    wrench and the ABA), as the leg on that plant alone reads them; at factor 1, the model's."""
+    robot = make_robot(train_config("experiment=leg_balance").robot)
+    table = table_of(robot, PlantConfig(mass=[0.6, 1.4]), 2)
+    q = torch.from_numpy(robot.q_up).expand(4, -1).clone() + 0.01
+    v = torch.full((4, robot.model.nv), 0.05, dtype=F64)
+    u = torch.from_numpy(robot.equilibrium()[2]).expand(4, -1).clone()
+    env = env_on(robot, table, [0, 0, 1, 1])
+    env.transition(q, v, u, reward=False)
+    for r, p in enumerate([0, 0, 1, 1]):
+        alone = robot.for_plant(table.plant_model(p)).sensors(
+            q[r : r + 1], v[r : r + 1], u[r : r + 1]
+        )
+        # alone pin.aba (Pinocchio's LOCAL ABA), in the batch abaInParallel (WORLD): to rounding
+        assert torch.allclose(env.last_sensors[r], alone[0], rtol=1e-10, atol=1e-12)
+    assert not torch.allclose(env.last_sensors[0], env.last_sensors[2], atol=1e-6)
+    unit = table_of(robot, PlantConfig(mass=[1.0, 1.0]), 1)
+    same = env_on(robot, unit, [0, 0, 0, 0])
+    same.transition(q, v, u, reward=False)
+    assert torch.allclose(same.last_sensors, robot.sensors(q, v, u), rtol=1e-10, atol=1e-12)

@@ -30,29 +30,30 @@ def learner_for(seeds: int, first: int, limits: list[float]):
 
 def test_at_scale_zero_the_perturbed_basin_is_the_nominal_one():
     env, learner = learner_for(2, 0, [0.12, 0.2])
-    cfg = EvalConfig(**BOX, perturb=scaled(WIDE, 0.0), perturb_plants=2)
+    cfg = EvalConfig(**BOX, perturb=dataclasses.replace(scaled(WIDE, 0.0), plants=2))
     nominal = evaluate(env, learner, cfg)
     out = perturbed_basin(env, learner, cfg).summary()
     assert out["basin_perturbed"] == nominal.basin.tolist()
-    assert out["basin_perturbed_lqr"] == [nominal.basin_lqr] * 2
+    assert out["basin_perturbed_lqr"] == nominal.basin_lqr
 
 
-def test_mismatched_plants_cost_the_hand_built_controller_starts_and_are_each_members_own():
+def test_mismatched_plants_cost_the_hand_built_controller_starts_alike_alone_and_in_a_batch():
     """The wide plants (masses ±40 %, friction, weaker actuators, 2 periods late, noisy) lose
-    starts the nominal model holds; member 1's plants, noise and basin are the same alone."""
+    starts the nominal model holds; member 1's test (plants, noise) is the same alone."""
     env, learner = learner_for(2, 0, [0.12, 0.2])
-    cfg = EvalConfig(**BOX, perturb=WIDE, perturb_plants=3)
+    cfg = EvalConfig(**BOX, perturb=dataclasses.replace(WIDE, plants=3))
     batch = perturbed_basin(env, learner, cfg)
     nominal = evaluate(env, learner, cfg)
-    assert batch.held.shape == (3, 2)
+    assert batch.held.shape == (3, 2) and batch.held_reference.shape == (3,)
     assert (batch.held.mean(0) < nominal.basin).all()
+    assert batch.held_reference.mean() < nominal.basin_lqr
     env1, alone = learner_for(1, 1, [0.2])
     one = perturbed_basin(env1, alone, cfg)
     assert one.held[:, 0].tolist() == batch.held[:, 1].tolist()
-    assert one.held_reference[:, 0].tolist() == batch.held_reference[:, 1].tolist()
+    assert one.held_reference.tolist() == batch.held_reference.tolist()
     s = batch.summary()
-    assert s["eval_perturb"]["latency"] == 0.02 and s["eval_perturb_plants"] == 3
-    ratio = [a / b for a, b in zip(s["basin_perturbed"], s["basin_perturbed_lqr"])]
+    assert s["eval_perturb"]["latency"] == 0.02 and s["eval_perturb"]["plants"] == 3
+    ratio = [a / s["basin_perturbed_lqr"] for a in s["basin_perturbed"]]
     assert s["basin_perturbed_vs_lqr"] == pytest.approx(ratio)
 
 
@@ -82,7 +83,7 @@ def test_pinrl_eval_perturb_writes_each_scale_and_the_figure(finished, tmp_path)
     e = json.loads((out / "eval.json").read_text())
     assert [r["perturb_scale"] for r in e["perturbed"]] == [0.0, 1.0]
     assert e["perturbed"][0]["basin_perturbed"] == e["basin"]  # scale 0: the nominal model
-    assert e["eval_perturb"] == {"mass": [0.8, 1.2], "latency": 0.01}
+    assert e["eval_perturb"] == {"mass": [0.8, 1.2], "latency": 0.01, "plants": 2, "seed": 0}
     assert e["basin_perturbed"] == e["perturbed"][1]["basin_perturbed"]
     assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
     assert "perturbed × 1 (mass [0.8, 1.2], latency 0.01)" in proc.stdout
@@ -97,7 +98,7 @@ def test_pinrl_eval_perturb_writes_each_scale_and_the_figure(finished, tmp_path)
         (["--perturb", "latency=0.005"], "--perturb latency=0.005 is invalid; allowed: a whole"),
         (["--perturb", "links=elbow", "mass=0.9,1"], "--perturb links=['elbow'] is invalid"),
         (["--scales", "1"], "--scales is invalid without --perturb"),
-        (["--perturb", "noise=0.1", "--plants", "0"], "--plants=0 is invalid; allowed: an integer"),
+        (["--perturb", "noise=0.1", "--plants", "0"], "--plants=0 is invalid; allowed: an integ"),
         (["--perturb", "noise=x"], "--perturb 'noise=x' is invalid; allowed: numbers"),
     ],
 )
