@@ -154,17 +154,22 @@ class PinocchioEnv(EnvBase):
         plants = self.plants
         if plants is None or not plants.table.cfg.inertias:
             return self.robot.sensors(q, v, tau)
-        which = plants.of(rows)
+        order, runs = groups(plants.of(rows))
+        if order is not None:  # each plant's rows one block
+            perm = torch.from_numpy(order)
+            q, v, tau = q[perm], v[perm], tau[perm]
         out = torch.empty(len(q), len(self.sensor_names), dtype=torch.float64)
-        for idx in groups(which):
-            p = int(which[idx[0]])
+        for p, lo, hi in runs:
             model = plants.table.plant_model(p)
             held = self._plant_robots.get(p)
             if held is None or held[0] is not model:
                 held = self._plant_robots[p] = (model, self.robot.for_plant(model))
-            i = torch.from_numpy(idx)
-            out[i] = held[1].sensors(q[i], v[i], tau[i])
-        return out
+            out[lo:hi] = held[1].sensors(q[lo:hi], v[lo:hi], tau[lo:hi])
+        if order is None:
+            return out
+        unsorted = torch.empty_like(out)
+        unsorted[perm] = out
+        return unsorted
 
     def solver_misses(self) -> np.ndarray | None:
         """Each robot's contact solves that stopped short of their tolerance since the last

@@ -34,12 +34,19 @@ GROUP_PARALLEL = 16
 against ~4 µs a robot: at 16 rows the call costs 1.2× the robot's share)."""
 
 
-def groups(plants: np.ndarray) -> list[np.ndarray]:
-    """The row indices of each plant in ``plants`` [n] (ascending plant, rows in order)."""
-    if len(plants) and plants.min() == plants.max():
-        return [np.arange(len(plants))]
+def groups(plants: np.ndarray) -> tuple[np.ndarray | None, list[tuple[int, int, int]]]:
+    """(order, [(plant, lo, hi), …]): the rows sorted by plant (``order``, None where they
+    already are), and each plant's run lo:hi of the sorted rows; so each plant's rows are one
+    contiguous block, gathered once and stepped without copies."""
+    if len(plants) == 0:
+        return None, []
+    if plants.min() == plants.max():
+        return None, [(int(plants[0]), 0, len(plants))]
     order = np.argsort(plants, kind="stable")
-    return np.split(order, np.flatnonzero(np.diff(plants[order])) + 1)
+    ranked = plants[order]
+    cuts = [0, *(np.flatnonzero(np.diff(ranked)) + 1).tolist(), len(plants)]
+    runs = [(int(ranked[lo]), lo, hi) for lo, hi in zip(cuts[:-1], cuts[1:])]
+    return (None if (np.diff(order) == 1).all() else order), runs
 
 
 class PlantDynamics(Dynamics):
@@ -78,17 +85,22 @@ class PlantDynamics(Dynamics):
             tau = tau + friction_torque(v, t.damping[plants], t.friction[plants], v_c)
         if not t.cfg.inertias:
             return super().acceleration(q, v, tau)
+        order, runs = groups(plants)
+        if order is not None:  # each plant's rows one block: one gather, one scatter
+            q, v, tau = q[order], v[order], tau[order]
         a = np.empty_like(v)
-        for idx in groups(plants):
-            model, data, pool = self._plant(int(plants[idx[0]]), len(idx))
+        for p, lo, hi in runs:
+            model, data, pool = self._plant(p, hi - lo)
             if pool is not None:
-                out = np.empty((len(idx), self.model.nv))
-                pin.abaInParallel(1, pool, q[idx].T, v[idx].T, tau[idx].T, out.T)
-                a[idx] = out
+                pin.abaInParallel(1, pool, q[lo:hi].T, v[lo:hi].T, tau[lo:hi].T, a[lo:hi].T)
             else:
-                for i in idx.tolist():
+                for i in range(lo, hi):
                     a[i] = pin.aba(model, data, q[i], v[i], tau[i])
-        return a
+        if order is None:
+            return a
+        out = np.empty_like(a)
+        out[order] = a
+        return out
 
     def _plant(self, p: int, rows: int) -> tuple:
         """(model, data, pool or None) of plant p, rebuilt after the plant is drawn anew."""

@@ -328,6 +328,8 @@ def _main(argv: list[str] | None) -> int | None:
         help="robots for env stepping (leg_stand: the foot on the batched contact solver; "
         "with leg_balance, a table of their ratio)",
     )
+    p.add_argument("--plant-robots", default="pendulum,leg_balance",
+                   help="robots of the randomised-plant table (empty: none)")  # fmt: skip
     p.add_argument("--repeat", type=int, default=3, help="timings per row; the best is kept")
     p.add_argument("--learner-steps", type=positive_int, default=128,
                    help="control steps per learner timing (PPO updates every 64)")  # fmt: skip
@@ -382,6 +384,9 @@ def _main(argv: list[str] | None) -> int | None:
         "| --- | ---: | ---: | ---: | ---: | ---: | ---: |",
     ]
     robots = args.env_robots.split(",")
+    for r in [*robots, *(x for x in args.plant_robots.split(",") if x)]:
+        if r not in ROBOTS.names():
+            raise UsageError(f"--env-robots={r!r} is unknown; allowed: {', '.join(ROBOTS.names())}")
     if unknown := [r for r in robots if r not in ROBOTS.names()]:
         allowed = ", ".join(ROBOTS.names())
         raise UsageError(f"--env-robots={unknown[0]!r} is unknown; allowed: {allowed}")
@@ -407,6 +412,12 @@ def _main(argv: list[str] | None) -> int | None:
             )
     if {"leg_stand", "leg_balance"} <= set(robots):
         lines += ["", *contact_table(results, args.env_batches, args.env_steps, args.repeat)]
+    if plant_robots := [r for r in args.plant_robots.split(",") if r]:
+        from framework.tools.bench_plants import plant_table
+
+        b = max(args.env_batches)
+        steps = max(2, args.env_steps // max(1, b // 1024))
+        lines += ["", *plant_table(results, plant_robots, b, steps, args.repeat)]
     if not args.no_runs:
         from framework.tools.bench_stages import stage_table
 
