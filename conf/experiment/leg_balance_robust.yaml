@@ -5,7 +5,6 @@
 # Why each value: docs/guides/presets.md#leg_balance_robust
 defaults:
   - leg_balance
-  - _self_
 
 robot:
   randomize:

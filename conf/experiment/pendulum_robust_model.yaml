@@ -4,7 +4,6 @@
 # Why each value: docs/guides/presets.md#pendulum_robust_model
 defaults:
   - pendulum_ppo
-  - _self_
 
 robot:
   randomize:

@@ -13,6 +13,10 @@ to the effort limit) in the chosen format. The controller comes from the learner
 The policy is a :class:`~framework.learner.ExportedPolicy`: C needs its own ``c_sources``,
 TorchScript and ONNX only the module.
 
+``--check`` (C only) compiles the export and runs it alone in the closed loop beside the torch
+policy, on the model and, with ``--perturb FIELD=VALUE …`` or the run's ``eval.perturb``, on
+perturbed plants (:mod:`framework.tools.export_check`); it writes ``check.json``.
+
 Every file is written under a temporary name and renamed when all are complete; bad input
 prints one line ``pinrl-export: error: …`` and exits with status 2, writing nothing.
 """
@@ -20,6 +24,9 @@ prints one line ``pinrl-export: error: …`` and exits with status 2, writing no
 from __future__ import annotations
 
 import argparse
+import dataclasses
+import json
+import shutil
 import sys
 import warnings
 from pathlib import Path
@@ -27,7 +34,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from framework.atomic import commit
+from framework.atomic import atomic_write, commit
 from framework.control.c_source import ExportInfo
 from framework.errors import ConfigError
 from framework.learner import ExportedPolicy
@@ -201,6 +208,18 @@ def parser() -> argparse.ArgumentParser:
         help="output directory (default: <run dir>/export, or export_member<i>)",
     )
     p.add_argument("--member", type=int, default=0, help="batch member to export (default 0)")
+    p.add_argument(
+        "--check",
+        action="store_true",
+        help="compile the C and run it in the closed loop beside the torch policy",
+    )
+    p.add_argument(
+        "--perturb",
+        nargs="+",
+        metavar="FIELD=VALUE",
+        help="with --check: also on perturbed plants (pinrl-eval's --perturb)",
+    )
+    p.add_argument("--plants", type=int, help="with --perturb: test plants (default 16)")
     return p
 
 
@@ -220,13 +239,55 @@ def _main(argv: list[str] | None) -> int:
     out = args.out or default_out(run.run_dir, member)
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
+    perturb = check_options(run, args)
     paths = export(run, args.format, out, member)
     names = ", ".join(p.name for p in paths)
     print(
         f"{PROG}: {run.cfg.robot.name} seed {run.seed_of(member)} (member {member}) "
         f"as {args.format} → {out}/ ({names})"
     )
+    if args.check:
+        from framework.tools.export_check import check
+
+        report = check(run, member, out, perturb)
+        atomic_write(out / "check.json", lambda t: t.write_text(json.dumps(report, indent=2)))
+        line = (
+            f"{PROG}: the C alone holds {report['basin_c']:.3f} of the box (torch policy "
+            f"{report['basin_torch']:.3f}; the same starts: {report['same_starts_held']})"
+        )
+        if "basin_perturbed_c" in report:
+            line += (
+                f"; on perturbed plants {report['basin_perturbed_c']:.3f} (torch "
+                f"{report['basin_perturbed_torch']:.3f}, nominal LQR "
+                f"{report['basin_perturbed_lqr']:.3f})"
+            )
+        print(line)
     return 0
+
+
+def check_options(run: LoadedRun, args):
+    """The perturbation of ``--check`` (None: the run's ``eval.perturb``), its options checked
+    before anything is written (raises UsageError)."""
+    if not args.check:
+        if args.perturb or args.plants is not None:
+            raise UsageError("--perturb and --plants are invalid without --check; allowed: "
+                             "--check --perturb FIELD=VALUE")  # fmt: skip
+        return None
+    if args.format != "c":
+        raise UsageError(f"--check is invalid with --format={args.format}; allowed: --format c")
+    if shutil.which("cc") is None:
+        raise UsageError("--check needs a C compiler (cc) on PATH; allowed: one installed")
+    from framework.plant_dynamics import check_plant
+    from framework.tools.evaluate import perturb_config, usage
+
+    perturb = perturb_config(run.cfg.eval.perturb, args.perturb)
+    if args.plants is not None:
+        perturb = dataclasses.replace(perturb, plants=args.plants)
+    try:
+        check_plant(perturb, "eval.perturb", run.robot, run.env.dt)
+    except ConfigError as exc:
+        raise usage(exc) from exc
+    return perturb
 
 
 if __name__ == "__main__":

@@ -324,3 +324,40 @@ def test_a_swingup_sac_policy_exports_as_c_equal_to_the_torch_policy(tmp_path):
     assert expected.abs().max() > 0.1  # a policy that acts, not one that is zero
     err = (load_c_policy(out, obs_dim=3)(x) - expected).abs().max().item()
     assert err <= 1e-9, err
+
+
+def test_check_runs_the_compiled_c_alone_on_the_model_and_on_perturbed_plants(
+    balance_run_dir, tmp_path, capsys
+):
+    import json
+
+    if CC is None:
+        pytest.skip("no C compiler (cc) on PATH")
+    out = tmp_path / "checked"
+    args = [str(balance_run_dir), "--format", "c", "--out", str(out), "--check", "--perturb",
+            "mass=0.8,1.2", "latency=0.01", "--plants", "2"]  # fmt: skip
+    assert export.main(args) == 0
+    report = json.loads((out / "check.json").read_text())
+    summary = json.loads((balance_run_dir / "summary.json").read_text())
+    assert report["same_starts_held"] and report["same_fraction_held_per_plant"]
+    assert report["basin_c"] == pytest.approx(summary["basin"][0])
+    assert report["basin_perturbed_c"] == report["basin_perturbed_torch"]
+    assert 0 < report["basin_perturbed_lqr"] <= 1
+    assert report["eval_perturb"]["mass"] == [0.8, 1.2]
+    assert "the C alone holds" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize(
+    "extra, expected",
+    [
+        (["--format", "torchscript", "--check"], "--check is invalid with --format=torchscript"),
+        (["--format", "c", "--perturb", "mass=0.9,1.1"], "--perturb and --plants are invalid"),
+        (["--format", "c", "--check", "--perturb", "mass=0,1"], "--perturb mass=[0.0, 1.0]"),
+    ],
+)
+def test_check_bad_input_is_one_line_and_writes_nothing(run_dir, tmp_path, extra, expected,
+                                                       capsys):  # fmt: skip
+    out = tmp_path / "none"
+    assert export.main([str(run_dir), "--out", str(out), *extra]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and expected in err[0] and not out.exists()
