@@ -417,7 +417,7 @@ def _main(argv: list[str] | None) -> int | None:
 
         b = max(args.env_batches)
         steps = max(2, args.env_steps // max(1, b // 1024))
-        lines += ["", *plant_table(results, plant_robots, b, steps, args.repeat)]
+        lines += ["", *plant_table(results, plant_robots, b, steps, args.repeat, env_stepping)]
     if not args.no_runs:
         from framework.tools.bench_stages import stage_table
 

@@ -9,18 +9,19 @@ ABA call), and with ``plants=null`` (a plant of its own per robot and start: one
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 RANDOMIZE = ["robot.randomize.mass=[0.7,1.3]", "robot.randomize.latency=0.01"]
 """The randomisation timed: leg_balance_robust's."""
 TARGET = 1.5
 """The sampled plants' env-step at B ≥ 1024 costs at most this many times the model's."""
 
 
-def plant_table(results: dict, robots: list[str], batch: int, steps: int,
-                repeat: int) -> list[str]:  # fmt: skip
-    """Time each robot at ``batch`` on the model, on the 16 sampled plants and on a plant per
-    robot; the results in ``results["plants"]``, the table's lines returned."""
-    from framework.tools.bench import env_stepping
-
+def plant_table(results: dict, robots: list[str], batch: int, steps: int, repeat: int,
+                env_stepping: Callable[..., dict]) -> list[str]:  # fmt: skip
+    """Time each robot at ``batch`` with ``env_stepping`` (pinrl-bench's) on the model, on the
+    16 sampled plants and on a plant per robot; the results in ``results["plants"]``, the
+    table's lines returned."""
     rows, out = [], {}
     for robot in robots:
         base = [] if robot == "pendulum" else [f"robot={robot}", "learner=ppo"]
