@@ -1,5 +1,6 @@
-"""robustness.png: the basin on mismatched plants against the size of the mismatch, the learned
-controllers (median and 10–90 % of the members) beside the nominal model's reference."""
+"""robustness.png and robustness.md: the basin on mismatched plants against the size of the
+mismatch, the learned controllers (median and 10–90 % of the members) beside the nominal
+model's reference."""
 
 from __future__ import annotations
 
@@ -39,7 +40,7 @@ def robustness_figure(rows: list[dict], out: Path) -> None:
                     [r["basin_perturbed_q90"] for r in rows], color="tab:blue", alpha=0.2,
                     label="learned, 10–90 % of members")  # fmt: skip
     ax.plot(x, med, "o-", color="tab:blue", label="learned, median member")
-    base = [r.get(f"basin_perturbed_{ref}_median") for r in rows]
+    base = [r.get(f"basin_perturbed_{ref}") for r in rows]
     if all(b is not None for b in base):
         ax.plot(x, base, "s--", color="black", label=f"{ref.upper()} of the nominal model")
     widest = describe(rows[-1]["eval_perturb"])
@@ -52,3 +53,26 @@ def robustness_figure(rows: list[dict], out: Path) -> None:
     fig.tight_layout()
     atomic_write(out, lambda p: fig.savefig(p, format="png", dpi=110))
     plt.close(fig)
+
+
+def robustness_table(rows: list[dict], command: str) -> str:
+    """robustness.md: one row per scale (its ranges, the members' basin_perturbed median and
+    10–90 %, the reference's, the median ratio), under the command that measured it."""
+    rows = sorted(rows, key=lambda r: r["perturb_scale"])
+    ref = "reference" if "basin_perturbed_reference" in rows[0] else "lqr"
+    plants = rows[0]["eval_perturb"]["plants"]
+    lines = [f"Measured by `{command}`: each member and the {ref.upper()} of the nominal model "
+             f"on the same {plants} test plants per row, from the same starts.", "",
+             f"| scale | ranges | learned basin, median (10–90 %) | {ref.upper()} basin "
+             f"| learned / {ref.upper()}, median |",
+             "| ---: | --- | ---: | ---: | ---: |"]  # fmt: skip
+    for r in rows:
+        base = r.get(f"basin_perturbed_{ref}")
+        vs = r.get(f"basin_perturbed_vs_{ref}_median")
+        lines.append(
+            f"| {r['perturb_scale']:g} | {describe(r['eval_perturb']) or 'the model'} "
+            f"| {r['basin_perturbed_median']:.3f} ({r['basin_perturbed_q10']:.3f}–"
+            f"{r['basin_perturbed_q90']:.3f}) | {'–' if base is None else f'{base:.3f}'} "
+            f"| {'–' if vs is None else f'{vs:.2f}×'} |"
+        )
+    return "\n".join(lines) + "\n"

@@ -30,7 +30,7 @@ from pathlib import Path
 from framework.control.basin_plot import basin_figure
 from framework.control.evaluation import evaluate
 from framework.control.robustness import perturbed_basin, scaled
-from framework.control.robustness_plot import describe, robustness_figure
+from framework.control.robustness_plot import describe, robustness_figure, robustness_table
 from framework.errors import ConfigError
 from framework.outputs import atomic_write
 from framework.plant import SCALES, TORQUES, PlantConfig
@@ -174,6 +174,8 @@ def _main(argv: list[str] | None) -> int:
     basin_figure(basin, run.robot.offset_names(), out / "basin.png")
     if len(scales) > 1:
         robustness_figure(perturbed, out / "robustness.png")
+        table = robustness_table(perturbed, " ".join([PROG, *map(str, argv or sys.argv[1:])]))
+        atomic_write(out / "robustness.md", lambda t: t.write_text(table))
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
               **basin.summary()}  # fmt: skip
     if perturbed:
@@ -193,7 +195,7 @@ def _main(argv: list[str] | None) -> int:
         + f" → {out}/"
     )
     for r in perturbed:
-        base = r.get(f"basin_perturbed_{ref}_median")
+        base = r.get(f"basin_perturbed_{ref}")
         print(f"{PROG}: perturbed × {r['perturb_scale']:g} ({describe(r['eval_perturb'])}): "
               f"basin_perturbed (median) {r['basin_perturbed_median']:.2f}"
               + ("" if base is None else f", {ref.upper()} {base:.2f}"))  # fmt: skip

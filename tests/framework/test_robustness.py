@@ -86,6 +86,8 @@ def test_pinrl_eval_perturb_writes_each_scale_and_the_figure(finished, tmp_path)
     assert e["eval_perturb"] == {"mass": [0.8, 1.2], "latency": 0.01, "plants": 2, "seed": 0}
     assert e["basin_perturbed"] == e["perturbed"][1]["basin_perturbed"]
     assert (out / "robustness.png").read_bytes()[:4] == b"\x89PNG"
+    table = (out / "robustness.md").read_text()
+    assert "| 1 | mass [0.8, 1.2], latency 0.01 |" in table and "pinrl-eval " in table
     assert "perturbed × 1 (mass [0.8, 1.2], latency 0.01)" in proc.stdout
 
 
