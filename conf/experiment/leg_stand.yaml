@@ -19,6 +19,6 @@ eval:
 learner:
   action_offset: equilibrium  # u = tau_eq + a, a ~ TanhNormal over +-u_max
   u_max: [70.0, 200.0, 150.0] # ankle, knee, hip (N*m around tau_eq)
-  gamma: 0.98
+  gamma: 0.99                 # 0.98 until 2026-12-25: 1.20x and 1.24x the LQR's basin, 0.99 1.28x and 1.26x
   replay_ratio: 0.25          # one Adam step per control step, on the transitions of its 4 robots
   explore_until: 0.5          # learn for 240 s, then deploy the mean action for 240 s

@@ -14,6 +14,10 @@ from the nominal model scaled (0: the model itself) and draws ``robustness.png``
 ``perturbed`` lists each scale's fields; the run's own ``eval.perturb`` is used without
 ``--perturb``.
 
+``--oracle`` adds ``basin_oracle``: the cross-entropy method's corrections to the reference from
+each box start, a bound from below on the fraction any controller holds
+(:mod:`framework.control.oracle`; ``--oracle-population``, ``--oracle-iterations``).
+
 ``--strategy`` adds ``strategy.png`` (:mod:`framework.control.strategy_plot`): member
 ``--member``'s sensors and torques beside the LQR's from the first box start it holds and the
 LQR loses, for ``--strategy-seconds``; eval.json's ``strategy_start`` is that start's offset.
@@ -153,6 +157,11 @@ def _main(argv: list[str] | None) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
     scales = perturb_scales(run, cfg, args.scales)
+    for name, least in (("oracle_population", 2), ("oracle_iterations", 1)):
+        if getattr(args, name) < least:
+            flag = "--" + name.replace("_", "-")
+            raise UsageError(f"{flag}={getattr(args, name)} is invalid; allowed: an integer "
+                             f"≥ {least}")  # fmt: skip
     if args.strategy:
         check_member(run, args.member)
         if not args.strategy_seconds > 0:
@@ -165,6 +174,12 @@ def _main(argv: list[str] | None) -> int:
         raise UsageError(str(exc)) from exc
     except ConfigError as exc:
         raise usage(exc) from exc
+    oracle = None
+    if args.oracle:  # what some controller holds: a bound from below on the feasible fraction
+        from framework.control.oracle import OracleConfig, oracle_basin
+
+        search = OracleConfig(population=args.oracle_population, iterations=args.oracle_iterations)
+        oracle = oracle_basin(run.env, cfg, search)
     perturbed = []
     for scale in scales:  # the same members and the nominal LQR on mismatched plants
         scaled_cfg = dataclasses.replace(cfg, perturb=scaled(cfg.perturb, scale))
@@ -178,6 +193,8 @@ def _main(argv: list[str] | None) -> int:
         atomic_write(out / "robustness.md", lambda t: t.write_text(table))
     report = {"run": str(run.run_dir), "seeds": [run.seed_of(i) for i in range(len(basin.held))],
               **basin.summary()}  # fmt: skip
+    if oracle is not None:
+        report.update(oracle)
     if perturbed:
         report["perturbed"] = perturbed
         given = next((r for r in perturbed if r["perturb_scale"] == 1.0), {})
@@ -194,6 +211,10 @@ def _main(argv: list[str] | None) -> int:
         + ("" if vs is None else f", basin_vs_{ref} (median) {vs:.2f}")
         + f" → {out}/"
     )
+    if oracle is not None:
+        print(f"{PROG}: the CEM oracle holds {oracle['basin_oracle']:.3f} of "
+              f"{oracle['oracle_starts']} box starts ({ref.upper()} alone "
+              f"{oracle[f'basin_oracle_{ref}']:.3f})")  # fmt: skip
     for r in perturbed:
         base = r.get(f"basin_perturbed_{ref}")
         print(f"{PROG}: perturbed × {r['perturb_scale']:g} ({describe(r['eval_perturb'])}): "
