@@ -54,11 +54,19 @@ class StartConfig:
     """Upper corner of the box; null: the robot's start box."""
     std: list[float] | None = None
     """Standard deviations (gaussian) [nq + nv]; null: half of the box's half-widths."""
+    every: float | None = None
+    """Each robot starts again (from a new start) this many s after its start: a truncation,
+    not a failure, so a balance learner meets many starts; null: the task's own time limit (a
+    swing-up's), or none (a balancing robot runs until it fails)."""
 
     def validate(self) -> None:
-        """Refuse an unknown mode (the box is checked against the robot in :func:`box`)."""
+        """Refuse an unknown mode and a time limit ≤ 0 (the box is checked against the robot in
+        :func:`box`)."""
         if self.mode not in START_MODES:
             raise ConfigError("starts.mode", self.mode, ", ".join(START_MODES))
+        t = self.every
+        if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
+            raise ConfigError("starts.every", t, "a finite number of seconds > 0, or null")
 
 
 @dataclass

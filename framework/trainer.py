@@ -145,6 +145,11 @@ def log_columns(env: PinocchioEnv) -> list[str]:
     ]
 
 
+def episode_seconds(cfg: TrainConfig, robot) -> float | None:
+    """The time limit after which a robot starts again: ``starts.every``, else the task's."""
+    return cfg.starts.every if cfg.starts.every is not None else robot.episode_seconds
+
+
 def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     """The env and learner a config describes."""
     b, k = cfg.num_seeds, cfg.num_envs
@@ -224,7 +229,7 @@ class LoopState:
                 else torch.zeros(b, dtype=torch.float64)
             ),
             age=None
-            if env.robot.episode_seconds is None
+            if episode_seconds(cfg, env.robot) is None
             else torch.zeros(len(q), dtype=torch.long),
             contact_unconverged=None
             if env.solver_misses() is None
@@ -356,7 +361,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
     nan = torch.tensor(float("nan"), dtype=torch.float64)
     calm = torch.zeros(n, dtype=torch.bool)  # no robot diverged (logged; never written)
     q, v = state.q, state.v
-    episode = None if state.age is None else max(1, round(robot.episode_seconds / env.dt))
+    episode = None if state.age is None else max(1, round(episode_seconds(cfg, robot) / env.dt))
     obs = env.observe(q, v)
     td = TensorDict({}, batch_size=[n])
     nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)

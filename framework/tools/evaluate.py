@@ -75,6 +75,13 @@ def parser() -> CommandParser:
     p.add_argument("--kicks", type=float, nargs="*", help="velocity kicks ±k from equilibrium")
     p.add_argument("--no-lqr", action="store_true", help="skip the LQR reference")
     p.add_argument(
+        "--oracle",
+        action="store_true",
+        help="also basin_oracle: CEM corrections to the reference from each start",
+    )
+    p.add_argument("--oracle-population", type=int, default=64, help="CEM draws per start")
+    p.add_argument("--oracle-iterations", type=int, default=6, help="CEM iterations")
+    p.add_argument(
         "--perturb",
         nargs="+",
         metavar="FIELD=VALUE",

@@ -160,3 +160,25 @@ def test_the_input_scale_leaves_entries_the_start_box_does_not_span_unscaled():
     pendulum = make_robot(ROBOTS.get("pendulum").config_class())
     lo, hi = pendulum.start_box()
     assert observation_scale(pendulum)[1].tolist() == [(h - lo_) / 2 for lo_, h in zip(lo, hi)]
+
+
+def test_starts_every_restarts_each_robot_from_its_next_start_as_a_truncation():
+    """starts.every = 0.05 s: every 5 periods robot 0 is at its member's next drawn start (the
+    first failure-free 0.3 s of a PPO run near upright), and the learner saw truncations."""
+    cfg = train_config("experiment=pendulum_ppo", "num_envs=1", "starts.mode=uniform",
+                       "starts.every=0.05", "sim_time=0.3", "learner.rollout_steps=8",
+                       "learner.minibatch_size=8", "starts.low=[-0.05,-0.1]",
+                       "starts.high=[0.05,0.1]")  # fmt: skip
+    r = train(cfg)
+    assert r.failures.sum() == 0
+    draws = StartDistribution(cfg.starts, make_robot(cfg.robot), [cfg.seed])
+    draws.initial()  # the env's constructor draws its own initial states first
+    x = r.log[:, 0, :2]
+    q, v = draws.initial()
+    for k in range(0, 30, 5):
+        if k:
+            q, v = draws.reinit(q, v, torch.tensor([True]))
+        assert torch.equal(x[k], torch.cat((q[0], v[0]))), k
+    assert not torch.equal(x[4], x[5]) and (x[6] - x[5]).abs().max() < 0.05  # a jump, then flow
+    with pytest.raises(ConfigError, match="starts.every"):
+        StartConfig(every=0).validate()
