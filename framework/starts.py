@@ -58,6 +58,9 @@ class StartConfig:
     """Each robot starts again (from a new start) this many s after its start: a truncation,
     not a failure, so a balance learner meets many starts; null: the task's own time limit (a
     swing-up's), or none (a balancing robot runs until it fails)."""
+    every_until: float = 1.0
+    """With ``every``: the fraction of the run from which robots no longer start again on time
+    (e.g. 0.5 with a learner that explores for the first half: the deployed half runs on)."""
 
     def validate(self) -> None:
         """Refuse an unknown mode and a time limit ≤ 0 (the box is checked against the robot in
@@ -67,6 +70,8 @@ class StartConfig:
         t = self.every
         if t is not None and not (isinstance(t, int | float) and math.isfinite(t) and t > 0):
             raise ConfigError("starts.every", t, "a finite number of seconds > 0, or null")
+        if not (isinstance(self.every_until, int | float) and 0 <= self.every_until <= 1):
+            raise ConfigError("starts.every_until", self.every_until, "a fraction in [0, 1]")
 
 
 @dataclass

@@ -362,6 +362,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
     calm = torch.zeros(n, dtype=torch.bool)  # no robot diverged (logged; never written)
     q, v = state.q, state.v
     episode = None if state.age is None else max(1, round(episode_seconds(cfg, robot) / env.dt))
+    restart_until = steps if cfg.starts.every is None else round(cfg.starts.every_until * steps)
     obs = env.observe(q, v)
     td = TensorDict({}, batch_size=[n])
     nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)
@@ -405,6 +406,8 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
             if state.age is not None:  # the episode's time limit: truncated, not failed
                 state.age += 1
                 truncated = (state.age >= episode) & ~failed
+                if k >= restart_until:  # starts.every_until: no more restarts
+                    truncated = torch.zeros_like(truncated)
                 state.age[failed | truncated] = 0
                 nxt.set("truncated", truncated)
             if env.sensor_names:

@@ -182,3 +182,14 @@ def test_starts_every_restarts_each_robot_from_its_next_start_as_a_truncation():
     assert not torch.equal(x[4], x[5]) and (x[6] - x[5]).abs().max() < 0.05  # a jump, then flow
     with pytest.raises(ConfigError, match="starts.every"):
         StartConfig(every=0).validate()
+
+
+def test_starts_every_until_stops_the_restarts_for_the_rest_of_the_run():
+    opts = ("experiment=pendulum_ppo", "num_envs=1", "starts.mode=uniform", "starts.every=0.05",
+            "sim_time=0.3", "learner.rollout_steps=8", "learner.minibatch_size=8",
+            "starts.low=[-0.05,-0.1]", "starts.high=[0.05,0.1]")  # fmt: skip
+    full, half = train(train_config(*opts)), train(train_config(*opts, "starts.every_until=0.5"))
+    assert torch.equal(full.log[:15], half.log[:15])  # restarts at 5 and 10, as before
+    steps = (half.log[16:, 0, :2] - half.log[15:-1, 0, :2]).abs().max(-1).values
+    jumps = (full.log[16:, 0, :2] - full.log[15:-1, 0, :2]).abs().max(-1).values
+    assert steps.max() < 0.05 and jumps.max() > steps.max()  # none after step 15: it flows on
