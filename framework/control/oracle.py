@@ -126,8 +126,9 @@ def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig) -> dict:
     deltas = torch.cat((best, torch.zeros_like(best)))
     first, _ = _rollout(check, reference, q0.repeat(2, 1), v0.repeat(2, 1), deltas, segment,
                         full, space, x_eq)  # fmt: skip
-    held = first < 0
-    return {"basin_oracle": held[:s].double().mean().item(),
-            f"basin_oracle_{name}": held[s:].double().mean().item(),
+    held = first < 0  # where δ = 0 (the reference alone, a draw of each iteration) holds, so may
+    held = held[:s] | held[s:]  # the oracle: the better of the two controllers at each start
+    return {"basin_oracle": held.double().mean().item(),
+            f"basin_oracle_{name}": (first[s:] < 0).double().mean().item(),
             "oracle_starts": s, "oracle_seconds": full * dt,
             "oracle": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}}  # fmt: skip
