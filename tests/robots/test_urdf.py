@@ -196,3 +196,21 @@ def test_a_free_flyer_root_is_refused_for_hold_under_gravity_and_holds_without_i
     low, high = robot.start_box()
     assert high[:6] == [0.0] * 6 and high[6] == 0.1
     assert not robot.failure(torch.from_numpy(q)[None], torch.from_numpy(v)[None])[0]
+
+
+def test_a_sweep_over_example_robot_data_arms_runs_each_job_and_its_summary(tmp_path):
+    import csv
+    import json
+
+    train_cli = str(Path(sys.executable).with_name("pinrl-train"))
+    proc = subprocess.run([train_cli, "-m", "robot=urdf", "robot.erd=ur5,ur10", "learner=lqr",
+                           "sim_time=0.5", "log.figures=false", "log.progress=false",
+                           "eval.samples=16", f"hydra.sweep.dir={tmp_path / 'sweep'}"],
+                          capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert proc.returncode == 0, proc.stderr
+    with open(tmp_path / "sweep" / "sweep_summary.csv") as f:
+        rows = list(csv.DictReader(f))
+    assert [(r["robot.erd"], r["status"]) for r in rows] == [("ur5", "ok"), ("ur10", "ok")]
+    for r in rows:
+        s = json.loads((tmp_path / "sweep" / r["job"] / "summary.json").read_text())
+        assert s["basin_lqr"] == 1.0 and float(r["success_rate"]) == s["success_rate"] == 1.0
