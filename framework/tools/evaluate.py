@@ -81,13 +81,7 @@ def parser() -> CommandParser:
     )
     p.add_argument("--oracle-population", type=int, default=64, help="CEM draws per start")
     p.add_argument("--oracle-iterations", type=int, default=6, help="CEM iterations")
-    p.add_argument(
-        "--perturb",
-        nargs="+",
-        metavar="FIELD=VALUE",
-        help="test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01",
-    )
-    p.add_argument("--plants", type=int, help="perturbed test plants (default 16)")
+    add_perturb_arguments(p, "test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01")
     p.add_argument(
         "--scales",
         type=float,
@@ -104,6 +98,13 @@ def parser() -> CommandParser:
     p.add_argument("--strategy-seconds", type=float, default=1.0,
                    help="the horizon of --strategy, s (default 1)")  # fmt: skip
     return p
+
+
+def add_perturb_arguments(p: CommandParser, what: str) -> None:
+    """``--perturb FIELD=VALUE…`` (described by ``what``) and ``--plants N``: the mismatched
+    plants of pinrl-eval and of pinrl-export's check."""
+    p.add_argument("--perturb", nargs="+", metavar="FIELD=VALUE", help=what)
+    p.add_argument("--plants", type=int, help="with --perturb: test plants (default 16)")
 
 
 def perturb_config(base: PlantConfig, items: list[str] | None) -> PlantConfig:

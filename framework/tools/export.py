@@ -40,6 +40,7 @@ from framework.errors import ConfigError
 from framework.learner import ExportedPolicy
 from framework.robot import Robot
 from framework.tools.cli import CommandParser, UsageError, run_command
+from framework.tools.evaluate import add_perturb_arguments
 from framework.tools.loaded_run import (
     LoadedRun,
     check_member,
@@ -213,13 +214,7 @@ def parser() -> argparse.ArgumentParser:
         action="store_true",
         help="compile the C and run it in the closed loop beside the torch policy",
     )
-    p.add_argument(
-        "--perturb",
-        nargs="+",
-        metavar="FIELD=VALUE",
-        help="with --check: also on perturbed plants (pinrl-eval's --perturb)",
-    )
-    p.add_argument("--plants", type=int, help="with --perturb: test plants (default 16)")
+    add_perturb_arguments(p, "with --check: also on perturbed plants (pinrl-eval's --perturb)")
     return p
 
 
