@@ -31,15 +31,29 @@ def test_bench_prints_one_table_with_ratios(capsys):
         assert min(physics, learner, logging, rest) > 0
         assert features > 0  # each kernel's own φ, timed alone
         assert abs(physics + learner + logging + rest - loop) < 0.01 * loop + 0.2
-    rows = [line for line in out.splitlines() if line.startswith("| pendulum |")]
+    env_rows = table(out, "| env stepping")
+    rows = [line for line in env_rows if line.startswith("| pendulum |")]
     assert len(rows) == 2
     for row in rows:
         cells = [c.strip() for c in row.strip("|").split("|")]
         assert float(cells[4].rstrip("×")) > 0  # pinrl / raw ratio
         assert cells[6] != "n/a"  # gymnasium ran
     for robot in ("leg_swing", "leg_balance"):  # the leg chain's physics, without gymnasium
-        rows = [line for line in out.splitlines() if line.startswith(f"| {robot} |")]
+        rows = [line for line in env_rows if line.startswith(f"| {robot} |")]
         assert len(rows) == 2 and all(float(r.split("|")[5].strip().rstrip("×")) > 0 for r in rows)
+    # the plant table: each robot at the largest batch, on 16 plants and on a plant per robot
+    plants = [[c.strip() for c in r.strip("|").split("|")] for r in table(out, "| randomised")]
+    assert [r[:2] for r in plants] == [["pendulum", "70"], ["leg_balance", "70"]]
+    assert all(float(r[4].rstrip("×")) > 0 and float(r[7].rstrip("×")) > 0 for r in plants)
+    assert all(r[5] == "–" for r in plants)  # the ≤ 1.5× target is stated from B = 1024
+
+
+def table(out: str, header: str) -> list[str]:
+    """The body rows of the printed table whose header line starts with ``header``."""
+    lines = out.splitlines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(header)) + 2
+    end = next((i for i in range(start, len(lines)) if not lines[i].startswith("| ")), len(lines))
+    return lines[start:end]
 
 
 def test_gamma_study_writes_table_and_figure(tmp_path):
