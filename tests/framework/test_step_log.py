@@ -58,7 +58,9 @@ def test_a_checkpoint_sees_every_step_before_it_in_the_record_file(tmp_path):
 
     def on_checkpoint(c):
         logs.append(np.load(tmp_path / LOG_NAME))  # the file as a killed run would leave it
-        sizes.append(checkpoint_bytes(c))
+        # each failure's step is kept (a few bytes a failure, not a row a step): left out here
+        state = {k: v for k, v in c["state"].items() if k != "failure_steps"}
+        sizes.append(checkpoint_bytes({**c, "state": state}))
 
     cfg = train_config("sim_time=3", "num_seeds=2", "log.members=2", "checkpoint_every=100")
     result = train(cfg, on_checkpoint=on_checkpoint, record_dir=tmp_path)
