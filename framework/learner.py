@@ -29,6 +29,14 @@ from framework.registry import Registry
 LEARNERS: Registry[type[Learner]] = Registry("learner", "pinrl.learners", "learners")
 
 
+def trajectory_ends(nxt: TensorDictBase, failed: torch.Tensor) -> torch.Tensor:
+    """Bool [B]: the rows whose trajectory ends at this transition, a failure or a time
+    limit's truncation (``("next", "truncated")``, absent without one); the robot starts
+    again either way, so an eligibility trace is cut at both."""
+    truncated = nxt.get("truncated", None)
+    return failed if truncated is None else failed | truncated.reshape(failed.shape)
+
+
 @dataclass
 class LearnerConfig:
     """Fields every learner config has."""

@@ -25,7 +25,7 @@ from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 
 from framework.errors import ConfigError
-from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig, trajectory_ends
 from learners.actors import noise_std
 from learners.critics import max_value
 from learners.losses import ResidualGradientLoss
@@ -331,8 +331,8 @@ class MLPActorCritic(Learner):
         actor_grads = self.actor.row_grads(actor[1], actor[2], td["noise"].view(b, k, -1))
         self._critic_step(delta, finite, critic_in, critic_grads)
         self._actor_step(torch.where(finite, delta, 0.0), finite, actor[1], actor_grads)
-        if cfg.actor_trace:  # a failure ends the trajectory z belongs to
-            rows = failed.nonzero().view(-1)
+        if cfg.actor_trace:  # a failure or a truncation ends the trajectory z belongs to
+            rows = trajectory_ends(td["next"], failed).nonzero().view(-1)
             if len(rows):
                 for z in self.actor_traces:
                     z.index_fill_(0, rows, 0.0)

@@ -11,7 +11,7 @@ import torch
 from tensordict import TensorDictBase
 
 from framework.errors import ConfigError
-from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
+from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig, trajectory_ends
 from learners import rbf_fused
 from learners.actors import actor_preactivation, actor_step, noise_std, perturbed_action
 from learners.critics import (
@@ -286,7 +286,10 @@ class RBFActorCritic(Learner):
         """
         cfg = self.cfg
         if self._fused is not None:
-            self._fused.update(self, td)
+            self._fused.update(self, td)  # its traces cut at a failure, here at a truncation
+            if cfg.actor_trace or cfg.critic_trace:
+                nxt = td["next"]
+                cut_traces(self, trajectory_ends(nxt, nxt["terminated"].reshape(-1)))
             return td
         phi, nxt = td["features"], td["next"]
         failed, reward = (x if x.dim() == 1 else x.reshape(-1)  # [B, 1] from an env's step
@@ -313,7 +316,7 @@ class RBFActorCritic(Learner):
             or cfg.actor_trace
             or cfg.actor_tanh_gradient
         ):
-            self._robust_steps(phi, direction, delta, td["noise"], failed)
+            self._robust_steps(phi, direction, delta, td["noise"], trajectory_ends(nxt, failed))
         else:
             residual_gradient_step(self.critic_weight, delta, direction, cfg.critic_lr)  # eq. 9
             actor_step(self.actor_weight, delta, td["noise"], phi, cfg.actor_lr)  # eq. 10
@@ -321,8 +324,9 @@ class RBFActorCritic(Learner):
         td.set("td_direction", direction)
         return td
 
-    def _robust_steps(self, phi, direction, delta, noise, failed) -> None:
-        """Eq. 9 and 10 with the optional switches: traces, normalized η, tanh gradient.
+    def _robust_steps(self, phi, direction, delta, noise, ends) -> None:
+        """Eq. 9 and 10 with the optional switches: traces, normalized η, tanh gradient; the
+        traces of the rows in ``ends`` (a failure or a truncation) are cut after the step.
 
         With K robots per member, each robot's step is formed as for one robot and the
         member's weights move by the mean of its K steps.
@@ -359,12 +363,18 @@ class RBFActorCritic(Learner):
         else:
             dw = phi.unsqueeze(-1) * (step.unsqueeze(-1) * n).unsqueeze(-2)
             self.actor_weight.add_(self._mean(dw))  # eq. 10, pooled
-        if failed.any():  # a failure ends the trajectory the traces belong to
-            for name in ("actor_trace", "critic_trace"):
-                trace = getattr(self, name, None)
-                if isinstance(trace, torch.Tensor):
-                    trace[failed] = 0.0
+        cut_traces(self, ends)
 
     def _mean(self, per_robot: torch.Tensor) -> torch.Tensor:
         """[B·K, …] → [B, …]: the mean over each member's K robots."""
         return per_robot.view(-1, self.num_envs, *per_robot.shape[1:]).mean(1)
+
+
+def cut_traces(learner: RBFActorCritic, ends: torch.Tensor) -> None:
+    """Zero the actor and critic traces of the rows in ``ends`` [B]: a failure or a
+    truncation ends the trajectory a trace belongs to."""
+    if ends.any():
+        for name in ("actor_trace", "critic_trace"):
+            trace = getattr(learner, name, None)
+            if isinstance(trace, torch.Tensor):
+                trace[ends] = 0.0

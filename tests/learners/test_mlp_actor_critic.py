@@ -317,6 +317,21 @@ def test_actor_trace_by_autograd_and_reset_at_failure():
     assert not flat(learner.actor_traces).any()
 
 
+def test_the_actor_trace_is_cut_at_a_truncation():
+    # a time limit or starts.every restarts the robot: its trajectory ends there as at a failure
+    learner = leg_learner(seeds=[2], actor_trace=0.5, actor_lr=0.01, zero_output=False)
+    obs = torch.tensor([[0.1, -0.2, 0.3, 0.5, -1.0, 0.2]], dtype=F64)
+    step(learner, obs, obs, [1.0])
+    assert flat(learner.actor_traces).any()
+    td = act(learner, obs)
+    td.set(("next", "observation"), obs)
+    td.set(("next", "reward"), torch.tensor([0.5], dtype=F64))
+    td.set(("next", "terminated"), torch.tensor([False]))
+    td.set(("next", "truncated"), torch.tensor([True]))
+    learner.update(td)
+    assert not flat(learner.actor_traces).any()
+
+
 def test_equilibrium_centre_and_torque_offset_come_from_the_robot():
     """With both switches, zero weights give τ_eq at any state: the leg holds its target."""
     import numpy as np

@@ -13,6 +13,7 @@ from tensordict import TensorDict
 from framework.errors import ConfigError
 from framework.learner import EnvInfo
 from framework.trainer import train
+from learners import rbf_fused
 from learners.noise import NoiseTable, OUNoise
 from learners.rbf_actor_critic import RBFActorCritic, RBFActorCriticConfig
 from tests.conftest import train_config
@@ -28,12 +29,15 @@ def env_info(b=1, seeds=None):
     )  # fmt: skip
 
 
-def transition(learner, obs, next_obs, reward, failed=False):
-    """act on obs, then update on (obs → next_obs, reward, failed); returns the td."""
+def transition(learner, obs, next_obs, reward, failed=False, truncated=None):
+    """act on obs, then update on (obs → next_obs, reward, failed[, truncated]); returns the
+    td."""
     td = learner.act(TensorDict({"observation": torch.tensor([obs], dtype=F64)}, batch_size=[1]))
     td.set(("next", "observation"), torch.tensor([next_obs], dtype=F64))
     td.set(("next", "reward"), torch.tensor([reward], dtype=F64))
     td.set(("next", "terminated"), torch.tensor([failed]))
+    if truncated is not None:
+        td.set(("next", "truncated"), torch.tensor([truncated]))
     return learner.update(td)
 
 
@@ -113,6 +117,20 @@ def test_actor_trace_by_hand_and_reset_at_failure():
     torch.testing.assert_close(learner.actor_trace[..., 0], z2, atol=1e-15, rtol=0)
     transition(learner, [0.03, 0.6], [0.31, 0.7], 0.0, failed=True)
     assert torch.count_nonzero(learner.actor_trace) == 0
+
+
+@pytest.mark.parametrize("kernel", ["torch", "fused"])
+def test_traces_are_cut_at_a_truncation_and_kept_without_one(kernel):
+    # a time limit or starts.every restarts the robot: its trajectory ends there as at a failure
+    if kernel == "fused" and not rbf_fused.available():
+        pytest.skip("the fused kernel is not built")
+    cfg = RBFActorCriticConfig(actor_trace=0.5, critic_trace=0.5, kernel=kernel)
+    learner = RBFActorCritic(cfg, env_info())
+    assert learner.kernel == kernel
+    transition(learner, [0.011, 0.001], [0.02, 0.5], 0.9, truncated=False)
+    assert learner.actor_trace.any() and learner.critic_trace.any()  # kept on
+    transition(learner, [0.02, 0.5], [0.03, 0.6], 0.8, truncated=True)
+    assert not learner.actor_trace.any() and not learner.critic_trace.any()
 
 
 def test_critic_trace_by_hand():
