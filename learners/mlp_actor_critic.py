@@ -95,8 +95,8 @@ class MLPActorCriticConfig(LearnerConfig):
     critic_lr_normalized: bool = False
     """sgd step η/‖∂δ/∂w‖² (NLMS: removes about the fraction η of δ; η < 2) instead of η."""
     actor_trace: float = 0.0
-    """λ_A: actor trace z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a, w_a ← w_a + η_A δ z, 0 at failure
-    (0 = eq. 10)."""
+    """λ_A: actor trace z ← γλ_A z + Σ_j n_j ∂A_j/∂w_a, w_a ← w_a + η_A δ z, 0 at a failure
+    or a truncation (0 = eq. 10)."""
     grad_clip: float = 0.0
     """Per-member bound on the norm of each net's step direction: the critic's (normalized)
     ∂½δ²/∂w and the actor's δ·Σ_j n_j ∂A_j/∂w_a (δ·z with a trace); 0 = off."""

@@ -62,9 +62,11 @@ class RBFActorCriticConfig(LearnerConfig):
     actor_tanh_gradient: bool = False
     """Actor step along ∂u/∂w_a = u_max(1 − tanh²A)φ instead of ∂A/∂w_a = φ (false = eq. 10)."""
     actor_trace: float = 0.0
-    """λ_A: actor trace z ← γλ_A z + n ∂u/∂w_a, w_a ← w_a + η_A δ z, 0 at failure (0 = eq. 10)."""
+    """λ_A: actor trace z ← γλ_A z + n ∂u/∂w_a, w_a ← w_a + η_A δ z, 0 at a failure or a
+    truncation (0 = eq. 10)."""
     critic_trace: float = 0.0
-    """λ of a critic trace z ← γλ z + (φ − γφ'), w ← w + η δ z, reset at failure (0 = eq. 9)."""
+    """λ of a critic trace z ← γλ z + (φ − γφ'), w ← w + η δ z, 0 at a failure or a
+    truncation (0 = eq. 9)."""
     critic_lr_normalized: bool = False
     """Critic step η/‖φ − γφ'‖² (NLMS; stable for 0 < η < 2) instead of η (false = eq. 9)."""
     noise_time_constant: float = 0.0
