@@ -9,7 +9,7 @@ from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from framework.dynamics import INTEGRATORS
-from framework.plant_dynamics import PlantDynamics, Plants, groups
+from framework.plant_dynamics import PlantDynamics, Plants, by_plant
 from framework.robot import Robot
 from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
 
@@ -154,22 +154,17 @@ class PinocchioEnv(EnvBase):
         plants = self.plants
         if plants is None or not plants.table.cfg.inertias:
             return self.robot.sensors(q, v, tau)
-        order, runs = groups(plants.of(rows))
-        if order is not None:  # each plant's rows one block
-            perm = torch.from_numpy(order)
-            q, v, tau = q[perm], v[perm], tau[perm]
         out = torch.empty(len(q), len(self.sensor_names), dtype=torch.float64)
-        for p, lo, hi in runs:
-            model = plants.table.plant_model(p)
-            held = self._plant_robots.get(p)
-            if held is None or held[0] is not model:
-                held = self._plant_robots[p] = (model, self.robot.for_plant(model))
-            out[lo:hi] = held[1].sensors(q[lo:hi], v[lo:hi], tau[lo:hi])
-        if order is None:
-            return out
-        unsorted = torch.empty_like(out)
-        unsorted[perm] = out
-        return unsorted
+        by_plant(plants.of(rows), out, self._plant_sensors, q, v, tau)
+        return out
+
+    def _plant_sensors(self, p: int, out: torch.Tensor, q, v, tau) -> None:
+        """``out`` = the sensors of plant p's rows, read by the robot on that plant."""
+        model = self.plants.table.plant_model(p)
+        held = self._plant_robots.get(p)
+        if held is None or held[0] is not model:
+            held = self._plant_robots[p] = (model, self.robot.for_plant(model))
+        out.copy_(held[1].sensors(q, v, tau))
 
     def solver_misses(self) -> np.ndarray | None:
         """Each robot's contact solves that stopped short of their tolerance since the last

@@ -49,6 +49,23 @@ def groups(plants: np.ndarray) -> tuple[np.ndarray | None, list[tuple[int, int, 
     return (None if (np.diff(order) == 1).all() else order), runs
 
 
+def by_plant(plants: np.ndarray, out, fill, *arrays) -> None:
+    """Fill ``out`` [B, …] (numpy or torch) plant by plant: ``fill(p, out_rows, *rows)`` for
+    each plant p's rows of ``arrays`` (:func:`groups`: sorted by plant, gathered once, so each
+    plant's rows are one contiguous block; scattered back in row order)."""
+    order, runs = groups(plants)
+    if order is None:
+        for p, lo, hi in runs:
+            fill(p, out[lo:hi], *(x[lo:hi] for x in arrays))
+        return
+    index = order if isinstance(out, np.ndarray) else torch.from_numpy(order)
+    arrays = [x[index] for x in arrays]
+    sorted_out = out[index]
+    for p, lo, hi in runs:
+        fill(p, sorted_out[lo:hi], *(x[lo:hi] for x in arrays))
+    out[index] = sorted_out
+
+
 class PlantDynamics(Dynamics):
     """ẍ = ABA_r(q, v, Sᵀ(g u) + τ_f(v)) of B robots, row r on its own plant (module doc).
 
@@ -85,22 +102,18 @@ class PlantDynamics(Dynamics):
             tau = tau + friction_torque(v, t.damping[plants], t.friction[plants], v_c)
         if not t.cfg.inertias:
             return super().acceleration(q, v, tau)
-        order, runs = groups(plants)
-        if order is not None:  # each plant's rows one block: one gather, one scatter
-            q, v, tau = q[order], v[order], tau[order]
         a = np.empty_like(v)
-        for p, lo, hi in runs:
-            model, data, pool = self._plant(p, hi - lo)
-            if pool is not None:
-                pin.abaInParallel(1, pool, q[lo:hi].T, v[lo:hi].T, tau[lo:hi].T, a[lo:hi].T)
-            else:
-                for i in range(lo, hi):
-                    a[i] = pin.aba(model, data, q[i], v[i], tau[i])
-        if order is None:
-            return a
-        out = np.empty_like(a)
-        out[order] = a
-        return out
+        by_plant(plants, a, self._aba, q, v, tau)
+        return a
+
+    def _aba(self, p: int, a: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
+        """a = ABA of plant p at its rows (one pin.abaInParallel call from GROUP_PARALLEL)."""
+        model, data, pool = self._plant(p, len(q))
+        if pool is not None:
+            pin.abaInParallel(1, pool, q.T, v.T, tau.T, a.T)
+        else:
+            for i in range(len(q)):
+                a[i] = pin.aba(model, data, q[i], v[i], tau[i])
 
     def _plant(self, p: int, rows: int) -> tuple:
         """(model, data, pool or None) of plant p, rebuilt after the plant is drawn anew."""
