@@ -8,6 +8,7 @@ from tensordict import TensorDict, TensorDictBase
 from torchrl.data import Bounded, Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
+from framework.commands import Commands, observed
 from framework.dynamics import INTEGRATORS
 from framework.plant_dynamics import PlantDynamics, Plants, by_plant
 from framework.robot import Robot
@@ -20,7 +21,9 @@ class PinocchioEnv(EnvBase):
 
     Keys: ``q``, ``v``, ``observation`` (the learner's x), ``action``, ``reward``,
     ``terminated`` (= the robot's failure predicate), ``done``, ``truncated``, and ``sensors``
-    when the robot has sensor outputs (CoM, ZMP, ...: :meth:`Robot.sensors`).
+    when the robot has sensor outputs (CoM, ZMP, ...: :meth:`Robot.sensors`). A task with
+    commands (a reach's target, framework/commands.py) draws each robot's at its starts; the
+    observation ends with it.
     A failed member is re-initialised by ``reset`` with a ``_reset`` mask (TorchRL
     partial reset), or by :meth:`reinit` in the trainer's fast path.
 
@@ -83,7 +86,13 @@ class PinocchioEnv(EnvBase):
             s.q_reinit,
             s.v_reinit,
         )  # the robot's fixed initial and re-initial states [B, nq], [B, nv]
-        self.obs_dim = robot.observation(s.q_init[:1], s.v_init[:1]).shape[-1]
+        self.commands = (
+            None if robot.command_box() is None else Commands(robot, s.seeds, s.num_envs)
+        )
+        """Each robot's task command (framework/commands.py); None: the task has none."""
+        self.state_dim = robot.observation(s.q_init[:1], s.v_init[:1]).shape[-1]
+        """The robot's own observation's size (the commands' columns follow it)."""
+        self.obs_dim = observed(robot, s.q_init[:1], s.v_init[:1]).shape[-1]
         self.sensor_names = robot.sensor_names()
         self.last_sensors = torch.zeros(batch_size, len(self.sensor_names), dtype=torch.float64)
         """Sensor outputs of the last :meth:`transition` ``[B, S]`` (at its start state)."""
@@ -145,7 +154,18 @@ class PinocchioEnv(EnvBase):
         failed = robot.failure(q, v)
         if self.sensor_names:
             failed = failed | robot.sensor_failure(self.last_sensors)
-        return q, v, robot.reward(q, v) if reward else None, failed
+        if not reward:
+            return q, v, None, failed
+        if self.commands is None:
+            return q, v, robot.reward(q, v), failed
+        return q, v, robot.reward(q, v, command=self.commands.of(rows)), failed
+
+    def task_error(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor | None:
+        """The robot's :meth:`~framework.robot.Robot.task_error` [B] of every row (under its
+        command, where the task has them)."""
+        if self.commands is None:
+            return self.robot.task_error(q, v)
+        return self.robot.task_error(q, v, command=self.commands.of())
 
     def read_sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
                      rows: np.ndarray | None = None) -> torch.Tensor:  # fmt: skip
@@ -210,13 +230,17 @@ class PinocchioEnv(EnvBase):
         a randomised plant is drawn anew)."""
         if self.plants is not None:
             self.plants.restart(mask.numpy())
+        if self.commands is not None:
+            self.commands.restart(mask.numpy())
         return self.starts.reinit(q, v, mask)
 
     def observe(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """The observation [B, d] the controller sees: the robot's, plus the plant's sensor
-        noise."""
+        noise, then each robot's command where the task has them."""
         obs = self.robot.observation(q, v)
-        return obs if self.plants is None else self.plants.sense(obs)
+        if self.plants is not None:
+            obs = self.plants.sense(obs)
+        return obs if self.commands is None else torch.cat((obs, self.commands.values), -1)
 
     # --- EnvBase ------------------------------------------------------------------------
     def _state_td(self, q, v, done: torch.Tensor, diverged: torch.Tensor | None = None):
@@ -243,6 +267,8 @@ class PinocchioEnv(EnvBase):
         if mask is None:
             if self.plants is not None:
                 self.plants.restart()
+            if self.commands is not None:
+                self.commands.restart()
             self._q, self._v = self.starts.initial()
         else:
             self._q, self._v = self.reinit(self._q, self._v, mask.reshape(-1))
@@ -267,3 +293,5 @@ class PinocchioEnv(EnvBase):
             members = range(len(self.starts.seeds))
             self.starts.reseed([seed + i for i in members])
             self.pushes.reseed([seed + i for i in members])
+            if self.commands is not None:
+                self.commands.reseed([seed + i for i in members])

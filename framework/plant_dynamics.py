@@ -26,8 +26,7 @@ from framework.plant import (
     PlantTable,
     friction_torque,
 )
-from framework.seeding import NoiseTable
-from framework.starts import row_generators
+from framework.seeding import NoiseTable, row_generators
 
 GROUP_PARALLEL = 16
 """Rows of one plant from which its ABA is one ``pin.abaInParallel`` call (~12 µs a call here,

@@ -289,6 +289,23 @@ class Robot:
         """The learner's state x ``[B, nq + nv]``; defaults to the concatenation (q, v)."""
         return torch.cat((q, v), dim=-1)
 
+    def command_box(self) -> tuple[list[float], list[float]] | None:
+        """(low, high) [k] of the task's command c, drawn anew at each start (a reach's target
+        position: framework/commands.py); None (the default): the task has none. The
+        controller observes (:meth:`observation`, c); a robot with commands takes
+        ``command=`` [B, k] in :meth:`reward` and :meth:`task_error`, and gives
+        :meth:`set_points`."""
+        return None
+
+    def command_names(self) -> list[str]:
+        """Column names of the command c [k] (after the observation's); none by default."""
+        return []
+
+    def set_points(self, command: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(x* [N, nq + nv], u* [N, nu]): the state and command the task holds under each
+        command [N, k], the model-based reference's set point (robots with commands only)."""
+        raise NotImplementedError(f"{type(self).__name__} has no task commands")
+
     def goal(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor | None:
         """Bool ``[B]``: the state is in the task's goal region, which the evaluation asks a
         start to reach within :attr:`goal_seconds` and keep to the end; None (the balance

@@ -21,6 +21,12 @@ def member_generator(seed: int, stream: int) -> torch.Generator:
     return torch.Generator().manual_seed(mixed)
 
 
+def row_generators(seeds: list[int], num_envs: int, stream: int) -> list[torch.Generator]:
+    """One generator per env row b·K + j: member b's robot j draws from its own stream, and
+    robot 0's is the member's (so K = 1 is the one-robot run)."""
+    return [member_generator(s, stream + 1000 * j) for s in seeds for j in range(num_envs)]
+
+
 class NoiseTable(nn.Module):
     """n_k [B, dim] for k = 0, 1, …; each value held for ``hold_steps`` control steps; row i
     draws from its own generator, a chunk of steps at a time."""

@@ -23,22 +23,17 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.commands import test_commands
 from framework.configuration import ConfigurationSpace
 from framework.dynamics import inverse_mass
 from framework.errors import ConfigError
-from framework.seeding import member_generator
+from framework.seeding import row_generators
 
 START_MODES = ("fixed", "uniform", "gaussian")
 START_STREAM, PUSH_STREAM = 11, 12
 """Stream numbers mixed into a member's seed (:func:`~framework.seeding.member_generator`)."""
 MAX_REDRAWS = 100
 """A drawn start that already fails is drawn again, at most this many times."""
-
-
-def row_generators(seeds: list[int], num_envs: int, stream: int) -> list[torch.Generator]:
-    """One generator per env row b·K + j: member b's robot j draws from its own stream, and
-    robot 0's is the member's (so K = 1 is the one-robot run)."""
-    return [member_generator(s, stream + 1000 * j) for s in seeds for j in range(num_envs)]
 
 
 @dataclass
@@ -116,7 +111,8 @@ def box(robot, low, high, field: str) -> tuple[torch.Tensor, torch.Tensor]:
 
 def observation_scale(robot) -> tuple[torch.Tensor, torch.Tensor]:
     """(centre, scale) [d] of a learner's input normalisation (x − centre)/scale: the
-    equilibrium's observation, scaled by the start box's half-widths where the observation is
+    equilibrium's observation (then the command box's middle and half-widths, where the task
+    has commands), scaled by the start box's half-widths where the observation is
     x = (q, v); entries the box does not span (leg_stand's foot: its start is at rest, flat) and
     a swing-up's cos/sin are left as they are (scale 1). A swing-up's rates (its last nv
     entries) take the box's velocity half-widths."""
@@ -130,7 +126,13 @@ def observation_scale(robot) -> tuple[torch.Tensor, torch.Tensor]:
         scale.copy_(half)
     else:  # (…, cos θ, sin θ, …, v): its rates by the box's, the rest as they are
         scale[-len(v) :].copy_(half[len(v) :])
-    return centre, scale
+    commands = robot.command_box()
+    if commands is None:
+        return centre, scale
+    c_lo, c_hi = (torch.as_tensor(np.asarray(x, dtype=np.float64)) for x in commands)
+    c_half = (c_hi - c_lo) / 2  # a command over its box's half-widths (1 where it is fixed)
+    c_half = torch.where(c_half > 0, c_half, torch.ones_like(c_half))
+    return torch.cat((centre, (c_lo + c_hi) / 2)), torch.cat((scale, c_half))
 
 
 def offset_state(robot, space: ConfigurationSpace, offset: torch.Tensor) -> torch.Tensor:
@@ -323,6 +325,9 @@ class TestStarts:
     box_high: torch.Tensor
     grid: bool
     """The box starts are a grid (else a uniform sample)."""
+    command: torch.Tensor | None = None
+    """[S, k] the task's command at each start (framework/commands.py), drawn uniformly over
+    its box from ``eval.seed``; None: the task has none."""
 
     @property
     def in_box(self) -> torch.Tensor:
@@ -420,4 +425,6 @@ def test_starts(cfg, robot) -> TestStarts:
             "eval", f"box {lo.tolist()} … {hi.tolist()}",
             "a start set with at least one start that does not already fail",
         )  # fmt: skip
-    return TestStarts(q[keep], v[keep], offset[keep], kick[keep], lo, hi, grid)
+    command = test_commands(robot, int(cfg.seed), len(q))
+    command = None if command is None else command[keep]
+    return TestStarts(q[keep], v[keep], offset[keep], kick[keep], lo, hi, grid, command)

@@ -19,6 +19,7 @@ from omegaconf import OmegaConf
 from tensordict import TensorDict
 from tqdm import tqdm
 
+from framework.commands import observed
 from framework.config import TrainConfig
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
@@ -134,6 +135,7 @@ def log_columns(env: PinocchioEnv) -> list[str]:
     pushes = [f"push_{a.removeprefix('u_')}" for a in robot.action_names()]
     return [
         *robot.state_names(),
+        *robot.command_names(),
         *robot.action_names(),
         "value",
         "td_error",
@@ -173,7 +175,7 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
         obs_dim=env.obs_dim,
         action_dim=env.nu,
         action_max=env.tau_max,
-        reinit_observation=robot.observation(env.q_reinit, env.v_reinit),
+        reinit_observation=observed(robot, env.q_reinit, env.v_reinit),
         dt=env.dt,
         seeds=seeds,
         num_envs=k,
@@ -213,6 +215,8 @@ class LoopState:
         """The state before step 0."""
         b = cfg.num_seeds
         q, v = env.starts.initial()
+        if env.commands is not None:  # each robot's first command
+            env.commands.restart()
         return cls(
             step=0,
             q=q,
@@ -225,7 +229,7 @@ class LoopState:
             wall_time=0.0,
             task_error_sum=(
                 None
-                if env.robot.task_error(env.q_init, env.v_init) is None
+                if env.task_error(env.q_init, env.v_init) is None
                 else torch.zeros(b, dtype=torch.float64)
             ),
             age=None
@@ -289,6 +293,8 @@ def train(
         env.pushes.load_state_dict(resume["pushes"])
         if env.plants is not None:
             env.plants.load_state_dict(resume["plants"])
+        if env.commands is not None:
+            env.commands.load_state_dict(resume["commands"])
     log_shape, stats_shape = record_shapes(cfg, env)
     path = (lambda name: None) if record_dir is None else (lambda name: Path(record_dir) / name)
     records = [open_record(path(LOG_NAME), log_shape, resume is not None)]
@@ -330,6 +336,7 @@ def checkpoint(cfg: TrainConfig, env: PinocchioEnv, learner: Learner, state: Loo
         "starts": env.starts.state_dict(),
         "pushes": env.pushes.state_dict(),
         "plants": None if env.plants is None else env.plants.state_dict(),
+        "commands": None if env.commands is None else env.commands.state_dict(),
         "config": OmegaConf.to_yaml(OmegaConf.structured(cfg)),
         "torch_rng_state": torch.get_rng_state(),
     }
@@ -429,7 +436,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
             if k >= window_start:
                 state.value_sum += per_member(value, k_envs, "mean")
                 if state.task_error_sum is not None:  # the state reached, before any re-init
-                    state.task_error_sum += per_member(robot.task_error(q, v), k_envs, "mean")
+                    state.task_error_sum += per_member(env.task_error(q, v), k_envs, "mean")
             if stats is not None and k % every == 0 and k // every < len(stats):
                 stats[k // every] = row_quantiles(stat_signals(td), quantiles)
             if lap:

@@ -22,6 +22,7 @@ from framework.configuration import ConfigurationSpace
 from framework.control.linearize import Linearization, linearize, state_offset
 from framework.control.lqr import (
     RiccatiError,
+    commanded,
     design_target,
     embed_gain,
     lqr_gain,
@@ -86,13 +87,14 @@ class LQR(Learner):
         self.robot_weights = None  # the robot's (Q, R) (Robot.lqr_weights), set by bind()
         self.state_labels: list[str] | None = None
         self.actuated_joints: list[str] | None = None
+        self.robot = None  # set by bind(): a task's commands move the set point
         # derived from the model and cfg alone, so not saved in checkpoints
         for name in ("gain", "cost_to_go", "x_eq", "u_eq"):
             self.register_buffer(name, None, persistent=False)
 
     def bind(self, env) -> LQR:
         """Linearise ``env.robot`` at its equilibrium with the zero-order hold of ``env.dt``."""
-        robot = env.robot
+        robot = self.robot = env.robot
         target, index = design_target(robot)  # a contact robot: its linear surrogate
         self.space = ConfigurationSpace(target.model)
         self.robot_weights = target.lqr_weights()
@@ -188,19 +190,20 @@ class LQR(Learner):
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
         """u = u_eq − K (x − x_eq), clipped to ±action_max."""
         self._model()
-        u = self.u_eq - self._offset(obs) @ self.gain.T
+        x, x_eq, u_eq = commanded(self.robot, obs, self.x_eq, self.u_eq)
+        u = u_eq - self._offset(x, x_eq) @ self.gain.T
         return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
 
-    def _offset(self, obs: torch.Tensor) -> torch.Tensor:
+    def _offset(self, x: torch.Tensor, x_eq: torch.Tensor) -> torch.Tensor:
         """δx = (q ⊖ q_eq, v − v_eq) (x − x_eq when q is in a vector space)."""
         if self.space is None:
-            return obs - self.x_eq
-        return state_offset(self.space, obs, self.x_eq)
+            return x - x_eq
+        return state_offset(self.space, x, x_eq)
 
     def act(self, td: TensorDictBase) -> TensorDictBase:
         """u = u_eq − K (x − x_eq), clipped to ±action_max; V = −δxᵀPδx."""
         u = self.policy(td["observation"])
-        dx = self._offset(td["observation"])
+        dx = self._offset(*commanded(self.robot, td["observation"], self.x_eq, self.u_eq)[:2])
         value = -((dx @ self.cost_to_go) * dx).sum(-1)
         zeros = torch.zeros_like(value)
         td.update({"action": u, "state_value": value, "noise": torch.zeros_like(u),

@@ -24,6 +24,7 @@ import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModule
 
+from framework.commands import observed
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig, trajectory_ends
 from learners.actors import noise_std
@@ -222,7 +223,7 @@ class MLPActorCritic(Learner):
         f64 = torch.float64
         if cfg.obs_center == "equilibrium":
             q, v = torch.as_tensor(eq.q, dtype=f64), torch.as_tensor(eq.v, dtype=f64)
-            self.obs_center.copy_(env.robot.observation(q[None], v[None])[0])
+            self.obs_center.copy_(observed(env.robot, q[None], v[None])[0])
         if cfg.action_offset == "equilibrium":
             self.action_offset.copy_(torch.as_tensor(eq.tau, dtype=f64))
         return self

@@ -195,6 +195,13 @@ def member_policy(net, member: int, nu: int, center, scale, offset, u_max, limit
     if prior is not None and not prior.space.vector_space:
         allowed = "none or equilibrium to export on a robot whose q is not a vector space"
         raise ConfigError("learner.action_offset", "lqr", allowed)  # δx needs q ⊖ q_eq
+    if prior is not None and prior.robot.command_box() is not None:  # a set point found by IK
+        raise ConfigError(
+            "learner.action_offset",
+            "lqr",
+            "none or equilibrium to export a "
+            "task with commands (its LQR set point is solved per command)",
+        )
     law = None if prior is None else (prior.gain, prior.x_eq)
     offset = offset if prior is None else prior.u_eq
     return MLPPolicy(weights, biases, net.activation, center, scale, offset, u_max, limit, law)

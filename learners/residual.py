@@ -14,7 +14,7 @@ from torch import nn
 
 from framework.configuration import ConfigurationSpace
 from framework.control.linearize import state_offset
-from framework.control.lqr import lqr_law
+from framework.control.lqr import commanded, lqr_law
 from framework.errors import ConfigError
 
 
@@ -32,7 +32,9 @@ class LQROffset(nn.Module):
         self.register_buffer("x_eq", torch.from_numpy(x_eq), persistent=False)
         self.register_buffer("u_eq", torch.from_numpy(u_eq), persistent=False)
         self.space = ConfigurationSpace(robot.model)
+        self.robot = robot  # a task's commands move the set point (control/lqr.commanded)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         """u_eq − K δx, δx = (q ⊖ q_eq, v − v_eq) (x − x_eq when q is in a vector space)."""
-        return self.u_eq - state_offset(self.space, obs, self.x_eq) @ self.gain.T
+        x, x_eq, u_eq = commanded(self.robot, obs, self.x_eq, self.u_eq)
+        return u_eq - state_offset(self.space, x, x_eq) @ self.gain.T

@@ -9,7 +9,9 @@ The model (robots/urdf_model.py) comes from ``robot.urdf`` or ``robot.erd``, wit
   highest centre of mass near the posture (every gravity torque zero there), found by gradient
   ascent on the CoM height and Newton's method on the gravity torques.
 - ``reach``: bring ``robot.frame`` to ``robot.target`` (a world position) and hold it there;
-  the equilibrium is the inverse kinematics solution nearest the posture, at rest.
+  the equilibrium is the inverse kinematics solution nearest the posture, at rest. With
+  ``robot.target_box`` each start draws its own target from a box around it, which the
+  controller observes (a task command, framework/commands.py) and the LQR's set point follows.
 
 Each task's reward is a weighted sum of bounded terms (``robot.reward``), its failure the joint
 limits, a frame's height or tilt and an optional time limit (``robot.failure``), and its starts
@@ -118,6 +120,9 @@ class UrdfConfig(RobotConfig):
     target: list[float] | None = None
     """The world position [x, y, z] (m) the frame reaches (task=reach); null: 10 cm along
     world x from where the frame is at the posture."""
+    target_box: list[float] | None = None
+    """Half-widths [dx, dy, dz] (m) of a box around ``target``: each start's target is drawn
+    from it and observed after (q, v) (task=reach); null: the one target."""
     start_angle: float = 0.1
     """Half-width of the start box on every joint's position (rad or m) around q*."""
     start_rate: float = 0.5
@@ -305,9 +310,13 @@ class UrdfRobot(Robot):
 
     def reward(self, q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
         """r = alive + Σ_i w_i exp(−e_i²/(2 s_i²)) over the weighted terms."""
+        return self.weighted(self.task_errors(q, v), len(q))
+
+    def weighted(self, errors: dict[str, np.ndarray], n: int) -> torch.Tensor:
+        """r [n] = alive + Σ_i w_i exp(−e_i²/(2 s_i²)) of the terms' errors e_i [n]."""
         w = self.cfg.reward
-        r = np.full(len(q), float(w.alive))
-        for term, e in self.task_errors(q, v).items():
+        r = np.full(n, float(w.alive))
+        for term, e in errors.items():
             r += getattr(w, term) * np.exp(-(e**2) / (2 * getattr(w, f"{term}_width") ** 2))
         return torch.from_numpy(r)
 

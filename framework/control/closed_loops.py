@@ -134,6 +134,8 @@ def _chunk(env_src, jobs, starts, seconds, tolerance, plants=None) -> list[Outco
     env = evaluation_env(env_src, len(rows), None if plants is None else plants(jobs))
     steps = max(1, round(seconds / env.dt))
     q0, v0 = starts.q[rows], starts.v[rows]
+    if env.commands is not None:  # each start's own command
+        env.commands.set(starts.command[rows])
 
     def controller(obs: torch.Tensor) -> torch.Tensor:
         """Each controller on its own rows."""
@@ -148,6 +150,8 @@ def _chunk(env_src, jobs, starts, seconds, tolerance, plants=None) -> list[Outco
     settled = held
     if tolerance is not None:
         x_eq = torch.cat(equilibrium_state(env.robot))
+        if env.commands is not None:  # each start's set point under its command
+            x_eq = env.robot.set_points(env.commands.values)[0]
         end = torch.cat((roll.q_last, roll.v_last), -1)
         offset = state_offset(ConfigurationSpace(env.robot.model), end, x_eq)
         w = env.robot.wrapped_v  # angles that wrap (a swing-up's): their offset mod 2π

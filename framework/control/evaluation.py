@@ -37,6 +37,7 @@ from pathlib import Path
 
 import torch
 
+from framework.commands import observed
 from framework.control.basin import Basin
 from framework.control.closed_loops import (
     Outcome,
@@ -61,7 +62,7 @@ def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basi
     """
     info = learner.env_info
     b = info.batch_size
-    learner.policy(env.robot.observation(env.q_init[:b], env.v_init[:b]))  # raises if none
+    learner.policy(observed(env.robot, env.q_init[:b], env.v_init[:b]))  # raises if none
     steps, loop = check_horizon(cfg.seconds, env.robot, env.dt), info.steps * info.num_envs
     check_evaluation_size(cfg, env.robot, b + int(lqr))
     starts = test_starts(cfg, env.robot)

@@ -95,15 +95,17 @@ def _model(robot) -> pin.Model:
 
 def state_offset(space: ConfigurationSpace, x, x_eq) -> torch.Tensor:
     """δx = (q ⊖ q_eq, v − v_eq) [..., 2 nv] of states x [..., nq + nv] (x − x_eq when q is in
-    a vector space): what a linear law u = u_eq − K δx acts on."""
+    a vector space): what a linear law u = u_eq − K δx acts on. x_eq is [nq + nv] or one per
+    state [..., nq + nv] (a commanded set point)."""
     x = torch.as_tensor(x, dtype=torch.float64)
     x_eq = torch.as_tensor(x_eq, dtype=torch.float64)
     if space.vector_space:
         return x - x_eq
     nq = space.nq
     flat = x.reshape(-1, x.shape[-1]).numpy()
-    dq = space.difference(x_eq[:nq].numpy()[None], flat[:, :nq])
-    dv = flat[:, nq:] - x_eq[nq:].numpy()
+    eq = np.broadcast_to(x_eq.numpy(), x.shape).reshape(-1, x.shape[-1])
+    dq = space.difference(eq[:, :nq], flat[:, :nq])
+    dv = flat[:, nq:] - eq[:, nq:]
     return torch.from_numpy(np.concatenate((dq, dv), -1)).reshape(*x.shape[:-1], -1)
 
 

@@ -174,9 +174,24 @@ def lqr_law(robot, dt: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return embed_gain(k, index, 2 * robot.model.nv), x_eq, np.asarray(u_eq, float).copy()
 
 
+def commanded(robot, obs: torch.Tensor, x_eq: torch.Tensor, u_eq: torch.Tensor):
+    """(x, x_eq, u_eq) a law u = u_eq − K(x ⊖ x_eq) acts on, for observations obs [..., d]:
+    obs itself and the fixed set point, or, for a task with commands (framework/commands.py),
+    obs less its last k entries (the command c) and each row's set point under its c
+    (:meth:`~framework.robot.Robot.set_points`)."""
+    box = None if robot is None else robot.command_box()
+    if box is None:
+        return obs, x_eq, u_eq
+    k = len(box[0])
+    x, c = obs[..., :-k], obs[..., -k:]
+    xs, us = robot.set_points(c.reshape(-1, k))
+    return x, xs.reshape(x.shape), us.reshape(*x.shape[:-1], -1)
+
+
 def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] | None:
     """The reference controller u = u_eq − K(x − x_eq) of :func:`lqr_law`, clipped to the
-    effort limit; None if the robot has none. obs [..., nq + nv] → command u [..., nu]."""
+    effort limit; None if the robot has none. obs [..., nq + nv] (then a task's command c) →
+    command u [..., nu]."""
     try:
         k, x_eq, u_eq = lqr_law(robot, dt)
     except ValueError:
@@ -187,7 +202,8 @@ def lqr_controller(robot, dt: float) -> Callable[[torch.Tensor], torch.Tensor] |
 
     def controller(obs: torch.Tensor) -> torch.Tensor:
         """u = u_eq − K δx (δx = x − x_eq in a vector space), within ±effort limit."""
-        u = u_eq - state_offset(space, obs, x_eq) @ gain.T
+        x, x_set, u_set = commanded(robot, obs, x_eq, u_eq)
+        u = u_set - state_offset(space, x, x_set) @ gain.T
         return torch.maximum(torch.minimum(u, limit), -limit)
 
     controller.gain = k  # type: ignore[attr-defined]

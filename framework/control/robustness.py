@@ -99,7 +99,7 @@ def _perturbed(env, jobs: list[tuple[Controller, int]], cfg) -> PerturbedBasin:
             noise = [member_generator(p.seed, SENSOR_STREAM + 1000 * (i + 1) + 10**7 * j)
                      for i in start] if p.noise else []  # fmt: skip
             rows = np.full(len(start), j)
-            return Plants(table, rows, p.latency_steps(dt), u_start, noise, env.obs_dim)
+            return Plants(table, rows, p.latency_steps(dt), u_start, noise, env.state_dim)
 
         runs = closed_loops(env, controllers, starts, steps * dt, plants=plants)
         mine = torch.cat([o.held for o in runs[: len(jobs)]])

@@ -106,11 +106,15 @@ class Episodes:
         n = self.env.batch_size[0]
         if seed is not None:
             self.env.starts.reseed([seed + i for i in range(n)])
+            if self.env.commands is not None:
+                self.env.commands.reseed([seed + i for i in range(n)])
             self.fresh[:] = True
 
     def start(self, mask: np.ndarray, q: torch.Tensor, v: torch.Tensor):
         """(q, v) with the sub-envs in ``mask`` at the start of a new episode."""
         starts, first = self.env.starts, torch.from_numpy(mask & self.fresh)
+        if self.env.commands is not None:  # each new episode's own command
+            self.env.commands.restart(mask)
         if starts.generators:  # drawn: initial() and reinit() draw alike
             q, v = starts.reinit(q, v, torch.from_numpy(mask))
         else:
@@ -143,7 +147,7 @@ class PinocchioGymEnv(gym.Env):
         self._q, self._v = self.sim.q_init.clone(), self.sim.v_init.clone()
 
     def _obs(self) -> np.ndarray:
-        return self.sim.robot.observation(self._q, self._v)[0].numpy().copy()
+        return self.sim.observe(self._q, self._v)[0].numpy().copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode (module doc); ``seed`` restarts the start stream."""
@@ -181,7 +185,7 @@ class PinocchioVectorEnv(VectorEnv):
         self._done = np.zeros(num_envs, dtype=bool)
 
     def _obs(self) -> np.ndarray:
-        return self.sim.robot.observation(self._q, self._v).numpy().copy()
+        return self.sim.observe(self._q, self._v).numpy().copy()
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         """Start an episode in every sub-env; sub-env i takes seed + i."""

@@ -60,7 +60,7 @@ class PinocchioVecEnv(VecEnv):
         self._seed: int | None = None
 
     def _obs(self) -> np.ndarray:
-        return self.sim.robot.observation(self._q, self._v).numpy().copy()
+        return self.sim.observe(self._q, self._v).numpy().copy()
 
     def seed(self, seed: int | None = None) -> list[int | None]:
         """Seed the next reset: env i takes seed + i."""
@@ -89,7 +89,7 @@ class PinocchioVecEnv(VecEnv):
         if self.max_episode_steps is not None:
             truncated = (self._steps >= self.max_episode_steps) & ~terminated
         done = terminated | truncated
-        final = self.sim.robot.observation(q, v).numpy()
+        final = self.sim.observe(q, v).numpy()
         for i in terminated.nonzero()[0].tolist():
             self.failure_steps[i].append(self.step_count)
         self.step_count += 1

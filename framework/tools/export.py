@@ -62,8 +62,9 @@ def export_info(run: LoadedRun, member: int) -> ExportInfo:
     """Provenance and the meaning of obs and torque for the exported files."""
     robot = run.robot
     q_u, v_u, t_u = joint_units(robot.model)
-    obs_is_q_v = type(robot).observation is Robot.observation
-    names = robot.state_names()
+    commands = robot.command_names()  # a task's commands follow (q, v) in the observation
+    obs_is_q_v = type(robot).observation is Robot.observation and not commands
+    names = robot.state_names() + commands
     return ExportInfo(
         run_dir=str(run.run_dir),
         checkpoint_sha256=run.checkpoint_sha256,
@@ -74,7 +75,12 @@ def export_info(run: LoadedRun, member: int) -> ExportInfo:
         num_seeds=run.cfg.num_seeds,
         dt=run.env.dt,
         obs_names=names,
-        obs_units=q_u + v_u if obs_is_q_v else ["see the robot plugin"] * len(names),
+        obs_units=(
+            q_u + v_u
+            if type(robot).observation is Robot.observation
+            else ["see the robot plugin"] * (len(names) - len(commands))
+        )
+        + ["see the robot plugin"] * len(commands),
         action_names=robot.action_names(),
         action_units=[t_u[i] for i in robot.actuated_dofs.tolist()],
         obs_is_q_v=obs_is_q_v,

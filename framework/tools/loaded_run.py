@@ -18,6 +18,7 @@ import pinocchio as pin
 import torch
 from omegaconf import OmegaConf
 
+from framework.commands import observed
 from framework.config import TrainConfig, to_train_config
 from framework.control.rollout import Controller, Trajectory
 from framework.control.rollout import closed_loop as control_loop
@@ -152,7 +153,7 @@ def member_policy(run: LoadedRun, member: int) -> Controller:
     check_member(run, member)
     b = run.cfg.num_seeds
     try:
-        learner.policy(env.robot.observation(env.q_reinit[:b], env.v_reinit[:b]))
+        learner.policy(observed(env.robot, env.q_reinit[:b], env.v_reinit[:b]))
     except NotImplementedError as exc:
         raise UsageError(f"{exc}; allowed: a learner with one, e.g. rbf_actor_critic") from exc
     limit = torque_limit(run)

@@ -115,7 +115,7 @@ def test_every_experiment_preset_composes_and_trains(experiment):
     u = r.log[:, :, [columns.index(a) for a in robot.action_names()]]
     assert (u.abs() <= env.tau_max + 1e-12).all()
     nq = r.q.shape[1]  # the observation is (q, v): no logged or final state is a failed one
-    x = r.log[:, :, : env.obs_dim].reshape(-1, env.obs_dim)
+    x = r.log[:, :, : env.state_dim].reshape(-1, env.state_dim)
     assert not robot.failure(x[:, :nq], x[:, nq:]).any()
     assert r.q.shape == (b * k, nq) and not robot.failure(r.q, r.v).any()
     failed = r.log[:, :, columns.index("failure")]
