@@ -90,6 +90,7 @@ def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: 
     """Train SB3's ``algo`` on ``cfg``'s task with ``seed``; its failures, timings and policy.
     ``offset``: (u₀, r) of :func:`action_offset` (u = a·u_max without)."""
     from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.logger import Logger
 
     from framework.ecosystem.sb3 import PinocchioVecEnv
 
@@ -101,6 +102,7 @@ def train_seed(algo: str, cfg: TrainConfig, seed: int, extra: dict, model_path: 
         model = cls("MlpPolicy", vec, seed=seed, device="cpu", verbose=0, **extra)
     except TypeError as exc:
         raise UsageError(f"--sb3: {exc}; allowed: {cls.__name__}'s keyword arguments") from None
+    model.set_logger(Logger(None, []))  # SB3's default makes an empty /tmp/SB3-<date> folder
     t0 = time.perf_counter()
     model.learn(total_timesteps=cfg.steps * cfg.num_envs)
     wall = time.perf_counter() - t0
