@@ -168,8 +168,9 @@ class Robot:
     Every other hook the framework calls is declared below with a default:
     :meth:`reinit_state`, :meth:`equilibrium`, :meth:`start_box`, :attr:`linearizable` and
     :meth:`linear_surrogate` (linearisation, LQR), :meth:`make_dynamics`, :meth:`observation`,
-    :meth:`task_error`, :meth:`goal`, the sensors, :meth:`geometry_models` (animation) and the
-    column names. Another task than balance is a subclass (:mod:`framework.tasks`).
+    :meth:`task_error`, :meth:`goal`, the task's commands (:meth:`command_box`), the sensors,
+    :meth:`geometry_models` (animation) and the column names. Another task than balance is a
+    subclass (:mod:`framework.tasks`).
     """
 
     config_class: type[RobotConfig] = RobotConfig
