@@ -27,6 +27,12 @@ Integrator = Literal["euler", "rk4"]
 INTEGRATORS = ("euler", "rk4")
 
 
+def aba_key(*arrays: np.ndarray) -> tuple:
+    """ABA's inputs bit for bit: each array's shape, dtype and bytes (NaN equals itself); a
+    stepper reuses the sensors' acceleration only where its inputs' key is the same."""
+    return tuple((x.shape, x.dtype.str, x.tobytes()) for x in arrays)
+
+
 def inverse_mass(model: pin.Model, data: pin.Data, q: np.ndarray) -> np.ndarray:
     """M(q)⁻¹ [nv, nv], whole (Pinocchio's computeMinverse fills only its upper triangle)."""
     m_inv = pin.computeMinverse(model, data, q)

@@ -185,6 +185,8 @@ class PinocchioEnv(EnvBase):
         if held is None or held[0] is not model:
             held = self._plant_robots[p] = (model, self.robot.for_plant(model))
         out.copy_(held[1].sensors(q, v, tau))
+        if self._rows:  # the plant's stepper may reuse the sensors' ABA as its first stage
+            self.dynamics.sensed(p, held[1].take_sensor_acceleration())
 
     def solver_misses(self) -> np.ndarray | None:
         """Each robot's contact solves that stopped short of their tolerance since the last

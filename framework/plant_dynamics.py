@@ -16,7 +16,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
-from framework.dynamics import Dynamics
+from framework.dynamics import Dynamics, aba_key
 from framework.errors import ConfigError
 from framework.plant import (
     PICK_STREAM,
@@ -81,6 +81,7 @@ class PlantDynamics(Dynamics):
         self.rows: np.ndarray | None = None
         """The rows being stepped (a closed loop may step only its live robots); None: all."""
         self._cache: dict[int, tuple] = {}  # plant → (its model, a data, its pool or None)
+        self._sensed: dict[int, tuple] = {}  # plant → its sensors' ABA (key, a), used once
         cfg = self.table.cfg
         self._friction = cfg.damping is not None or cfg.friction is not None
 
@@ -105,10 +106,20 @@ class PlantDynamics(Dynamics):
         by_plant(plants, a, self._aba, q, v, tau)
         return a
 
+    def sensed(self, p: int, memo: tuple | None) -> None:
+        """Plant p's sensors computed ``memo`` = (aba_key(q, v, τ), a) of its rows
+        (:meth:`~framework.robot.Robot.take_sensor_acceleration`): the next ABA of plant p at
+        exactly those inputs (the integrator's first stage) is that a."""
+        self._sensed[p] = memo
+
     def _aba(self, p: int, a: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
-        """a = ABA of plant p at its rows (one pin.abaInParallel call from GROUP_PARALLEL)."""
+        """a = ABA of plant p at its rows (one pin.abaInParallel call from GROUP_PARALLEL; the
+        sensors' where they computed it at these inputs, as abaInParallel did, bit for bit)."""
         model, data, pool = self._plant(p, len(q))
-        if pool is not None:
+        memo = self._sensed.pop(p, None)
+        if pool is not None and memo is not None and memo[0] == aba_key(q, v, tau):
+            a[...] = memo[1]
+        elif pool is not None:
             pin.abaInParallel(1, pool, q.T, v.T, tau.T, a.T)
         else:
             for i in range(len(q)):

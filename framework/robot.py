@@ -346,6 +346,12 @@ class Robot:
         """
         return torch.zeros(q.shape[0], 0, dtype=torch.float64)
 
+    def take_sensor_acceleration(self) -> tuple | None:
+        """(:func:`~framework.dynamics.aba_key` of (q, v, τ), a [B, nv]) of the ABA the last
+        :meth:`sensors` call computed with ``pin.abaInParallel``, handed over once (then None),
+        so that a stepper's first stage at the same (q, v, τ) reuses it; None by default."""
+        return None
+
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
         """Bool ``[B]``: the sensors make the transition a failure (e.g. the ZMP off the foot)."""
         return torch.zeros(sensors.shape[0], dtype=torch.bool)

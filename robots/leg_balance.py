@@ -31,7 +31,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
-from framework.dynamics import MANY_THREADS_FROM, Dynamics
+from framework.dynamics import MANY_THREADS_FROM, Dynamics, aba_key
 from framework.errors import ConfigError
 from framework.robot import ROBOTS, Robot, RobotLoadError, state_version
 from robots.ground_wrench import GroundWrench
@@ -310,8 +310,13 @@ class LegBalance(Robot):
         wrench = self.ground_wrench(q, v, a, threads)
         if batched:
             torch.set_num_threads(threads_now)  # Pinocchio's OpenMP shares torch's libgomp
-        self._last_aba = (_aba_key(q, v, tau), a) if batched else None  # abaInParallel's only
+        self._last_aba = (aba_key(q, v, tau), a) if batched else None  # abaInParallel's only
         return wrench
+
+    def take_sensor_acceleration(self) -> tuple | None:
+        """(aba_key(q, v, τ), a) of the last batched sensors call's ABA, once."""
+        memo, self._last_aba = self._last_aba, None
+        return memo
 
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:
         """The ZMP off the foot's [heel, toe] or the foot lifting (normal force ≤ 0)."""
@@ -327,11 +332,6 @@ class LegBalance(Robot):
     def action_names(self) -> list[str]:
         """u_<label>: the joint torques, ankle first."""
         return [f"u_{x}" for x in self.source.labels[::-1]]
-
-
-def _aba_key(*arrays: np.ndarray) -> tuple:
-    """ABA's inputs bit for bit: each array's shape, dtype and bytes (NaN equals itself)."""
-    return tuple((x.shape, x.dtype.str, x.tobytes()) for x in arrays)
 
 
 class _SensedDynamics(Dynamics):
@@ -350,7 +350,7 @@ class _SensedDynamics(Dynamics):
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """ABA ``[B, nv]``; the sensors' result where (q, v, τ) equal theirs (used once)."""
-        memo, self._robot._last_aba = self._robot._last_aba, None
-        if memo is not None and self.parallel and memo[0] == _aba_key(q, v, tau):
+        memo = self._robot.take_sensor_acceleration()
+        if memo is not None and self.parallel and memo[0] == aba_key(q, v, tau):
             return memo[1]
         return super().acceleration(q, v, tau)

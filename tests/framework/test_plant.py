@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 import torch
 
+from framework.dynamics import aba_key
 from framework.env import PinocchioEnv
 from framework.errors import ConfigError
 from framework.plant import PlantConfig, PlantTable
@@ -224,3 +225,26 @@ def test_leg_balance_reads_its_sensors_on_each_robots_own_plant():
     same = env_on(robot, unit, [0, 0, 0, 0])
     same.transition(q, v, u, reward=False)
     assert torch.allclose(same.last_sensors, robot.sensors(q, v, u), rtol=1e-10, atol=1e-12)
+
+
+def test_the_plant_stepper_reuses_each_plants_sensor_aba_bit_for_bit():
+    """leg_balance on two plants, GROUP_PARALLEL + 4 robots each: the sensors' ABA of each
+    plant (pin.abaInParallel) is handed to the stepper, whose first RK4 stage takes it; the
+    step equals the stepper's own, which computes every stage, bit for bit."""
+    robot = make_robot(train_config("experiment=leg_balance").robot)
+    table = table_of(robot, PlantConfig(mass=[0.6, 1.4]), 2)
+    n = GROUP_PARALLEL + 4
+    env = env_on(robot, table, [0] * n + [1] * n)
+    q = torch.from_numpy(robot.q_up).expand(2 * n, -1).clone() + 0.01
+    v = torch.full((2 * n, robot.model.nv), 0.05, dtype=F64)
+    u = torch.from_numpy(robot.equilibrium()[2]).expand(2 * n, -1).clone()
+    tau = env.joint_torques(u.numpy())
+    own = env.dynamics.step(q, v, tau, env.dt, "rk4", 1)  # no sensors read: every stage its own
+    env.read_sensors(q, v, torch.from_numpy(tau))
+    for p in (0, 1):  # each plant's memo is keyed by its rows' stage-1 inputs: it is taken
+        rows = slice(p * n, (p + 1) * n)
+        key = aba_key(q.numpy()[rows], v.numpy()[rows], tau[rows])
+        assert env.dynamics._sensed[p][0] == key
+    q_next, v_next, _, _ = env.transition(q, v, u, reward=False)
+    assert not env.dynamics._sensed  # taken by the first stage
+    assert torch.equal(q_next, own[0]) and torch.equal(v_next, own[1])
