@@ -23,6 +23,10 @@ PAPER_FIGURES = [
 ]
 
 
+LEGEND_ROWS = 6
+"""Entries in one column of a panel's legend (more make more columns)."""
+
+
 def _columns(result: RunResult, spec) -> list[str]:
     robot = result.env.robot
     if spec == "states":
@@ -42,17 +46,18 @@ def _draw(ax, result: RunResult, names: list[str], member: int = 0, reference=No
     robot = result.env.robot
     ref_cols = {n: ("obs", i) for i, n in enumerate(robot.state_names())}
     ref_cols.update({n: ("u", i) for i, n in enumerate(robot.action_names())})
-    for name in names if reference is not None else []:
-        if name in ref_cols:
-            which, i = ref_cols[name]
-            ax.plot(t, getattr(reference, which)[: len(t), i], "k--", lw=0.7, alpha=0.6,
-                    label=f"{name} (LQR reference)")  # fmt: skip
+    drawn = [n for n in names if n in ref_cols] if reference is not None else []
+    for k, name in enumerate(drawn):  # all dashed black: one legend entry for them
+        which, i = ref_cols[name]
+        ax.plot(t, getattr(reference, which)[: len(t), i], "k--", lw=0.7, alpha=0.6,
+                label="LQR reference" if k == 0 else None)  # fmt: skip
     for k in result.failure_steps[member]:
         ax.axvline((k + 1) * result.env.dt, color="red", lw=0.4, alpha=0.4)
     ax.set_xlabel("time (s)")
     ax.grid(alpha=0.3)
-    if len(names) > 1:
-        ax.legend(loc="upper right", fontsize=8)
+    if len(names) > 1:  # up to LEGEND_ROWS entries a column: a 6-joint arm's 24 fit beside
+        labels = len(ax.get_legend_handles_labels()[1])
+        ax.legend(loc="upper right", fontsize=7, ncol=-(-labels // LEGEND_ROWS))
 
 
 def _save(fig, path: Path) -> None:

@@ -214,3 +214,29 @@ def test_a_sweep_over_example_robot_data_arms_runs_each_job_and_its_summary(tmp_
     for r in rows:
         s = json.loads((tmp_path / "sweep" / r["job"] / "summary.json").read_text())
         assert s["basin_lqr"] == 1.0 and float(r["success_rate"]) == s["success_rate"] == 1.0
+
+
+def test_a_six_joint_arms_figures_lay_out_with_one_entry_for_the_reference(tmp_path):
+    """The paper's figures of a UR5 run (12 states, 6 torques, each beside the LQR's dashed
+    line): matplotlib lays them out without a warning, the legend has one entry for all the
+    reference's lines and at most six rows a column."""
+    import warnings
+
+    from framework.control.reference import lqr_reference
+    from framework.plots import LEGEND_ROWS, _draw, paper_figures
+
+    r = train(train_config("robot=urdf", "learner=ppo", "sim_time=0.2", "eval.enabled=false"))
+    reference = lqr_reference(r.env, r.log.shape[0])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")  # tight_layout's "cannot make Axes height small enough"
+        paths = paper_figures(r, tmp_path, reference)
+    assert (tmp_path / "overview.png") in paths
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots()
+    _draw(ax, r, r.env.robot.state_names(), reference=reference)
+    legend = ax.get_legend()
+    labels = [t.get_text() for t in legend.get_texts()]
+    assert labels.count("LQR reference") == 1 and len(labels) == 13
+    assert legend._ncols == -(-13 // LEGEND_ROWS)
+    plt.close(fig)
