@@ -140,6 +140,8 @@ class PPO(Learner):
         f64 = torch.float64
         u_max = env.action_max if cfg.u_max is None else torch.tensor(cfg.u_max, dtype=f64)
         self.register_buffer("u_max", torch.as_tensor(u_max, dtype=f64).reshape(-1).expand(nu))
+        self.register_buffer("tau_max", torch.as_tensor(env.action_max, dtype=f64).reshape(-1),
+                             persistent=False)  # fmt: skip
         # TorchRL's ObservationNorm: (x − loc)/scale; loc, scale set by bind() from the robot
         self.norm = ObservationNorm(loc=torch.zeros(d, dtype=f64), scale=torch.ones(d, dtype=f64),
                                     in_keys=["observation"], out_keys=["observation_norm"],
@@ -231,6 +233,12 @@ class PPO(Learner):
         """τ_eq (0 unless action_offset is equilibrium), or u_LQR(x) with action_offset: lqr."""
         return self.tau_eq if self.prior is None else self.prior(obs)
 
+    def _command(self, a: torch.Tensor, obs: torch.Tensor) -> torch.Tensor:
+        """The torque of PPO's action a [..., nu]: a + the offset, within the effort limit (as
+        the env applies it: a residual's u_LQR(x) + a may pass it)."""
+        u = a + self._offset(obs)
+        return torch.maximum(torch.minimum(u, self.tau_max), -self.tau_max)
+
     def _normalise(self, obs: torch.Tensor) -> torch.Tensor:
         """ObservationNorm's standard_normal map (x − loc)/scale on its public buffers."""
         return (obs - self.norm.loc) / self.norm.scale  # its TensorDict call: ~4× as long
@@ -240,9 +248,10 @@ class PPO(Learner):
         return self.actor.get_dist(td), td
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """The mean action u_max·tanh(loc(x)) (+ u_LQR(x)) [B, …, nu]: no sampling."""
+        """The mean action u_max·tanh(loc(x)) (+ u_LQR(x)) [B, …, nu], within the effort limit:
+        no sampling."""
         dist, _ = self._dist(obs)
-        return dist.deterministic_sample + self._offset(obs)
+        return self._command(dist.deterministic_sample, obs)
 
     def export_policy(self, member: int, limit: torch.Tensor) -> MLPPolicy:
         """Member ``member``'s mean action u_max·tanh(loc(x)): the actor net's first nu outputs
@@ -264,7 +273,7 @@ class PPO(Learner):
         a = self.u_max * torch.tanh(loc + scale * n)
         a = torch.maximum(torch.minimum(a, self.u_max * (1 - 1e-6)), -self.u_max * (1 - 1e-6))
         td.update({
-            "action": (a.reshape(-1, self.nu) + self._offset(obs)),
+            "action": self._command(a.reshape(-1, self.nu), obs),
             "ppo_action": a.reshape(-1, self.nu),
             "state_value": value.reshape(-1),
             "noise": n.reshape(-1, self.nu),
