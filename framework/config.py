@@ -18,10 +18,11 @@ from omegaconf import MISSING, DictConfig, OmegaConf
 
 from framework.dynamics import INTEGRATORS
 from framework.errors import ConfigError
+from framework.evaluation_starts import EVAL_STARTS
 from framework.learner import LEARNERS
 from framework.plant import PlantConfig
 from framework.robot import ROBOTS
-from framework.starts import EVAL_STARTS, PushConfig, StartConfig
+from framework.starts import PushConfig, StartConfig
 
 
 @dataclass

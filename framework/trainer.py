@@ -23,18 +23,13 @@ from framework.commands import observed
 from framework.config import TrainConfig
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
+from framework.evaluation_starts import check_evaluation_size, test_starts
 from framework.learner import EnvInfo, Learner, make_learner
 from framework.plant_dynamics import check_plant, training_plants
 from framework.record import LOG_NAME, STATS_NAME, open_record, sync
 from framework.robot import make_robot
 from framework.stages import StageTimer
-from framework.starts import (
-    Pushes,
-    StartDistribution,
-    check_evaluation_size,
-    observation_scale,
-    test_starts,
-)
+from framework.starts import Pushes, StartDistribution, observation_scale
 from framework.step_log import StepLog
 
 

@@ -8,8 +8,8 @@ from dataclasses import dataclass
 import torch
 
 from framework.control.closed_loops import Outcome
+from framework.evaluation_starts import TestStarts
 from framework.outputs import quantiles
-from framework.starts import TestStarts
 
 
 @dataclass

@@ -1,9 +1,10 @@
 """The evaluation's closed loops: many controllers from many starts, in chunks of bounded size.
 
-Each controller runs from its own picks of a :class:`~framework.starts.TestStarts` set, as
-``copies`` controllers side by side (a learner's B members, member-major: member b's rows are
-contiguous). All controllers' robots step as one batched env, in chunks of at most
-:data:`CHUNK_ROBOTS` robots, so memory is bounded by the chunk and not by B × S: a chunk takes
+Each controller runs from its own picks of a
+:class:`~framework.evaluation_starts.TestStarts` set, as ``copies`` controllers side by side
+(a learner's B members, member-major: member b's rows are contiguous). All controllers'
+robots step as one batched env, in chunks of at most :data:`CHUNK_ROBOTS` robots, so memory is
+bounded by the chunk and not by B × S: a chunk takes
 the next columns of every controller's picks. A small evaluation is one chunk.
 
 Where B × S is large, :func:`member_picks` gives each member its own seeded sample of the box
@@ -21,10 +22,11 @@ from framework.configuration import ConfigurationSpace
 from framework.control.linearize import state_offset
 from framework.control.rollout import Controller, closed_loop
 from framework.env import PinocchioEnv
+from framework.evaluation_starts import TestStarts
 from framework.learner import Learner
 from framework.plant_dynamics import Plants
 from framework.seeding import member_generator
-from framework.starts import TestStarts, equilibrium_state
+from framework.starts import equilibrium_state
 from framework.swingup import wrap
 
 CHUNK_ROBOTS = 1 << 16

@@ -1,9 +1,10 @@
 """The evaluation of a learned controller: the basin it holds, beside the LQR's.
 
 After learning, each member's deterministic policy (:meth:`~framework.learner.Learner.policy`:
-no noise, no learning) is run from every start of a fixed set (:func:`framework.starts.test_starts`:
-a grid or a seeded sample over a box of offsets around the robot's equilibrium, plus kicks)
-for ``eval.seconds``. A start is *held* if the closed loop does not fail within that time; a
+no noise, no learning) is run from every start of a fixed set
+(:func:`framework.evaluation_starts.test_starts`: a grid or a seeded sample over a box of
+offsets around the robot's equilibrium, plus kicks) for ``eval.seconds``. A start is *held* if
+the closed loop does not fail within that time; a
 held start has *settled* if the closed loop ends near the equilibrium: each entry i of its
 offset δx = (q ⊖ q_eq, v − v_eq) within ``eval.settle_fraction`` of the box's half-width,
 |δx_i| ≤ f (high_i − low_i) / 2 (entries the box does not span are not tested). A controller
@@ -51,8 +52,8 @@ from framework.control.reference import reference_controller
 from framework.control.rollout import Controller
 from framework.dynamics import MANY_THREADS_FROM
 from framework.env import PinocchioEnv
+from framework.evaluation_starts import check_evaluation_size, starts_per_member, test_starts
 from framework.learner import Learner
-from framework.starts import check_evaluation_size, starts_per_member, test_starts
 
 
 def evaluate(env: PinocchioEnv, learner: Learner, cfg, lqr: bool = True) -> Basin:

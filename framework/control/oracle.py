@@ -28,7 +28,8 @@ from framework.control.horizon import check_horizon
 from framework.control.linearize import state_offset
 from framework.control.reference import reference_controller
 from framework.env import PinocchioEnv
-from framework.starts import equilibrium_state, test_starts
+from framework.evaluation_starts import test_starts
+from framework.starts import equilibrium_state
 
 FAILED_COST = 1e4
 """The cost of a correction whose robot failed, plus the steps it came short."""

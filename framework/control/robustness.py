@@ -28,11 +28,11 @@ from framework.control.horizon import check_horizon
 from framework.control.reference import reference_controller
 from framework.control.rollout import Controller
 from framework.env import PinocchioEnv
+from framework.evaluation_starts import test_starts
 from framework.learner import Learner
 from framework.plant import SCALES, SENSOR_STREAM, TORQUES, PlantConfig, PlantTable
 from framework.plant_dynamics import Plants, check_plant, start_command
 from framework.seeding import member_generator
-from framework.starts import test_starts
 
 
 @dataclass

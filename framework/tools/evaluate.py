@@ -36,10 +36,10 @@ from framework.control.evaluation import evaluate
 from framework.control.robustness import perturbed_basin, scaled
 from framework.control.robustness_plot import describe, robustness_figure, robustness_table
 from framework.errors import ConfigError
+from framework.evaluation_starts import EVAL_STARTS
 from framework.outputs import atomic_write
 from framework.plant import SCALES, TORQUES, PlantConfig
 from framework.plant_dynamics import check_plant
-from framework.starts import EVAL_STARTS
 from framework.tools.cli import CommandParser, UsageError, run_command
 from framework.tools.loaded_run import check_member, load_run, member_policy
 

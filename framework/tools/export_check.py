@@ -2,9 +2,10 @@
 
 The C files just written are compiled with the system's C compiler (``cc``, strict C99) into a
 shared library and called through ``ctypes``, one state at a time, as a real controller is.
-From every test start of the run's evaluation (:func:`framework.starts.test_starts`) it runs
-beside the learner's own torch policy, on the nominal model and, with ``--perturb`` (or the
-run's ``eval.perturb``), on the perturbed test plants next to the nominal model's LQR
+From every test start of the run's evaluation
+(:func:`framework.evaluation_starts.test_starts`) it runs beside the learner's own torch
+policy, on the nominal model and, with ``--perturb`` (or the run's ``eval.perturb``), on the
+perturbed test plants next to the nominal model's LQR
 (:mod:`framework.control.robustness`). ``check.json`` records the fractions held, whether the
 C controller holds exactly the starts the torch policy holds on the model, and whether it holds
 as many on each perturbed plant.
@@ -25,7 +26,7 @@ from framework.control.closed_loops import held_from
 from framework.control.horizon import check_horizon
 from framework.control.robustness import perturbed_controllers
 from framework.control.rollout import Controller
-from framework.starts import test_starts
+from framework.evaluation_starts import test_starts
 from framework.tools.cli import UsageError
 from framework.tools.loaded_run import LoadedRun, member_policy
 

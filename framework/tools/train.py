@@ -46,7 +46,7 @@ def _validate(overrides: list[str]) -> None:
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")  # the run itself warns
             from framework.control.horizon import check_horizon
-            from framework.starts import check_evaluation_size
+            from framework.evaluation_starts import check_evaluation_size
             from framework.trainer import build
 
             env, _ = build(dataclasses.replace(tc, num_seeds=1))  # the robot, the learner

@@ -12,7 +12,7 @@ from framework.control.basin import per_member
 from framework.control.closed_loops import closed_loops, member_picks, settle_tolerance
 from framework.control.evaluation import evaluate
 from framework.control.lqr import lqr_controller
-from framework.starts import MIN_STARTS, starts_per_member
+from framework.evaluation_starts import MIN_STARTS, starts_per_member
 from tests.framework.test_evaluation import HoldWithin, pendulum_env
 
 

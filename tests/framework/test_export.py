@@ -288,7 +288,7 @@ def test_exported_c_controller_alone_balances_from_starts_spread_over_the_grid(
 
     from framework.config import EvalConfig
     from framework.control.closed_loops import held_from
-    from framework.starts import test_starts
+    from framework.evaluation_starts import test_starts
 
     out = tmp_path / "export"
     assert export.main([str(balance_run_dir), "--format", "c", "--out", str(out)]) == 0
