@@ -6,7 +6,7 @@ import math
 
 import torch
 
-from framework import starts as start_sets
+from framework import evaluation_starts as start_sets
 from framework.config import EvalConfig
 from framework.control.basin import per_member
 from framework.control.closed_loops import closed_loops, member_picks, settle_tolerance
