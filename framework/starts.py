@@ -23,6 +23,7 @@ import numpy as np
 import pinocchio as pin
 import torch
 
+from framework.commands import command_box
 from framework.configuration import ConfigurationSpace
 from framework.dynamics import inverse_mass
 from framework.errors import ConfigError
@@ -125,10 +126,10 @@ def observation_scale(robot) -> tuple[torch.Tensor, torch.Tensor]:
         scale.copy_(half)
     else:  # (…, cos θ, sin θ, …, v): its rates by the box's, the rest as they are
         scale[-len(v) :].copy_(half[len(v) :])
-    commands = robot.command_box()
+    commands = command_box(robot)
     if commands is None:
         return centre, scale
-    c_lo, c_hi = (torch.as_tensor(np.asarray(x, dtype=np.float64)) for x in commands)
+    c_lo, c_hi = commands
     c_half = (c_hi - c_lo) / 2  # a command over its box's half-widths (1 where it is fixed)
     c_half = torch.where(c_half > 0, c_half, torch.ones_like(c_half))
     return torch.cat((centre, (c_lo + c_hi) / 2)), torch.cat((scale, c_half))

@@ -151,8 +151,9 @@ def _chunk(env_src, jobs, starts, seconds, tolerance, plants=None) -> list[Outco
         reach = torch.where(held, entered * env.dt, torch.nan)
     settled = held
     if tolerance is not None:
-        x_eq = torch.cat(equilibrium_state(env.robot))
-        if env.commands is not None:  # each start's set point under its command
+        if env.commands is None:
+            x_eq = torch.cat(equilibrium_state(env.robot))
+        else:  # each start's set point under its command
             x_eq = env.robot.set_points(env.commands.values)[0]
         end = torch.cat((roll.q_last, roll.v_last), -1)
         offset = state_offset(ConfigurationSpace(env.robot.model), end, x_eq)
