@@ -6,7 +6,7 @@ STAMP  := $(VENV)/.installed
 
 .PHONY: run test lint setup clean reliability-table bench
 
-$(STAMP): pyproject.toml setup.py learners/_rbf_fused.c framework/_rk4.c framework/_float64_buffer.h robots/_leg_kinematics.c framework/_contact_admm.c  # the C parts
+$(STAMP): pyproject.toml setup.py learners/_rbf_fused.c framework/_rk4.c framework/_float64_buffer.h robots/_leg_kinematics.c robots/_ground_wrench.c framework/_contact_admm.c  # the C parts
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/pip install -q --upgrade pip
 	# torch pinned first: the CPU build on this machine's disk; an unpinned torch pulls a CUDA build

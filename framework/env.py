@@ -169,13 +169,21 @@ class PinocchioEnv(EnvBase):
 
     def read_sensors(self, q: torch.Tensor, v: torch.Tensor, tau: torch.Tensor,
                      rows: np.ndarray | None = None) -> torch.Tensor:  # fmt: skip
-        """The robot's sensors at (q, v, τ) of ``rows``; on plants with their own inertias each
-        plant's rows are read by the robot on that plant (:meth:`Robot.for_plant`)."""
+        """The robot's sensors at (q, v, τ) of ``rows``; on plants with their own inertias, from
+        each row's ABA on its plant (the stepper's first stage takes it) and its links
+        (:meth:`Robot.sensors_on_plants`), or, for a robot without that, plant by plant by the
+        robot on each plant (:meth:`Robot.for_plant`) under τ + its friction τ_f(v)."""
         plants = self.plants
         if plants is None or not plants.table.cfg.inertias:
             return self.robot.sensors(q, v, tau)
+        a = self.dynamics.sensed_acceleration(q.numpy(), v.numpy(), tau.numpy(), rows)
+        of_rows = plants.of(rows)
+        out = self.robot.sensors_on_plants(q, v, a, plants.table.row_inertias(of_rows))
+        if out is not None:
+            return out
         out = torch.empty(len(q), len(self.sensor_names), dtype=torch.float64)
-        by_plant(plants.of(rows), out, self._plant_sensors, q, v, tau)
+        felt = torch.from_numpy(self.dynamics.with_friction(v.numpy(), tau.numpy(), of_rows))
+        by_plant(of_rows, out, self._plant_sensors, q, v, felt)
         return out
 
     def _plant_sensors(self, p: int, out: torch.Tensor, q, v, tau) -> None:
@@ -185,8 +193,6 @@ class PinocchioEnv(EnvBase):
         if held is None or held[0] is not model:
             held = self._plant_robots[p] = (model, self.robot.for_plant(model))
         out.copy_(held[1].sensors(q, v, tau))
-        if self._rows:  # the plant's stepper may reuse the sensors' ABA as its first stage
-            self.dynamics.sensed(p, held[1].take_sensor_acceleration())
 
     def solver_misses(self) -> np.ndarray | None:
         """Each robot's contact solves that stopped short of their tolerance since the last

@@ -149,6 +149,20 @@ def _range(value, field: str, positive: bool) -> None:
         raise ConfigError(field, values, f"{allowed} ({what})")
 
 
+@dataclass(frozen=True)
+class RowInertias:
+    """Each row's link inertias, link k the body of joint k + 1 (the model's order), each in
+    its joint's frame: the robots on their own plants, for sensors read in one call
+    (:meth:`framework.robot.Robot.sensors_on_plants`)."""
+
+    mass: np.ndarray
+    """[B, n] kg."""
+    lever: np.ndarray
+    """[B, n, 3] the centre of mass, m."""
+    inertia: np.ndarray
+    """[B, n, 3, 3] the rotational inertia about the centre of mass, kg m²."""
+
+
 class PlantTable:
     """G plants' parameters, each drawn from its own generator, and their Pinocchio models.
 
@@ -173,6 +187,9 @@ class PlantTable:
         self.gain = np.ones((g, len(self.actuated)))
         """Each plant's actuator gains [G, nu]."""
         self._models: dict[int, pin.Model] = {}
+        links = model.inertias[1:]
+        self._nominal = (np.array([y.mass for y in links]), np.array([y.lever for y in links]),
+                         np.array([y.inertia for y in links]))  # fmt: skip
         self.draw(np.arange(g))
 
     def __len__(self) -> int:
@@ -208,6 +225,18 @@ class PlantTable:
                                                 s_m * s_i * nominal.inertia)  # fmt: skip
             self._models[p] = model
         return model
+
+    def row_inertias(self, plants: np.ndarray) -> RowInertias:
+        """The link inertias of rows on ``plants`` [B] (indices): :meth:`plant_model`'s
+        products, every row at once."""
+        mass, lever, inertia = (np.repeat(x[None], len(plants), axis=0) for x in self._nominal)
+        links = np.asarray(self.bodies, dtype=np.int64) - 1
+        s_m = self.scale["mass"][plants]
+        mass[:, links] = s_m * self._nominal[0][links]
+        lever[:, links] = self.scale["com"][plants][..., None] * self._nominal[1][links]
+        s_i = s_m * self.scale["inertia"][plants]
+        inertia[:, links] = s_i[..., None, None] * self._nominal[2][links]
+        return RowInertias(mass, lever, inertia)
 
     def state_dict(self) -> dict:
         """Generator states and the parameters drawn, as tensors (a resumed run steps the same

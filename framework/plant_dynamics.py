@@ -3,8 +3,10 @@
 :class:`PlantDynamics` is :class:`~framework.dynamics.Dynamics` where each row r steps its plant
 ``plant_of_row[r]`` of a :class:`~framework.plant.PlantTable`: the rows that share a plant (an
 evaluation's starts of one member's test plant) step in one ``pin.abaInParallel`` call on that
-plant's model, from :data:`GROUP_PARALLEL` rows on, the rest one ``pin.aba`` each; the friction
-torque of each row's plant is added to τ in every integrator stage.
+plant's model, from :data:`GROUP_PARALLEL` rows on, the rest one ``pin.aba`` each (the rows
+sorted by plant once while their plants stay the same: :class:`Grouping`); the friction torque
+of each row's plant is added to τ in every integrator stage. The env's sensors ask it for
+their ABA (:meth:`PlantDynamics.sensed_acceleration`), which the next step's first stage takes.
 
 :class:`Plants` is what the env keeps besides: which plant each row steps, the commands waiting
 out the latency, the actuator gains, and the sensor noise.
@@ -48,11 +50,27 @@ def groups(plants: np.ndarray) -> tuple[np.ndarray | None, list[tuple[int, int, 
     return (None if (np.diff(order) == 1).all() else order), runs
 
 
-def by_plant(plants: np.ndarray, out, fill, *arrays) -> None:
+class Grouping:
+    """:func:`groups` of the last plants asked, kept while they are the same (a step's stages
+    ask about the same rows: one sort a step, not one a stage)."""
+
+    def __init__(self):
+        self._key: bytes | None = None
+        self._groups: tuple | None = None
+
+    def __call__(self, plants: np.ndarray) -> tuple[np.ndarray | None, list[tuple[int, int, int]]]:
+        key = plants.tobytes()
+        if key != self._key:
+            self._key, self._groups = key, groups(plants)
+        return self._groups
+
+
+def by_plant(plants: np.ndarray, out, fill, *arrays, grouping=groups) -> None:
     """Fill ``out`` [B, …] (numpy or torch) plant by plant: ``fill(p, out_rows, *rows)`` for
-    each plant p's rows of ``arrays`` (:func:`groups`: sorted by plant, gathered once, so each
-    plant's rows are one contiguous block; scattered back in row order)."""
-    order, runs = groups(plants)
+    each plant p's rows of ``arrays`` (``grouping``, :func:`groups` or a :class:`Grouping`:
+    sorted by plant, gathered once, so each plant's rows are one contiguous block; scattered
+    back in row order)."""
+    order, runs = grouping(plants)
     if order is None:
         for p, lo, hi in runs:
             fill(p, out[lo:hi], *(x[lo:hi] for x in arrays))
@@ -81,7 +99,8 @@ class PlantDynamics(Dynamics):
         self.rows: np.ndarray | None = None
         """The rows being stepped (a closed loop may step only its live robots); None: all."""
         self._cache: dict[int, tuple] = {}  # plant → (its model, a data, its pool or None)
-        self._sensed: dict[int, tuple] = {}  # plant → its sensors' ABA (key, a), used once
+        self._sensed: tuple | None = None  # the sensors' (key, a), used once (sensed_acceleration)
+        self._grouping = Grouping()
         cfg = self.table.cfg
         self._friction = cfg.damping is not None or cfg.friction is not None
 
@@ -94,32 +113,44 @@ class PlantDynamics(Dynamics):
             self.rows = None
 
     def acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
-        """Each row's ABA on its plant, τ plus the plant's friction torque."""
+        """Each row's ABA on its plant, τ plus the plant's friction torque; the sensors' where
+        they asked it at exactly these inputs and plants (:meth:`sensed_acceleration`)."""
         plants = self.plants.of(self.rows)
+        memo, self._sensed = self._sensed, None
+        if memo is not None and memo[0] == aba_key(q, v, tau, plants):
+            return memo[1]
         t = self.table
-        if self._friction:
-            v_c = t.cfg.friction_velocity
-            tau = tau + friction_torque(v, t.damping[plants], t.friction[plants], v_c)
+        tau = self.with_friction(v, tau, plants)
         if not t.cfg.inertias:
             return super().acceleration(q, v, tau)
         a = np.empty_like(v)
-        by_plant(plants, a, self._aba, q, v, tau)
+        by_plant(plants, a, self._aba, q, v, tau, grouping=self._grouping)
         return a
 
-    def sensed(self, p: int, memo: tuple | None) -> None:
-        """Plant p's sensors computed ``memo`` = (aba_key(q, v, τ), a) of its rows
-        (:meth:`~framework.robot.Robot.take_sensor_acceleration`): the next ABA of plant p at
-        exactly those inputs (the integrator's first stage) is that a."""
-        self._sensed[p] = memo
+    def with_friction(self, v: np.ndarray, tau: np.ndarray, plants: np.ndarray) -> np.ndarray:
+        """τ + τ_f(v) [n, nv] of rows on ``plants`` [n]: the joint torque their plants feel."""
+        if not self._friction:
+            return tau
+        t = self.table
+        return tau + friction_torque(v, t.damping[plants], t.friction[plants],
+                                     t.cfg.friction_velocity)  # fmt: skip
+
+    def sensed_acceleration(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray,
+                            rows: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """:meth:`acceleration` of ``rows`` (None: all) for the sensors the env reads at the
+        start of a period, kept once: the integrator's first stage at these inputs is this a."""
+        self.rows = None if rows is None else np.asarray(rows)
+        try:
+            a = self.acceleration(q, v, tau)
+            self._sensed = (aba_key(q, v, tau, self.plants.of(self.rows)), a)
+        finally:
+            self.rows = None
+        return a
 
     def _aba(self, p: int, a: np.ndarray, q: np.ndarray, v: np.ndarray, tau: np.ndarray):
-        """a = ABA of plant p at its rows (one pin.abaInParallel call from GROUP_PARALLEL; the
-        sensors' where they computed it at these inputs, as abaInParallel did, bit for bit)."""
+        """a = ABA of plant p at its rows (one pin.abaInParallel call from GROUP_PARALLEL)."""
         model, data, pool = self._plant(p, len(q))
-        memo = self._sensed.pop(p, None)
-        if pool is not None and memo is not None and memo[0] == aba_key(q, v, tau):
-            a[...] = memo[1]
-        elif pool is not None:
+        if pool is not None:
             pin.abaInParallel(1, pool, q.T, v.T, tau.T, a.T)
         else:
             for i in range(len(q)):

@@ -19,7 +19,7 @@ import torch
 
 from framework.dynamics import Dynamics
 from framework.errors import ConfigError
-from framework.plant import PlantConfig
+from framework.plant import PlantConfig, RowInertias
 from framework.registry import Registry
 from framework.tasks import BALANCE, SwingUpConfig, task_class
 
@@ -350,6 +350,14 @@ class Robot:
         """(:func:`~framework.dynamics.aba_key` of (q, v, τ), a [B, nv]) of the ABA the last
         :meth:`sensors` call computed with ``pin.abaInParallel``, handed over once (then None),
         so that a stepper's first stage at the same (q, v, τ) reuses it; None by default."""
+        return None
+
+    def sensors_on_plants(self, q: torch.Tensor, v: torch.Tensor, a: np.ndarray,
+                          inertias: RowInertias) -> torch.Tensor | None:  # fmt: skip
+        """:meth:`sensors` of rows each on its own plant, in one call: ``a`` [B, nv] each row's
+        ABA on its plant under the held τ (its friction included), ``inertias`` each row's links.
+        None (the default): the env reads them plant by plant, on :meth:`for_plant`'s robots
+        (the reference this is tested against)."""
         return None
 
     def sensor_failure(self, sensors: torch.Tensor) -> torch.Tensor:

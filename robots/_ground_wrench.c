@@ -37,7 +37,7 @@ static inline void rotate_back(const lane *frame, const lane *x, lane *out) {
 }
 
 /* I_c w in the world: R (I (R^T w)), I the body's rotational inertia about its CoM, own frame. */
-static inline void inertia_times(const lane *frame, const double *inertia, const lane *w,
+static inline void inertia_times(const lane *frame, const lane *inertia, const lane *w,
                                  lane *out) {
     lane local[3], y[3];
     rotate_back(frame, w, local);
@@ -103,9 +103,16 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
                 ao[i] += moment[i] * qdd_k + (t1[i] + t2[i]) * qd_k;                             \
             }                                                                                    \
             /* the body: mass m, CoM c = R lever + p, inertia I about c (own frame) */           \
-            const double *body = bodies + 13 * k, m = body[0];                                   \
-            const lane lever[3] = {(lane){0} + body[1], (lane){0} + body[2],                     \
-                                   (lane){0} + body[3]};                                         \
+            double own[13][LANES]; /* (m, lever, inertia): each lane its member's */           \
+            for (int l = 0; l < LANES; l++) {                                                    \
+                const Py_ssize_t row = b0 + (l < used ? l : used - 1);                           \
+                const double *body = bodies + body_stride * row + 13 * k;                        \
+                for (int i = 0; i < 13; i++) own[i][l] = body[i];                                \
+            }                                                                                    \
+            lane m, lever[3], inertia[9];                                                        \
+            memcpy(&m, own[0], sizeof m);                                                        \
+            memcpy(lever, own[1], sizeof lever);                                                 \
+            memcpy(inertia, own[4], sizeof inertia);                                             \
             lane com[3], lin[3], lin_a[3], tmp[3], iw[3], idw[3], h[3], ang[3];                  \
             rotate(frame, lever, com);                                                           \
             for (int i = 0; i < 3; i++) com[i] += p[i];                                          \
@@ -113,8 +120,8 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
             for (int i = 0; i < 3; i++) lin[i] = m * (vo[i] + tmp[i]);                           \
             cross(dw, com, tmp); /* (I A)_lin = m (a_O + dw x c) */                              \
             for (int i = 0; i < 3; i++) lin_a[i] = m * (ao[i] + tmp[i]);                         \
-            inertia_times(frame, body + 4, w, iw);                                               \
-            inertia_times(frame, body + 4, dw, idw);                                             \
+            inertia_times(frame, inertia, w, iw);                                                \
+            inertia_times(frame, inertia, dw, idw);                                              \
             cross(com, lin, tmp); /* H = I_c w + c x L: the angular momentum about O */          \
             for (int i = 0; i < 3; i++) h[i] = iw[i] + tmp[i];                                   \
             cross(com, lin_a, tmp); /* (I A)_ang = I_c dw + c x (I A)_lin */                     \
@@ -140,8 +147,8 @@ static inline void inertia_times(const lane *frame, const double *inertia, const
 
 #define WRENCH_ARGS                                                                              \
     Py_ssize_t rows, int n, const double *q, const double *qd, const double *qdd,               \
-        const double *basis, const double *axes, const double *bodies, const double *foot,       \
-        const double *gravity, double *out
+        const double *basis, const double *axes, const double *bodies, Py_ssize_t body_stride,  \
+        const double *foot, const double *gravity, double *out
 
 /* AVX's four lanes where the CPU has it; each lane's operations are the same either way. */
 __attribute__((target("avx"))) static void wrench_avx(WRENCH_ARGS) { WRENCH_BODY }
@@ -150,7 +157,8 @@ static void wrench_sse2(WRENCH_ARGS) { WRENCH_BODY }
 /* wrench(q, qd, qdd, basis, axes, bodies, foot, gravity, out): q, qd, qdd [B, n]; basis
  * [n, 3, 16] = joint k's (E0, E1, E2) as robots/leg_kinematics.py; axes [n, 3] = the joints'
  * unit axes, own frames; bodies [n, 13] = (m, CoM [3], rotational inertia about the CoM [3, 3]),
- * each in its joint's frame; foot [4] = (m, CoM [3]) in the world; gravity [3]; writes out
+ * each in its joint's frame, shared by every row, or [B, n, 13], each row's own (robots on
+ * their own plants); foot [4] = (m, CoM [3]) in the world; gravity [3]; writes out
  * [B, 6] = (f, n), the ground's wrench on the foot, world frame, n about the origin. */
 static PyObject *wrench(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
@@ -165,22 +173,25 @@ static PyObject *wrench(PyObject *module, PyObject *const *args, Py_ssize_t narg
         return NULL;
     }
     const Py_ssize_t rows = float64_groups(args[0], n); /* q: n numbers a member */
-    if (rows < 0) return NULL;
+    const Py_ssize_t body_groups = float64_groups(args[5], 13);
+    if (rows < 0 || body_groups < 0) return NULL;
+    const int per_row = body_groups != n; /* else bodies [B, n, 13]: get_array checks */
     Py_buffer v[9];
     int got = 0;
     PyObject *result = NULL;
-    const Py_ssize_t size[9] = {rows * n, rows * n, rows * n, n * 48, n * 3, n * 13, 4, 3,
-                                rows * 6};
+    const Py_ssize_t size[9] = {rows * n, rows * n, rows * n, n * 48, n * 3,
+                                (per_row ? rows : 1) * n * 13, 4, 3, rows * 6};
+    const Py_ssize_t stride = per_row ? n * 13 : 0;
     static const char *names[9] = {"q", "qd", "qdd", "basis", "axes", "bodies", "foot",
                                    "gravity", "out"};
     for (; got < 9; got++)
         if (get_array(args[got], &v[got], size[got], got == 8, names[got]) < 0) goto done;
     if (__builtin_cpu_supports("avx"))
         wrench_avx(rows, (int)n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, v[4].buf, v[5].buf,
-                   v[6].buf, v[7].buf, v[8].buf);
+                   stride, v[6].buf, v[7].buf, v[8].buf);
     else
         wrench_sse2(rows, (int)n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, v[4].buf, v[5].buf,
-                    v[6].buf, v[7].buf, v[8].buf);
+                    stride, v[6].buf, v[7].buf, v[8].buf);
     result = Py_None;
     Py_INCREF(result);
 done:

@@ -35,7 +35,7 @@
                     }                                                                            \
                 memcpy(frame, next, sizeof frame);                                               \
             }                                                                                    \
-            const double *m = levers + 4 * k;                                                    \
+            const double *m = levers + lever_stride * b + 4 * k;                                 \
             double y[3];                                                                         \
             for (int i = 0; i < 3; i++) {                                                        \
                 const double *r = frame + 4 * i;                                                 \
@@ -45,6 +45,7 @@
             w1 = w1 + y[1];                                                                      \
             w2 = w2 + y[2];                                                                      \
         }                                                                                        \
+        const double mass = masses[mass_stride * b];                                             \
         com[3 * b] = w0 / mass;                                                                  \
         com[3 * b + 1] = w1 / mass;                                                              \
         com[3 * b + 2] = w2 / mass;                                                              \
@@ -61,49 +62,51 @@
     }
 
 #define CHAIN_ARGS                                                                               \
-    Py_ssize_t rows, int n, const double *x, const double *basis,                              \
-        const double *levers, const double *base, double mass, double *com, double *top,       \
-        const double *reference, double *cos_tilt
+    Py_ssize_t rows, int n, const double *x, const double *basis, const double *levers,        \
+        Py_ssize_t lever_stride, const double *base, const double *masses,                     \
+        Py_ssize_t mass_stride, double *com, double *top, const double *reference,             \
+        double *cos_tilt
 
 static void chain_rows(CHAIN_ARGS) { CHAIN_BODY }
 
-/* chain(x, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]; basis [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 +
- * sin q E1 + (1 - cos q) E2, row-major 4 x 4), levers [n, 4] = m_k (c_k, 1), base [3] = the
- * foot's m c, mass = M; writes com [B, 3] and top [B, 16] (the last joint's world placement);
- * reference [9] (a row-major rotation) and cos_tilt [B] both None, or the cosine of the top
- * rotation's angle from the reference. */
+/* chain(x, basis, levers, base, mass, com, top, reference, cos_tilt): x = q [B, n]; basis
+ * [n, 3, 16] = joint k's (E0, E1, E2) (placement . exp(q [a]x) = E0 + sin q E1 + (1 - cos q)
+ * E2, row-major 4 x 4); levers [n, 4] = m_k (c_k, 1) and mass [1] = M, shared by every row, or
+ * levers [B, n, 4] and mass [B], each row's own (robots on their own plants); base [3] = the
+ * foot's m c; writes com [B, 3] and top [B, 16] (the last joint's world placement); reference
+ * [9] (a row-major rotation) and cos_tilt [B] both None, or the cosine of the top rotation's
+ * angle from the reference. */
 static PyObject *chain(PyObject *module, PyObject *const *args, Py_ssize_t nargs) {
     (void)module;
     if (nargs != 9) {
         PyErr_Format(PyExc_TypeError, "chain takes 9 arguments (%zd given)", nargs);
         return NULL;
     }
-    const Py_ssize_t n = float64_groups(args[2], 4);     /* levers: 4 numbers a joint */
+    const Py_ssize_t n = float64_groups(args[1], 48);    /* basis: 48 numbers a joint */
     const Py_ssize_t rows = float64_groups(args[6], 16); /* top: 16 numbers a member */
-    if (n < 0 || rows < 0) return NULL;
-    const double mass = PyFloat_AsDouble(args[4]);
-    if (mass == -1.0 && PyErr_Occurred()) return NULL;
+    const Py_ssize_t lever_groups = float64_groups(args[2], 4);
+    if (n < 0 || rows < 0 || lever_groups < 0) return NULL;
     if (n < 1 || n > 64) {
-        PyErr_Format(PyExc_ValueError, "chain: levers must hold 1 to 64 joints (%zd)", n);
+        PyErr_Format(PyExc_ValueError, "chain: basis must hold 1 to 64 joints (%zd)", n);
         return NULL;
     }
+    const int per_row = lever_groups != n; /* else levers [B, n, 4]: get_array checks */
     const int tilt = args[7] != Py_None || args[8] != Py_None; /* both or neither */
-    Py_buffer v[8];
+    Py_buffer v[9];
     int got = 0;
     PyObject *result = NULL;
-    const int index[8] = {0, 1, 2, 3, 5, 6, 7, 8};
-    const Py_ssize_t size[8] = {rows * n, n * 48, n * 4, 3, rows * 3,
-                                rows * 16, 9, rows};
-    static const char *names[8] = {"x", "basis", "levers", "base", "com", "top", "reference",
-                                   "cos_tilt"};
-    for (; got < (tilt ? 8 : 6); got++)
-        if (get_array(args[index[got]], &v[got], size[got], got == 4 || got == 5 || got == 7,
+    const Py_ssize_t size[9] = {rows * n, n * 48, (per_row ? rows : 1) * n * 4, 3,
+                                per_row ? rows : 1, rows * 3, rows * 16, 9, rows};
+    static const char *names[9] = {"x", "basis", "levers", "base", "mass", "com", "top",
+                                   "reference", "cos_tilt"};
+    for (; got < (tilt ? 9 : 7); got++)
+        if (get_array(args[got], &v[got], size[got], got == 5 || got == 6 || got == 8,
                       names[got]) < 0)
             goto done;
-    const double *reference = tilt ? v[6].buf : NULL;
-    double *cos_tilt = tilt ? v[7].buf : NULL;
-    chain_rows(rows, (int)n, v[0].buf, v[1].buf, v[2].buf, v[3].buf, mass, v[4].buf, v[5].buf,
-               reference, cos_tilt);
+    const double *reference = tilt ? v[7].buf : NULL;
+    double *cos_tilt = tilt ? v[8].buf : NULL;
+    chain_rows(rows, (int)n, v[0].buf, v[1].buf, v[2].buf, per_row ? n * 4 : 0, v[3].buf,
+               v[4].buf, per_row ? 1 : 0, v[5].buf, v[6].buf, reference, cos_tilt);
     result = Py_None;
     Py_INCREF(result);
 done:

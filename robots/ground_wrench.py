@@ -80,14 +80,30 @@ class GroundWrench:
         """Whether the C call runs (it is built)."""
         return _ground_wrench is not None
 
-    def __call__(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, threads: int = 1) -> np.ndarray:
-        """The wrench: the C call where it is built, else :meth:`pinocchio`."""
+    def __call__(self, q: np.ndarray, v: np.ndarray, a: np.ndarray, threads: int = 1,
+                 bodies: np.ndarray | None = None) -> np.ndarray:  # fmt: skip
+        """The wrench: the C call where it is built, else :meth:`pinocchio`. ``bodies``
+        [B, n, 13]: each row's own links (:meth:`row_bodies`; robots on their own plants, the C
+        call only), None: the model's."""
         if _ground_wrench is None:
+            if bodies is not None:
+                raise RuntimeError("per-row bodies need robots/_ground_wrench.c built")
             return self.pinocchio(q, v, a, threads)
         q, v, a = (np.ascontiguousarray(x, dtype=np.float64) for x in (q, v, a))
         out = np.empty((len(q), 6))
-        _ground_wrench.wrench(q, v, a, self._basis, self._axes, self._bodies, self._foot,
+        _ground_wrench.wrench(q, v, a, self._basis, self._axes,
+                              self._bodies if bodies is None else bodies, self._foot,
                               self._gravity, out)  # fmt: skip
+        return out
+
+    @staticmethod
+    def row_bodies(masses: np.ndarray, levers: np.ndarray, inertias: np.ndarray) -> np.ndarray:
+        """[B, n, 13]: each row's links (m, CoM [3], rotational inertia about the CoM [3, 3]),
+        from masses [B, n], CoMs [B, n, 3] and inertias [B, n, 3, 3] (each in its joint's frame)."""
+        b, n = masses.shape
+        out = np.empty((b, n, 13))
+        out[..., 0], out[..., 1:4] = masses, levers
+        out[..., 4:] = inertias.reshape(b, n, 9)
         return out
 
     def pinocchio(

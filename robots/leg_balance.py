@@ -33,6 +33,7 @@ import torch
 
 from framework.dynamics import MANY_THREADS_FROM, Dynamics, aba_key
 from framework.errors import ConfigError
+from framework.plant import RowInertias
 from framework.robot import ROBOTS, Robot, RobotLoadError, state_version
 from robots.ground_wrench import GroundWrench
 from robots.leg_balance_config import LegBalanceConfig
@@ -280,10 +281,19 @@ class LegBalance(Robot):
         armature I_a the ankle passes τ₁ − I_a q̈₁ about its axis.
         """
         _, com = self._state_kinematics(q)
-        wrench = self._ground_wrench(q.numpy(), v.numpy(), tau.numpy())
-        force_z, moment_y = wrench[:, 2], wrench[:, 4]
-        out = np.stack((com[:, 0], com[:, 2], -moment_y / force_z, force_z), axis=-1)
-        return torch.from_numpy(out)
+        return _sensor_outputs(com, self._ground_wrench(q.numpy(), v.numpy(), tau.numpy()))
+
+    def sensors_on_plants(self, q: torch.Tensor, v: torch.Tensor, a: np.ndarray,
+                          inertias: RowInertias) -> torch.Tensor | None:  # fmt: skip
+        """:meth:`sensors` of rows each on its own plant, one C call each for the CoM and the
+        wrench with each row's links (its ABA ``a`` given); None where the C is not built."""
+        if not (self.kinematics.compiled and self.ground_wrench.compiled):
+            return None
+        qn, vn = (np.ascontiguousarray(x.numpy()) for x in (q, v))
+        levers, mass = self.kinematics.row_levers(inertias.mass, inertias.lever)
+        com = self.kinematics.chain(qn, None, levers, mass)[0]
+        bodies = GroundWrench.row_bodies(inertias.mass, inertias.lever, inertias.inertia)
+        return _sensor_outputs(com, self.ground_wrench(qn, vn, a, bodies=bodies))
 
     def _ground_wrench(self, q: np.ndarray, v: np.ndarray, tau: np.ndarray) -> np.ndarray:
         """(f, n) [B, 6] of the ground on the foot (world frame, n about the origin) under τ.
@@ -332,6 +342,12 @@ class LegBalance(Robot):
     def action_names(self) -> list[str]:
         """u_<label>: the joint torques, ankle first."""
         return [f"u_{x}" for x in self.source.labels[::-1]]
+
+
+def _sensor_outputs(com: np.ndarray, wrench: np.ndarray) -> torch.Tensor:
+    """(CoM x, CoM z, ZMP x = −n_y / f_z, f_z) [B, 4] of the CoM and the ground's wrench."""
+    force_z, moment_y = wrench[:, 2], wrench[:, 4]
+    return torch.from_numpy(np.stack((com[:, 0], com[:, 2], -moment_y / force_z, force_z), -1))
 
 
 class _SensedDynamics(Dynamics):

@@ -54,9 +54,15 @@ class ChainKinematics:
             self.levers.append(y.mass * np.append(y.lever, 1.0))
         self.base = base_mass * base_lever  # Σ m c starts at the base's
         self.mass = np.array([y.mass for y in model.inertias[1:]]).sum() + base_mass
+        self.base_mass, self._mass = base_mass, np.array([self.mass])
         self.basis, self._lever_rows = basis, np.array(self.levers).reshape(n, 4)
         """[n, 3, 16]: joint k's (E0, E1, E2), its placement·exp(q [a]×) = E0 + sin q·E1 +
         (1 − cos q)·E2, row-major 4 × 4."""
+
+    @property
+    def compiled(self) -> bool:
+        """Whether the C call runs (it is built)."""
+        return _leg_kinematics is not None
 
     def trig_rows(self, q: np.ndarray) -> np.ndarray:
         """[sin q, 1 − cos q] [B, 2n], written in place (half the time of a concatenate of new
@@ -99,18 +105,30 @@ class ChainKinematics:
         com, frames = self.frames(q)
         return tilt_cosine(reference, frames[-1][:, :3, :3]), com
 
-    def chain(self, q: np.ndarray, reference: np.ndarray | None = None) -> tuple:
+    def chain(self, q: np.ndarray, reference: np.ndarray | None = None,
+              levers: np.ndarray | None = None, mass: np.ndarray | None = None,
+              ) -> tuple:  # fmt: skip
         """The C call (robots/_leg_kinematics.c): (CoM, top placement, cos tilt from
-        ``reference`` or None)."""
+        ``reference`` or None); ``levers`` [B, n, 4] = m_k (c_k, 1) and ``mass`` [B] = M each
+        row's own (robots on their own plants, :meth:`row_levers`), None: the model's."""
         b = len(q)
         com, top = np.empty((b, 3)), np.empty((b, 4, 4))
         cos = None if reference is None else np.empty(b)
         if reference is not None:
             reference = np.ascontiguousarray(reference, dtype=np.float64)
-        _leg_kinematics.chain(np.ascontiguousarray(q, dtype=np.float64), self.basis,
-                              self._lever_rows, self.base, self.mass, com, top, reference,
-                              cos)  # fmt: skip
+        if levers is None:
+            levers, mass = self._lever_rows, self._mass
+        _leg_kinematics.chain(np.ascontiguousarray(q, dtype=np.float64), self.basis, levers,
+                              self.base, mass, com, top, reference, cos)  # fmt: skip
         return com, top, cos
+
+    def row_levers(self, masses: np.ndarray, levers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(m_k (c_k, 1) [B, n, 4], M [B]) of rows with their own link masses [B, n] and CoMs
+        [B, n, 3] (each in its joint's frame), the foot's unchanged: :meth:`chain`'s."""
+        rows = np.empty((*masses.shape, 4))
+        rows[..., :3] = masses[..., None] * levers
+        rows[..., 3] = masses
+        return rows, masses.sum(-1) + self.base_mass
 
 
 def tilt_cosine(reference: np.ndarray, rotation: np.ndarray) -> np.ndarray:

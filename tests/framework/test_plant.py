@@ -227,24 +227,87 @@ def test_leg_balance_reads_its_sensors_on_each_robots_own_plant():
     assert torch.allclose(same.last_sensors, robot.sensors(q, v, u), rtol=1e-10, atol=1e-12)
 
 
-def test_the_plant_stepper_reuses_each_plants_sensor_aba_bit_for_bit():
-    """leg_balance on two plants, GROUP_PARALLEL + 4 robots each: the sensors' ABA of each
-    plant (pin.abaInParallel) is handed to the stepper, whose first RK4 stage takes it; the
-    step equals the stepper's own, which computes every stage, bit for bit."""
+def test_the_plant_stepper_reuses_the_sensors_aba_bit_for_bit():
+    """leg_balance on two plants, GROUP_PARALLEL + 4 robots each: the sensors' ABA of every
+    row on its plant is handed to the stepper, whose first RK4 stage takes it; the step equals
+    the stepper's own, which computes every stage, bit for bit."""
     robot = make_robot(train_config("experiment=leg_balance").robot)
     table = table_of(robot, PlantConfig(mass=[0.6, 1.4]), 2)
     n = GROUP_PARALLEL + 4
-    env = env_on(robot, table, [0] * n + [1] * n)
+    env = env_on(robot, table, [0, 1] * n)  # the plants interleaved: grouped, then scattered
     q = torch.from_numpy(robot.q_up).expand(2 * n, -1).clone() + 0.01
     v = torch.full((2 * n, robot.model.nv), 0.05, dtype=F64)
     u = torch.from_numpy(robot.equilibrium()[2]).expand(2 * n, -1).clone()
     tau = env.joint_torques(u.numpy())
     own = env.dynamics.step(q, v, tau, env.dt, "rk4", 1)  # no sensors read: every stage its own
     env.read_sensors(q, v, torch.from_numpy(tau))
-    for p in (0, 1):  # each plant's memo is keyed by its rows' stage-1 inputs: it is taken
-        rows = slice(p * n, (p + 1) * n)
-        key = aba_key(q.numpy()[rows], v.numpy()[rows], tau[rows])
-        assert env.dynamics._sensed[p][0] == key
+    plants = env.plants.of()
+    assert env.dynamics._sensed[0] == aba_key(q.numpy(), v.numpy(), tau, plants)
     q_next, v_next, _, _ = env.transition(q, v, u, reward=False)
-    assert not env.dynamics._sensed  # taken by the first stage
+    assert env.dynamics._sensed is None  # taken by the first stage
     assert torch.equal(q_next, own[0]) and torch.equal(v_next, own[1])
+
+
+@pytest.mark.skipif(not make_robot(train_config("experiment=leg_balance").robot)
+                    .ground_wrench.compiled, reason="built with a C compiler")  # fmt: skip
+def test_leg_sensors_on_plants_in_one_call_equal_each_plants_own_c_call_bit_for_bit():
+    """The CoM and the ground's wrench of rows on 3 plants (mass, CoM and inertia factors), each
+    row's links in one C call, equal the C call of the leg on each plant alone
+    (:meth:`Robot.for_plant`), bit for bit; and the batch's sensors equal the plants' own."""
+    robot = make_robot(train_config("experiment=leg_balance").robot)
+    cfg = PlantConfig(mass=[0.6, 1.4], com=[0.8, 1.2], inertia=[0.7, 1.3])
+    table = table_of(robot, cfg, 3)
+    rows = 9
+    of_row = np.array([2, 0, 1, 1, 0, 2, 2, 1, 0])
+    q, v = start(robot, rows, seed=3)
+    q = q + torch.from_numpy(robot.q_up)
+    a = np.random.default_rng(0).normal(size=(rows, robot.model.nv))
+    inertias = table.row_inertias(of_row)
+    levers, mass = robot.kinematics.row_levers(inertias.mass, inertias.lever)
+    com = robot.kinematics.chain(q.numpy(), None, levers, mass)[0]
+    bodies = robot.ground_wrench.row_bodies(inertias.mass, inertias.lever, inertias.inertia)
+    wrench = robot.ground_wrench(q.numpy(), v.numpy(), a, bodies=bodies)
+    for p in range(3):
+        on = robot.for_plant(table.plant_model(p))
+        mine = of_row == p
+        assert np.array_equal(com[mine], on.kinematics.chain(q.numpy()[mine])[0])
+        assert np.array_equal(wrench[mine], on.ground_wrench(q.numpy()[mine], v.numpy()[mine],
+                                                             a[mine]))  # fmt: skip
+    assert not np.allclose(wrench[of_row == 0][0], wrench[of_row == 1][0])
+    env = env_on(robot, table, of_row)
+    u = torch.from_numpy(robot.equilibrium()[2]).expand(rows, -1).clone()
+    batched = env.read_sensors(q, v, u)
+    by_plant = torch.empty_like(batched)
+    for p in range(3):
+        mine = torch.from_numpy(of_row == p)
+        by_plant[mine] = robot.for_plant(table.plant_model(p)).sensors(q[mine], v[mine], u[mine])
+    # the plant's own robot reads its ABA with pin.aba (Pinocchio's LOCAL convention) below
+    # its batched size, the plant stepper per row too: to rounding
+    assert torch.allclose(batched, by_plant, rtol=1e-10, atol=1e-12)
+
+
+def test_leg_sensors_on_plants_take_the_plants_friction_and_fall_back_without_the_c(monkeypatch):
+    """The sensors' ABA on a plant with joint damping is that of τ + τ_f(v); where the C is not
+    built, the env reads them plant by plant (Robot.for_plant), the same to rounding."""
+    from framework.plant import friction_torque
+    from robots import leg_kinematics
+
+    robot = make_robot(train_config("experiment=leg_balance").robot)
+    table = table_of(robot, PlantConfig(mass=[0.6, 1.4], damping=[5.0, 10.0]), 2)
+    of_row = np.array([0, 1, 1, 0])
+    q, v = start(robot, 4, seed=5)
+    q = q + torch.from_numpy(robot.q_up)
+    u = torch.from_numpy(robot.equilibrium()[2]).expand(4, -1).clone()
+    env = env_on(robot, table, of_row)
+    batched = env.read_sensors(q, v, u)
+    tau_f = friction_torque(v.numpy(), table.damping[of_row], table.friction[of_row], 0.05)
+    damped = torch.from_numpy(u.numpy() + tau_f)
+    for r, p in enumerate(of_row):
+        alone = robot.for_plant(table.plant_model(p)).sensors(q[r : r + 1], v[r : r + 1],
+                                                             damped[r : r + 1])  # fmt: skip
+        assert torch.allclose(batched[r], alone[0], rtol=1e-10, atol=1e-12)
+    monkeypatch.setattr(leg_kinematics, "_leg_kinematics", None)
+    fallback = env_on(robot, table, of_row).read_sensors(q, v, u)
+    assert torch.allclose(fallback, batched, rtol=1e-10, atol=1e-12)
+    assert not torch.allclose(batched, env_on(robot, table_of(robot, PlantConfig(
+        mass=[0.6, 1.4]), 2), of_row).read_sensors(q, v, u), atol=1e-6)  # fmt: skip
