@@ -18,6 +18,7 @@ infeasibility. Sampled: every draw from one generator seeded by ``seed``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
@@ -29,6 +30,7 @@ from framework.control.linearize import state_offset
 from framework.control.reference import reference_controller
 from framework.env import PinocchioEnv
 from framework.evaluation_starts import test_starts
+from framework.plant_dynamics import Plants
 from framework.starts import equilibrium_state
 
 FAILED_COST = 1e4
@@ -78,9 +80,11 @@ def _rollout(env: PinocchioEnv, reference, q, v, delta, segment: int, steps: int
     return first, state_offset(space, torch.cat((q, v), -1), x_eq)
 
 
-def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig) -> dict:
+def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig,
+                 plants: Callable[[int], Plants] | None = None) -> dict:  # fmt: skip
     """CEM from every box start of ``eval_cfg``'s test starts (module doc): the summary fields
-    ``basin_oracle``, its reference's basin on the same starts and the search's settings."""
+    ``basin_oracle``, its reference's basin on the same starts and the search's settings.
+    ``plants(n)``: the plants of n robots (a perturbed plant the search knows); None: the model."""
     robot, dt = env_src.robot, env_src.dt
     name, reference = reference_controller(robot, dt)
     if reference is None:
@@ -102,7 +106,7 @@ def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig) -> dict:
     sigma = torch.full_like(mu, 1.0) * (cfg.init_std * u_max)
     best_cost = torch.full((s,), float("inf"), dtype=torch.float64)
     best = mu.clone()
-    env = evaluation_env(env_src, s * p)
+    env = evaluation_env(env_src, s * p, None if plants is None else plants(s * p))
     qs, vs = q0.repeat_interleave(p, 0), v0.repeat_interleave(p, 0)
     for _ in range(cfg.iterations):
         eps = torch.randn(s, p, cfg.segments, nu, generator=g, dtype=torch.float64)
@@ -123,7 +127,8 @@ def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig) -> dict:
         better = lowest < best_cost
         best[better] = delta[better, order[better, 0]]
         best_cost = torch.minimum(best_cost, lowest)
-    check = evaluation_env(env_src, 2 * s)  # the best correction, and the reference alone
+    check = evaluation_env(env_src, 2 * s, None if plants is None else plants(2 * s))
+    # ^ the best correction, and the reference alone
     deltas = torch.cat((best, torch.zeros_like(best)))
     first, _ = _rollout(check, reference, q0.repeat(2, 1), v0.repeat(2, 1), deltas, segment,
                         full, space, x_eq)  # fmt: skip

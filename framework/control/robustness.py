@@ -109,6 +109,36 @@ def _perturbed(env, jobs: list[tuple[Controller, int]], cfg) -> PerturbedBasin:
     return PerturbedBasin(held, held_ref, name, p)
 
 
+def perturbed_oracle(env: PinocchioEnv, cfg, search, count: int | None = None) -> dict:
+    """The CEM oracle (:mod:`framework.control.oracle`) on each of the first ``count`` (None:
+    all) test plants of ``cfg.perturb``, searching on the plant it is scored on:
+    ``basin_perturbed_oracle``, the mean over them of the fraction of box starts some
+    correction holds (a bound from below on what any controller, even one that knows the plant,
+    holds there), and the reference's on the same plants and starts."""
+    from framework.control.oracle import oracle_basin
+
+    p, robot, dt = cfg.perturb, env.robot, env.dt
+    table = PlantTable(p, robot.model, check_plant(p, "eval.perturb", robot, dt),
+                       robot.actuated_dofs, p.bank())  # fmt: skip
+    u_start, n = start_command(robot), len(table) if count is None else min(count, len(table))
+    held, held_ref, name = [], [], reference_controller(robot, dt)[0]
+    for j in range(n):
+
+        def plants(rows: int, j=j) -> Plants:
+            noise = [member_generator(p.seed, SENSOR_STREAM + 1000 * (i + 1) + 10**7 * j)
+                     for i in range(rows)] if p.noise else []  # fmt: skip
+            return Plants(table, np.full(rows, j), p.latency_steps(dt), u_start, noise,
+                          env.state_dim)  # fmt: skip
+
+        found = oracle_basin(env, cfg, search, plants)
+        held.append(found["basin_oracle"])
+        held_ref.append(found[f"basin_oracle_{name}"])
+    return {"basin_perturbed_oracle": float(np.mean(held)),
+            f"basin_perturbed_oracle_{name}": float(np.mean(held_ref)),
+            "oracle_plants": n, "basin_perturbed_oracle_each": held,
+            f"basin_perturbed_oracle_{name}_each": held_ref}  # fmt: skip
+
+
 def scaled(cfg: PlantConfig, scale: float) -> PlantConfig:
     """``cfg`` with every range's deviation from the nominal value times ``scale`` (factors
     about 1, frictions about 0, the noise's σ times it; the latency kept for scale > 0, none at

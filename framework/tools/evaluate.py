@@ -16,7 +16,9 @@ from the nominal model scaled (0: the model itself) and draws ``robustness.png``
 
 ``--oracle`` adds ``basin_oracle``: the cross-entropy method's corrections to the reference from
 each box start, a bound from below on the fraction any controller holds
-(:mod:`framework.control.oracle`; ``--oracle-population``, ``--oracle-iterations``).
+(:mod:`framework.control.oracle`; ``--oracle-population``, ``--oracle-iterations``); with test
+plants also ``basin_perturbed_oracle``, the search on each of the first ``--oracle-plants``
+plants (:func:`framework.control.robustness.perturbed_oracle`).
 
 ``--strategy`` adds ``strategy.png`` (:mod:`framework.control.strategy_plot`): member
 ``--member``'s sensors and torques beside the LQR's from the first box start it holds and the
@@ -81,6 +83,8 @@ def parser() -> CommandParser:
     )
     p.add_argument("--oracle-population", type=int, default=64, help="CEM draws per start")
     p.add_argument("--oracle-iterations", type=int, default=6, help="CEM iterations")
+    p.add_argument("--oracle-plants", type=int,
+                   help="--oracle on the first N test plants too (default: all)")  # fmt: skip
     add_perturb_arguments(p, "test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01")
     p.add_argument(
         "--scales",
@@ -165,8 +169,9 @@ def _main(argv: list[str] | None) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out={str(out)!r} is a file; allowed: a directory")
     scales = perturb_scales(run, cfg, args.scales)
-    for name, least in (("oracle_population", 2), ("oracle_iterations", 1)):
-        if getattr(args, name) < least:
+    for name, least in (("oracle_population", 2), ("oracle_iterations", 1),
+                        ("oracle_plants", 1)):  # fmt: skip
+        if getattr(args, name) is not None and getattr(args, name) < least:
             flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag}={getattr(args, name)} is invalid; allowed: an integer "
                              f"≥ {least}")  # fmt: skip
@@ -188,6 +193,10 @@ def _main(argv: list[str] | None) -> int:
 
         search = OracleConfig(population=args.oracle_population, iterations=args.oracle_iterations)
         oracle = oracle_basin(run.env, cfg, search)
+        if cfg.perturb.active:  # and on the test plants, each searched on its own plant
+            from framework.control.robustness import perturbed_oracle
+
+            oracle.update(perturbed_oracle(run.env, cfg, search, args.oracle_plants))
     perturbed = []
     for scale in scales:  # the same members and the nominal LQR on mismatched plants
         scaled_cfg = dataclasses.replace(cfg, perturb=scaled(cfg.perturb, scale))
@@ -223,6 +232,10 @@ def _main(argv: list[str] | None) -> int:
         print(f"{PROG}: the CEM oracle holds {oracle['basin_oracle']:.3f} of "
               f"{oracle['oracle_starts']} box starts ({ref.upper()} alone "
               f"{oracle[f'basin_oracle_{ref}']:.3f})")  # fmt: skip
+    if oracle is not None and "basin_perturbed_oracle" in oracle:
+        print(f"{PROG}: on {oracle['oracle_plants']} test plants it holds "
+              f"{oracle['basin_perturbed_oracle']:.3f} ({ref.upper()} alone "
+              f"{oracle[f'basin_perturbed_oracle_{ref}']:.3f})")  # fmt: skip
     for r in perturbed:
         base = r.get(f"basin_perturbed_{ref}")
         print(f"{PROG}: perturbed × {r['perturb_scale']:g} ({describe(r['eval_perturb'])}): "
