@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import atexit
 import dataclasses
 import importlib
 import os
@@ -24,6 +25,7 @@ def install_plugin() -> Path:
     every test parametrized over the registered robots covers the plugin too.
     """
     work = Path(tempfile.mkdtemp(prefix="pinrl-plugin-"))
+    atexit.register(shutil.rmtree, work, ignore_errors=True)  # when the test session ends
     source, target = work / "source", work / "site"
     shutil.copytree(PLUGIN_SOURCE, source)  # the build writes build/ beside the sources: not here
     cmd = [sys.executable, "-m", "pip", "install", "-q", "--no-deps", "--no-build-isolation",

@@ -40,15 +40,15 @@ def compiled_policy(src_dir: Path, obs_dim: int, nu: int) -> Controller:
     cc = shutil.which("cc")
     if cc is None:
         raise UsageError("--check needs a C compiler (cc) on PATH; allowed: one installed")
-    lib_dir = Path(tempfile.mkdtemp(prefix="pinrl_check_"))
-    lib_path = lib_dir / "libpinrl_policy.so"
-    proc = subprocess.run([cc, *C_FLAGS, "-shared", "-fPIC", "-o", str(lib_path),
-                           str(src_dir / "pinrl_policy.c"), "-lm"], capture_output=True,
-                          text=True, timeout=120)  # fmt: skip
-    if proc.returncode != 0:
-        first = (proc.stderr.strip().splitlines() or ["no message"])[0]
-        raise UsageError(f"--check: cc could not compile pinrl_policy.c ({first})")
-    lib = ctypes.CDLL(str(lib_path))
+    with tempfile.TemporaryDirectory(prefix="pinrl_check_") as lib_dir:  # removed once loaded
+        lib_path = Path(lib_dir) / "libpinrl_policy.so"
+        proc = subprocess.run([cc, *C_FLAGS, "-shared", "-fPIC", "-o", str(lib_path),
+                               str(src_dir / "pinrl_policy.c"), "-lm"], capture_output=True,
+                              text=True, timeout=120)  # fmt: skip
+        if proc.returncode != 0:
+            first = (proc.stderr.strip().splitlines() or ["no message"])[0]
+            raise UsageError(f"--check: cc could not compile pinrl_policy.c ({first})")
+        lib = ctypes.CDLL(str(lib_path))  # mapped: it stays loaded after its file is gone
     lib.pinrl_policy.argtypes = [ctypes.POINTER(ctypes.c_double)] + (
         [ctypes.POINTER(ctypes.c_double)] if nu > 1 else [])  # fmt: skip
     lib.pinrl_policy.restype = ctypes.c_double if nu == 1 else None
