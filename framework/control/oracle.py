@@ -28,6 +28,7 @@ from framework.control.closed_loops import evaluation_env
 from framework.control.horizon import check_horizon
 from framework.control.linearize import state_offset
 from framework.control.reference import reference_controller
+from framework.control.rollout import Controller
 from framework.env import PinocchioEnv
 from framework.evaluation_starts import test_starts
 from framework.plant_dynamics import Plants
@@ -81,12 +82,15 @@ def _rollout(env: PinocchioEnv, reference, q, v, delta, segment: int, steps: int
 
 
 def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig,
-                 plants: Callable[[int], Plants] | None = None) -> dict:  # fmt: skip
+                 plants: Callable[[int], Plants] | None = None,
+                 around: tuple[str, Controller] | None = None) -> dict:  # fmt: skip
     """CEM from every box start of ``eval_cfg``'s test starts (module doc): the summary fields
     ``basin_oracle``, its reference's basin on the same starts and the search's settings.
-    ``plants(n)``: the plants of n robots (a perturbed plant the search knows); None: the model."""
+    ``plants(n)``: the plants of n robots (a perturbed plant the search knows); None: the model.
+    ``around``: (name, controller) the corrections are added to (a learned member's policy);
+    None: the robot's model-based reference."""
     robot, dt = env_src.robot, env_src.dt
-    name, reference = reference_controller(robot, dt)
+    name, reference = around or reference_controller(robot, dt)
     if reference is None:
         raise ValueError(f"{robot.cfg.name} has no reference controller to correct")
     starts = test_starts(eval_cfg, robot)
@@ -136,5 +140,5 @@ def oracle_basin(env_src: PinocchioEnv, eval_cfg, cfg: OracleConfig,
     held = held[:s] | held[s:]  # the oracle: the better of the two controllers at each start
     return {"basin_oracle": held.double().mean().item(),
             f"basin_oracle_{name}": (first[s:] < 0).double().mean().item(),
-            "oracle_starts": s, "oracle_seconds": full * dt,
+            "oracle_starts": s, "oracle_seconds": full * dt, "oracle_around": name,
             "oracle": {k: getattr(cfg, k) for k in cfg.__dataclass_fields__}}  # fmt: skip

@@ -109,19 +109,21 @@ def _perturbed(env, jobs: list[tuple[Controller, int]], cfg) -> PerturbedBasin:
     return PerturbedBasin(held, held_ref, name, p)
 
 
-def perturbed_oracle(env: PinocchioEnv, cfg, search, count: int | None = None) -> dict:
+def perturbed_oracle(env: PinocchioEnv, cfg, search, count: int | None = None,
+                     around: tuple[str, Controller] | None = None) -> dict:  # fmt: skip
     """The CEM oracle (:mod:`framework.control.oracle`) on each of the first ``count`` (None:
     all) test plants of ``cfg.perturb``, searching on the plant it is scored on:
     ``basin_perturbed_oracle``, the mean over them of the fraction of box starts some
     correction holds (a bound from below on what any controller, even one that knows the plant,
-    holds there), and the reference's on the same plants and starts."""
+    holds there), and the reference's (or ``around``'s: :func:`~framework.control.oracle.
+    oracle_basin`) on the same plants and starts."""
     from framework.control.oracle import oracle_basin
 
     p, robot, dt = cfg.perturb, env.robot, env.dt
     table = PlantTable(p, robot.model, check_plant(p, "eval.perturb", robot, dt),
                        robot.actuated_dofs, p.bank())  # fmt: skip
     u_start, n = start_command(robot), len(table) if count is None else min(count, len(table))
-    held, held_ref, name = [], [], reference_controller(robot, dt)[0]
+    held, held_ref, name = [], [], (around or reference_controller(robot, dt))[0]
     for j in range(n):
 
         def plants(rows: int, j=j) -> Plants:
@@ -130,7 +132,7 @@ def perturbed_oracle(env: PinocchioEnv, cfg, search, count: int | None = None) -
             return Plants(table, np.full(rows, j), p.latency_steps(dt), u_start, noise,
                           env.state_dim)  # fmt: skip
 
-        found = oracle_basin(env, cfg, search, plants)
+        found = oracle_basin(env, cfg, search, plants, around)
         held.append(found["basin_oracle"])
         held_ref.append(found[f"basin_oracle_{name}"])
     return {"basin_perturbed_oracle": float(np.mean(held)),

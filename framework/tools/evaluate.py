@@ -18,7 +18,8 @@ from the nominal model scaled (0: the model itself) and draws ``robustness.png``
 each box start, a bound from below on the fraction any controller holds
 (:mod:`framework.control.oracle`; ``--oracle-population``, ``--oracle-iterations``); with test
 plants also ``basin_perturbed_oracle``, the search on each of the first ``--oracle-plants``
-plants (:func:`framework.control.robustness.perturbed_oracle`).
+plants (:func:`framework.control.robustness.perturbed_oracle`). ``--oracle-member M`` corrects
+member M's policy instead of the reference: what the search adds to a learned controller.
 
 ``--strategy`` adds ``strategy.png`` (:mod:`framework.control.strategy_plot`): member
 ``--member``'s sensors and torques beside the LQR's from the first box start it holds and the
@@ -83,6 +84,8 @@ def parser() -> CommandParser:
     )
     p.add_argument("--oracle-population", type=int, default=64, help="CEM draws per start")
     p.add_argument("--oracle-iterations", type=int, default=6, help="CEM iterations")
+    p.add_argument("--oracle-member", type=int,
+                   help="--oracle corrects member M's policy (default: the LQR)")  # fmt: skip
     p.add_argument("--oracle-plants", type=int,
                    help="--oracle on the first N test plants too (default: all)")  # fmt: skip
     add_perturb_arguments(p, "test plants' ranges, e.g. mass=0.7,1.3 latency=0.01 noise=0.01")
@@ -175,6 +178,10 @@ def _main(argv: list[str] | None) -> int:
             flag = "--" + name.replace("_", "-")
             raise UsageError(f"{flag}={getattr(args, name)} is invalid; allowed: an integer "
                              f"≥ {least}")  # fmt: skip
+    if args.oracle_member is not None:
+        if not args.oracle:
+            raise UsageError("--oracle-member is invalid without --oracle; allowed: --oracle")
+        check_member(run, args.oracle_member, "--oracle-member")
     if args.strategy:
         check_member(run, args.member)
         if not args.strategy_seconds > 0:
@@ -192,11 +199,14 @@ def _main(argv: list[str] | None) -> int:
         from framework.control.oracle import OracleConfig, oracle_basin
 
         search = OracleConfig(population=args.oracle_population, iterations=args.oracle_iterations)
-        oracle = oracle_basin(run.env, cfg, search)
+        around = None
+        if args.oracle_member is not None:
+            around = ("member", member_policy(run, args.oracle_member))
+        oracle = oracle_basin(run.env, cfg, search, around=around)
         if cfg.perturb.active:  # and on the test plants, each searched on its own plant
             from framework.control.robustness import perturbed_oracle
 
-            oracle.update(perturbed_oracle(run.env, cfg, search, args.oracle_plants))
+            oracle.update(perturbed_oracle(run.env, cfg, search, args.oracle_plants, around))
     perturbed = []
     for scale in scales:  # the same members and the nominal LQR on mismatched plants
         scaled_cfg = dataclasses.replace(cfg, perturb=scaled(cfg.perturb, scale))
@@ -229,13 +239,15 @@ def _main(argv: list[str] | None) -> int:
         + f" → {out}/"
     )
     if oracle is not None:
+        by = oracle["oracle_around"]
+        alone = "LQR" if by == "lqr" else f"member {args.oracle_member}" if by == "member" else by
         print(f"{PROG}: the CEM oracle holds {oracle['basin_oracle']:.3f} of "
-              f"{oracle['oracle_starts']} box starts ({ref.upper()} alone "
-              f"{oracle[f'basin_oracle_{ref}']:.3f})")  # fmt: skip
-    if oracle is not None and "basin_perturbed_oracle" in oracle:
-        print(f"{PROG}: on {oracle['oracle_plants']} test plants it holds "
-              f"{oracle['basin_perturbed_oracle']:.3f} ({ref.upper()} alone "
-              f"{oracle[f'basin_perturbed_oracle_{ref}']:.3f})")  # fmt: skip
+              f"{oracle['oracle_starts']} box starts ({alone} alone "
+              f"{oracle[f'basin_oracle_{by}']:.3f})")  # fmt: skip
+        if "basin_perturbed_oracle" in oracle:
+            print(f"{PROG}: on {oracle['oracle_plants']} test plants it holds "
+                  f"{oracle['basin_perturbed_oracle']:.3f} ({alone} alone "
+                  f"{oracle[f'basin_perturbed_oracle_{by}']:.3f})")  # fmt: skip
     for r in perturbed:
         base = r.get(f"basin_perturbed_{ref}")
         print(f"{PROG}: perturbed × {r['perturb_scale']:g} ({describe(r['eval_perturb'])}): "

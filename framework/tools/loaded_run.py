@@ -111,12 +111,12 @@ def load_run(run_dir: str | Path) -> LoadedRun:
     return LoadedRun(run_dir.resolve(), ckpt, sha, cfg, env, learner)
 
 
-def check_member(run: LoadedRun, member: int) -> int:
-    """``member`` if the run has that batch member (raises UsageError)."""
+def check_member(run: LoadedRun, member: int, option: str = "--member") -> int:
+    """``member`` if the run has that batch member (raises UsageError naming ``option``)."""
     b = run.cfg.num_seeds
     if not 0 <= member < b:
         allowed = "0" if b == 1 else f"0 … {b - 1}"
-        raise UsageError(f"--member={member} is invalid; allowed: {allowed} (num_seeds={b})")
+        raise UsageError(f"{option}={member} is invalid; allowed: {allowed} (num_seeds={b})")
     return member
 
 

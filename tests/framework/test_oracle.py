@@ -39,3 +39,19 @@ def test_on_test_plants_the_search_knows_each_plant_and_at_scale_zero_is_the_nom
     assert on["oracle_plants"] == 1
     assert on["basin_perturbed_oracle_lqr"] < nominal["basin_oracle_lqr"]
     assert on["basin_perturbed_oracle"] >= on["basin_perturbed_oracle_lqr"]
+
+
+def test_the_search_around_a_given_controller_is_the_search_around_it():
+    """around=(name, controller): corrections to that controller; around the LQR itself, the
+    default search number for number, under the given name."""
+    from framework.control.lqr import lqr_controller
+
+    cfg = train_config("robot=leg_balance", "learner=ppo", "eval.samples=16")
+    env, _ = build(cfg)
+    search = OracleConfig(population=8, iterations=2)
+    default = oracle_basin(env, cfg.eval, search)
+    lqr = lqr_controller(env.robot, env.dt)
+    around = oracle_basin(env, cfg.eval, search, around=("member", lqr))
+    assert around["oracle_around"] == "member" and default["oracle_around"] == "lqr"
+    assert around["basin_oracle"] == default["basin_oracle"]
+    assert around["basin_oracle_member"] == default["basin_oracle_lqr"]

@@ -113,8 +113,17 @@ def test_pinrl_eval_perturb_bad_input_is_one_line_and_writes_nothing(finished, a
     assert sorted(p.name for p in finished.rglob("*")) == before
 
 
-def test_pinrl_eval_oracle_bad_input_is_one_line(finished):
-    proc = subprocess.run([PINRL_EVAL, str(finished), "--oracle", "--oracle-population", "1"],
-                          capture_output=True, text=True, timeout=120)  # fmt: skip
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--oracle", "--oracle-population", "1"], "--oracle-population=1"),
+        (["--oracle", "--oracle-plants", "0"], "--oracle-plants=0"),
+        (["--oracle-member", "0"], "--oracle-member is invalid without --oracle"),
+        (["--oracle", "--oracle-member", "9"], "--oracle-member=9 is invalid; allowed: 0"),
+    ],
+)
+def test_pinrl_eval_oracle_bad_input_is_one_line(finished, args, expected):
+    proc = subprocess.run([PINRL_EVAL, str(finished), *args], capture_output=True, text=True,
+                          timeout=120)  # fmt: skip
     lines = proc.stderr.strip().splitlines()
-    assert proc.returncode == 2 and len(lines) == 1 and "--oracle-population=1" in lines[0]
+    assert proc.returncode == 2 and len(lines) == 1 and expected in lines[0], proc.stderr
