@@ -15,7 +15,7 @@ import torch
 
 from framework.atomic import atomic_write
 from framework.checkpoint import save_checkpoint
-from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, RunResult, log_columns
+from framework.run_result import STAT_QUANTILES, STAT_SIGNALS, RunResult, log_columns
 
 
 def quantiles(values: list[float], prefix: str) -> dict:

@@ -11,7 +11,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from framework.atomic import atomic_write  # noqa: E402
-from framework.trainer import STAT_SIGNALS, RunResult, log_columns  # noqa: E402
+from framework.run_result import STAT_SIGNALS, RunResult, log_columns  # noqa: E402
 
 # (file name, title, columns to draw, y label) — the paper's Figures 4–8
 PAPER_FIGURES = [

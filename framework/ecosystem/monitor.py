@@ -76,7 +76,7 @@ class Monitor:
             log(f"{tag}/failures", float(failures[i]), step=k)
             log(f"{tag}/success_so_far", float(ok[i]), step=k)
         if stats is not None:
-            from framework.trainer import STAT_QUANTILES, STAT_SIGNALS
+            from framework.run_result import STAT_QUANTILES, STAT_SIGNALS
 
             row = stats[min(k // self.cfg.log.stats_every, len(stats) - 1)]
             for s, signal in enumerate(STAT_SIGNALS):

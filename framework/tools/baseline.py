@@ -37,8 +37,8 @@ import torch
 from framework.config import TrainConfig, compose_train_config
 from framework.control.evaluation import evaluate_controllers
 from framework.outputs import SUCCESS_RULE, atomic_write, quantiles
+from framework.run_result import succeeded
 from framework.tools.cli import CommandParser, UsageError, positive_int, run_command
-from framework.trainer import succeeded
 
 PROG = "pinrl-baseline"
 ALGOS = ("ppo", "sac")

@@ -137,7 +137,8 @@ def test_pinrl_train_and_the_baseline_judge_success_by_one_rule():
     # counts; with sim_time/dt not whole they disagreed
     import dataclasses
 
-    from framework.trainer import succeeded, train
+    from framework.run_result import succeeded
+    from framework.trainer import train
     from tests.conftest import train_config
 
     r = train(train_config("sim_time=1.005", "num_seeds=2"))

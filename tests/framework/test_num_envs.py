@@ -10,7 +10,8 @@ from tensordict import TensorDict
 
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
-from framework.trainer import build, log_columns, train
+from framework.run_result import log_columns
+from framework.trainer import build, train
 from tests.conftest import train_config
 
 ROBUST = ("learner.gamma=0.98", "learner.critic_lr=0.5", "learner.critic_lr_normalized=true",

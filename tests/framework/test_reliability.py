@@ -16,7 +16,8 @@ import torch
 
 from framework import trainer as trainer_module
 from framework.checkpoint import CheckpointError, load_checkpoint, save_checkpoint
-from framework.trainer import log_columns, train
+from framework.run_result import log_columns
+from framework.trainer import train
 from tests.conftest import train_config
 
 PINRL_TRAIN = str(Path(sys.executable).with_name("pinrl-train"))

@@ -10,8 +10,9 @@ import torch
 from framework.config import StartConfig
 from framework.errors import ConfigError
 from framework.robot import make_robot
+from framework.run_result import log_columns
 from framework.starts import PushConfig, Pushes, StartDistribution
-from framework.trainer import build, log_columns, train
+from framework.trainer import build, train
 from tests.conftest import train_config
 from tests.framework.test_cli import assert_refused
 

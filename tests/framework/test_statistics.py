@@ -7,7 +7,8 @@ import statistics
 import torch
 
 from framework.outputs import summarize, write_run
-from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, train
+from framework.run_result import STAT_QUANTILES, STAT_SIGNALS
+from framework.trainer import train
 from tests.conftest import train_config
 
 

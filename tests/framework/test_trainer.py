@@ -9,8 +9,9 @@ import pytest
 import torch
 from omegaconf import OmegaConf
 
+from framework.run_result import STAT_QUANTILES, STAT_SIGNALS, log_columns
 from framework.stages import STAGES, StageTimer
-from framework.trainer import STAT_QUANTILES, STAT_SIGNALS, build, log_columns, train
+from framework.trainer import build, train
 from tests.conftest import replace, train_config
 
 
@@ -160,7 +161,7 @@ def test_the_quantiles_over_members_are_torch_quantiles_bit_for_bit():
     # the trainer takes order statistics from np.partition instead of torch's full sort;
     # ties, NaN and inf rows included, the values must be torch.quantile's (both sorts may
     # place a tied −0.0 and +0.0 either way, so the sign of a zero quantile may differ)
-    from framework.trainer import STAT_QUANTILES, row_quantiles
+    from framework.run_result import STAT_QUANTILES, row_quantiles
 
     q = torch.tensor(STAT_QUANTILES, dtype=torch.float64)
     g = torch.Generator().manual_seed(0)
