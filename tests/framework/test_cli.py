@@ -234,7 +234,7 @@ def test_help_fields_lists_every_field_with_its_value_and_docstring(section, ove
 def test_help_fields_shows_a_presets_values_and_refuses_an_unknown_section(tmp_path):
     p = run(tmp_path, "--help-fields", "learner", "experiment=leg_balance")
     assert p.returncode == 0, p.stderr
-    assert "learner=ppo (learners.ppo.PPOConfig)" in p.stdout
+    assert "learner=ppo (learners.ppo_config.PPOConfig)" in p.stdout
     assert "learner.explore_until: float = 0.5\n" in p.stdout  # the preset's, not the default
     bad = run(tmp_path, "--help-fields", "hydra")
     assert bad.returncode == 2 and bad.stdout == ""
