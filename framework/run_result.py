@@ -14,6 +14,7 @@ from framework.config import TrainConfig
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import Learner
+from framework.robot import dof_names
 
 
 @dataclass
@@ -106,7 +107,7 @@ def row_quantiles(x: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
 def log_columns(env: PinocchioEnv) -> list[str]:
     """Names of the per-step record's columns."""
     robot = env.robot
-    pushes = [f"push_{a.removeprefix('u_')}" for a in robot.action_names()]
+    pushes = [f"push_{d}" for d in dof_names(robot.model).tolist()]  # p [nv], one per dof
     return [
         *robot.state_names(),
         *robot.command_names(),

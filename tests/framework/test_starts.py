@@ -88,11 +88,23 @@ def test_pushes_arrive_at_the_configured_rate_and_change_the_velocity_by_minv_p(
 def test_pushes_are_logged_in_metrics():
     r = train(train_config("sim_time=5", "pushes.rate=4", "pushes.size=[0.3]", "log.members=1"))
     cols = log_columns(r.env)
-    assert cols[-3:] == ["push_u", "failure", "diverged"] or "push_" in cols[-3]
+    assert cols[-3:] == ["push_pendulum_joint", "failure", "diverged"]
     push = r.log[:, 0, cols.index(cols[-3])]
     assert 0 < (push != 0).sum() < 100 and push.abs().max() <= 0.3
     plain = train(train_config("sim_time=1"))
     assert not any(c.startswith("push") for c in log_columns(plain.env))
+
+
+def test_pushes_on_a_floating_foot_log_one_column_per_dof():
+    """leg_stand: nv = 6 (the foot's x, z, pitch and three joints) but nu = 3; the impulse p
+    [nv] is logged per velocity dof (this crashed the step log when named per actuator)."""
+    r = train(train_config("robot=leg_stand", "learner=lqr", "sim_time=0.5", "pushes.rate=20",
+                           "pushes.size=[1]", "log.members=1", "num_seeds=2"))  # fmt: skip
+    cols = log_columns(r.env)
+    pushed = [c for c in cols if c.startswith("push_")]
+    assert len(pushed) == r.env.robot.model.nv == 6
+    p = r.log[:, 0, cols.index(pushed[0]) : cols.index(pushed[-1]) + 1]
+    assert (p != 0).any() and p.abs().max() <= 1.0
 
 
 def test_bad_start_and_push_fields_are_refused():
