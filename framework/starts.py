@@ -78,14 +78,20 @@ class PushConfig:
     size: list[float] = field(default_factory=lambda: [0.0])
     """Bound of each impulse entry, N·m·s (revolute) or N·s per joint: p_j ~ U(−size, size);
     one number for every joint, or one per joint."""
+    until: float = 1.0
+    """The fraction of the run after which no robot is pushed (e.g. 0.5 with a learner that
+    explores for the first half: the deployed half, which the success rule counts, runs
+    unpushed)."""
 
     def validate(self) -> None:
-        """Refuse negative or non-finite rates and sizes."""
+        """Refuse negative or non-finite rates and sizes, and an ``until`` outside [0, 1]."""
         if not (isinstance(self.rate, float | int) and math.isfinite(self.rate) and self.rate >= 0):
             raise ConfigError("pushes.rate", self.rate, "a finite number of pushes per s ≥ 0")
         sizes = list(self.size)
         if not sizes or not all(math.isfinite(s) and s >= 0 for s in sizes):
             raise ConfigError("pushes.size", self.size, "finite numbers ≥ 0 (N·m·s)")
+        if not (isinstance(self.until, int | float) and 0 <= self.until <= 1):
+            raise ConfigError("pushes.until", self.until, "a fraction in [0, 1]")
 
 
 def state_vector(value, n: int, field: str, allowed: str) -> torch.Tensor:

@@ -268,6 +268,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
     q, v = state.q, state.v
     episode = None if state.age is None else max(1, round(episode_seconds(cfg, robot) / env.dt))
     restart_until = steps if cfg.starts.every is None else round(cfg.starts.every_until * steps)
+    push_until = round(cfg.pushes.until * steps)
     obs = env.observe(q, v)
     td = TensorDict({}, batch_size=[n])
     nxt = TensorDict({}, batch_size=[n])  # td["next"], set key by key (a nested set costs ~3×)
@@ -291,6 +292,8 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
                 lap("learner")
             if pushes.active:
                 push = pushes.next()  # applied after this step's update (logged in its row)
+                if k >= push_until:  # pushes.until: drawn (the stream stays), not applied
+                    push = torch.zeros_like(push)
             q_next, v_next, reward, failed = env.transition(q, v, action)
             if state.contact_unconverged is not None and (missed := env.solver_misses()).any():
                 missed = torch.from_numpy(missed[:n])

@@ -107,12 +107,24 @@ def test_pushes_on_a_floating_foot_log_one_column_per_dof():
     assert (p != 0).any() and p.abs().max() <= 1.0
 
 
+def test_pushes_until_stops_them_and_keeps_the_run_before_it_bit_for_bit():
+    """pushes.until = 0.5: the first half is the always-pushed run's, step for step; the second
+    half has no push (the success rule's half runs unpushed)."""
+    args = ("sim_time=4", "pushes.rate=4", "pushes.size=[0.3]", "log.members=1")
+    always, half = train(train_config(*args)), train(train_config(*args, "pushes.until=0.5"))
+    col, steps = log_columns(half.env).index("push_pendulum_joint"), half.log.shape[0]
+    assert (always.log[steps // 2 :, 0, col] != 0).any()
+    assert (half.log[steps // 2 :, 0, col] == 0).all()
+    assert torch.equal(half.log[: steps // 2], always.log[: steps // 2])
+
+
 def test_bad_start_and_push_fields_are_refused():
     for overrides, field in [
         (["starts.mode=box"], "starts.mode"),
         (["starts.mode=uniform", "starts.low=[0.1]"], "starts.low"),
         (["pushes.rate=-1"], "pushes.rate"),
         (["pushes.size=[-0.5]"], "pushes.size"),
+        (["pushes.until=1.5"], "pushes.until"),
     ]:
         with pytest.raises(ConfigError) as exc:
             build(train_config(*overrides))
