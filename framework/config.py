@@ -21,8 +21,9 @@ from framework.errors import ConfigError
 from framework.evaluation_starts import EVAL_STARTS
 from framework.learner import LEARNERS
 from framework.plant import PlantConfig
+from framework.pushes import PushConfig
 from framework.robot import ROBOTS
-from framework.starts import PushConfig, StartConfig
+from framework.starts import StartConfig
 
 
 @dataclass

@@ -11,8 +11,9 @@ from torchrl.envs import EnvBase
 from framework.commands import Commands, observed
 from framework.dynamics import INTEGRATORS
 from framework.plant_dynamics import PlantDynamics, Plants, by_plant
+from framework.pushes import PushConfig, Pushes
 from framework.robot import Robot
-from framework.starts import PushConfig, Pushes, StartConfig, StartDistribution
+from framework.starts import StartConfig, StartDistribution
 
 
 class PinocchioEnv(EnvBase):

@@ -14,7 +14,6 @@ from framework.config import TrainConfig
 from framework.diagnostics import TDMoments
 from framework.env import PinocchioEnv
 from framework.learner import Learner
-from framework.robot import dof_names
 
 
 @dataclass
@@ -107,7 +106,6 @@ def row_quantiles(x: torch.Tensor, q: torch.Tensor) -> torch.Tensor:
 def log_columns(env: PinocchioEnv) -> list[str]:
     """Names of the per-step record's columns."""
     robot = env.robot
-    pushes = [f"push_{d}" for d in dof_names(robot.model).tolist()]  # p [nv], one per dof
     return [
         *robot.state_names(),
         *robot.command_names(),
@@ -116,7 +114,7 @@ def log_columns(env: PinocchioEnv) -> list[str]:
         "td_error",
         "noise_std",
         *env.sensor_names,
-        *(pushes if env.pushes.active else []),
+        *(env.pushes.names if env.pushes.active else []),
         "failure",
         "diverged",
     ]

@@ -1,14 +1,9 @@
-"""Where members start and are re-initialised, and the pushes they get while they learn.
+"""Where members start and are re-initialised (the pushes they get: framework/pushes.py).
 
 The paper starts and re-initialises every run at one state, [x, ẋ] = [0.011, 0.001], so the
-learner only ever sees the states that one start leads to. Two config fields widen that:
-
-- ``starts``: ``fixed`` (the robot's initial / re-initial state, the paper's), ``uniform``
-  over a box of offsets (δq, δv) around the robot's equilibrium, or ``gaussian`` around it;
-- ``pushes``: a generalized impulse p at random times (a Poisson process of ``rate`` per s),
-  each entry uniform in [−size, size]; it changes the velocity by Δv = M(q)⁻¹p between two
-  control steps, after the learner's update: the learner learns from the transition its action
-  caused, and the next step starts from the pushed state.
+learner only ever sees the states that one start leads to. ``starts`` widens that: ``fixed``
+(the robot's initial / re-initial state, the paper's), ``uniform`` over a box of offsets
+(δq, δv) around the robot's equilibrium, or ``gaussian`` around it.
 
 Every draw of member i comes from its own generators, seeded from ``seed + i``, so a member
 does not depend on the batch it runs in (as its exploration noise does not).
@@ -17,20 +12,18 @@ does not depend on the batch it runs in (as its exploration noise does not).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
-import pinocchio as pin
 import torch
 
 from framework.commands import command_box
 from framework.configuration import ConfigurationSpace
-from framework.dynamics import inverse_mass
 from framework.errors import ConfigError
 from framework.seeding import row_generators
 
 START_MODES = ("fixed", "uniform", "gaussian")
-START_STREAM, PUSH_STREAM = 11, 12
+START_STREAM = 11
 """Stream numbers mixed into a member's seed (:func:`~framework.seeding.member_generator`)."""
 MAX_REDRAWS = 100
 """A drawn start that already fails is drawn again, at most this many times."""
@@ -67,31 +60,6 @@ class StartConfig:
             raise ConfigError("starts.every", t, "a finite number of seconds > 0, or null")
         if not (isinstance(self.every_until, int | float) and 0 <= self.every_until <= 1):
             raise ConfigError("starts.every_until", self.every_until, "a fraction in [0, 1]")
-
-
-@dataclass
-class PushConfig:
-    """Random pushes while the members learn (off by default)."""
-
-    rate: float = 0.0
-    """Expected pushes per simulated second per member (a Poisson process); 0: none."""
-    size: list[float] = field(default_factory=lambda: [0.0])
-    """Bound of each impulse entry, N·m·s (revolute) or N·s per joint: p_j ~ U(−size, size);
-    one number for every joint, or one per joint."""
-    until: float = 1.0
-    """The fraction of the run after which no robot is pushed (e.g. 0.5 with a learner that
-    explores for the first half: the deployed half, which the success rule counts, runs
-    unpushed)."""
-
-    def validate(self) -> None:
-        """Refuse negative or non-finite rates and sizes, and an ``until`` outside [0, 1]."""
-        if not (isinstance(self.rate, float | int) and math.isfinite(self.rate) and self.rate >= 0):
-            raise ConfigError("pushes.rate", self.rate, "a finite number of pushes per s ≥ 0")
-        sizes = list(self.size)
-        if not sizes or not all(math.isfinite(s) and s >= 0 for s in sizes):
-            raise ConfigError("pushes.size", self.size, "finite numbers ≥ 0 (N·m·s)")
-        if not (isinstance(self.until, int | float) and 0 <= self.until <= 1):
-            raise ConfigError("pushes.until", self.until, "a fraction in [0, 1]")
 
 
 def state_vector(value, n: int, field: str, allowed: str) -> torch.Tensor:
@@ -240,73 +208,3 @@ class StartDistribution:
         """Inverse of :meth:`state_dict`."""
         for g, s in zip(self.generators, state["generators"]):
             g.set_state(s)
-
-
-class Pushes:
-    """Per member and control step, the impulse p [nv] it gets (mostly 0), drawn in chunks."""
-
-    def __init__(self, cfg: PushConfig, model: pin.Model, seeds: list[int], dt: float,
-                 num_envs: int = 1, chunk: int = 1024):  # fmt: skip
-        cfg.validate()
-        self.cfg, self.model, self.chunk = cfg, model, chunk
-        nv = model.nv
-        sizes = list(cfg.size)
-        if len(sizes) not in (1, nv):
-            raise ConfigError("pushes.size", cfg.size, f"one number or {nv} numbers ≥ 0")
-        self.size = torch.tensor(sizes, dtype=torch.float64).expand(nv).clone()
-        self.probability = 1.0 - math.exp(-cfg.rate * dt)  # P(≥ 1 event of the process in dt)
-        self.active = cfg.rate > 0 and bool((self.size > 0).any())
-        self.num_envs, self.generators = num_envs, []
-        rows = len(seeds) * num_envs
-        # the table of draws only where pushes are on (off: one row of zeros per robot)
-        self._table = torch.zeros(rows, chunk if self.active else 1, nv, dtype=torch.float64)
-        self._pos = chunk
-        self._data = model.createData()
-        self.reseed(seeds)
-
-    def reseed(self, seeds: list[int]) -> None:
-        """Member i's pushes are drawn from seed ``seeds[i]`` from now on (no-op when off)."""
-        if self.active:
-            self.generators = row_generators(list(seeds), self.num_envs, PUSH_STREAM)
-            self._pos = self.chunk
-
-    def _refill(self) -> None:
-        for i, g in enumerate(self.generators):
-            hit = torch.rand(self.chunk, 1, generator=g, dtype=torch.float64) < self.probability
-            p = 2 * torch.rand(self.chunk, self.model.nv, generator=g, dtype=torch.float64) - 1
-            self._table[i] = torch.where(hit, p * self.size, 0.0)
-        self._pos = 0
-
-    def next(self) -> torch.Tensor:
-        """The impulses p [B, nv] of this control step (zeros when pushes are off)."""
-        if not self.active:
-            return self._table[:, 0]
-        if self._pos == self.chunk:
-            self._refill()
-        self._pos += 1
-        return self._table[:, self._pos - 1]
-
-    def apply(self, q: torch.Tensor, v: torch.Tensor, p: torch.Tensor) -> torch.Tensor:
-        """v + M(q)⁻¹p for the members with p ≠ 0 (a generalized impulse changes v by M⁻¹p)."""
-        hit = (p != 0).any(-1).nonzero().flatten().tolist()
-        if not hit:
-            return v
-        v = v.clone()
-        for i in hit:
-            minv = inverse_mass(self.model, self._data, q[i].numpy())
-            v[i] += torch.from_numpy(minv @ p[i].numpy())
-        return v
-
-    def state_dict(self) -> dict:
-        """Generator states, table and position (a resumed run draws the same pushes)."""
-        table = self._table.clone() if self.active else None
-        return {"generators": [g.get_state() for g in self.generators], "pos": self._pos,
-                "table": table}  # fmt: skip
-
-    def load_state_dict(self, state: dict) -> None:
-        """Inverse of :meth:`state_dict`."""
-        for g, s in zip(self.generators, state["generators"]):
-            g.set_state(s)
-        self._pos = state["pos"]
-        if self.active:
-            self._table.copy_(state["table"])

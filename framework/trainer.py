@@ -26,6 +26,7 @@ from framework.env import PinocchioEnv
 from framework.evaluation_starts import check_evaluation_size, test_starts
 from framework.learner import EnvInfo, Learner, make_learner
 from framework.plant_dynamics import check_plant, training_plants
+from framework.pushes import Pushes
 from framework.record import LOG_NAME, STATS_NAME, open_record, sync
 from framework.robot import make_robot
 from framework.run_result import (
@@ -37,7 +38,7 @@ from framework.run_result import (
     stat_signals,
 )
 from framework.stages import StageTimer
-from framework.starts import Pushes, StartDistribution, observation_scale
+from framework.starts import StartDistribution, equilibrium_state, observation_scale
 from framework.step_log import StepLog
 
 CHECKPOINT_FORMAT = 2
@@ -57,7 +58,14 @@ def build(cfg: TrainConfig) -> tuple[PinocchioEnv, Learner]:
     e = cfg.env
     seeds = [cfg.seed + i for i in range(b)]
     starts = StartDistribution(cfg.starts, robot, seeds, k)
-    pushes = Pushes(cfg.pushes, robot.model, seeds, e.dt, k)
+    pushes = Pushes(
+        cfg.pushes,
+        robot.model,
+        seeds,
+        e.dt,
+        k,
+        q_eq=equilibrium_state(robot)[0].numpy() if cfg.pushes.at else None,
+    )
     if cfg.eval.enabled:  # a box that does not fit the robot or an evaluation too large stops
         # here, before training (pinrl-train also checks the horizon, control/horizon.py)
         check_evaluation_size(cfg.eval, robot, b + 1)
@@ -291,10 +299,12 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
             if lap:
                 lap("learner")
             if pushes.active:
-                push = pushes.next()  # applied after this step's update (logged in its row)
+                push = pushes.next()  # logged in this step's row (framework/pushes.py)
                 if k >= push_until:  # pushes.until: drawn (the stream stays), not applied
                     push = torch.zeros_like(push)
-            q_next, v_next, reward, failed = env.transition(q, v, action)
+            # pushes.at: Jᵀp / dt over this period; else v + M⁻¹p after this step's update
+            external = pushes.force(push) if pushes.active and pushes.through_physics else None
+            q_next, v_next, reward, failed = env.transition(q, v, action, external=external)
             if state.contact_unconverged is not None and (missed := env.solver_misses()).any():
                 missed = torch.from_numpy(missed[:n])
                 state.contact_unconverged += per_member(missed, k_envs)
@@ -359,7 +369,7 @@ def _loop(cfg, env, learner, state: LoopState, records: list[np.ndarray], on_che
                 lap("physics")
             if monitor is not None and k % monitor.every == 0:
                 monitor.record(k, td, state.failures, state.failure_steps, stats)
-            if pushes.active:  # between steps: the next step starts from v + M(q)⁻¹p
+            if pushes.active and not pushes.through_physics:  # the next step starts from it
                 v = pushes.apply(q, v, push)
                 obs = env.observe(q, v)
             bar.update()

@@ -22,7 +22,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pinocchio as pin
 import torch
 
 from framework.config import compose_train_config
@@ -32,6 +31,7 @@ from framework.control.rollout import Controller, closed_loop
 from framework.dynamics import inverse_mass
 from framework.env import PinocchioEnv
 from framework.outputs import atomic_write
+from framework.pushes import point_impulses
 from framework.starts import equilibrium_state
 from framework.tools.cli import CommandParser, UsageError, positive_int, run_command
 from framework.trainer import build, train
@@ -55,20 +55,12 @@ def point_pushes(robot, at: str, size: float) -> torch.Tensor:
     """Generalized impulses Jᵀp [D, nv] of a horizontal push p = ±size N·s along x, then y, at
     ``at``: a joint's origin, or with ``:com`` the CoM of the body it carries, at the
     equilibrium; pushes that move nothing (y on a planar robot) are left out."""
-    model = robot.model
-    name, _, where = at.partition(":")
-    if not model.existJointName(name) or where not in ("", "com"):
-        joints = ", ".join(list(model.names)[1:])
-        raise UsageError(f"--push-at={at!r}; allowed: a joint, or JOINT:com, of {joints}")
-    j = model.getJointId(name)
     q, _ = equilibrium_state(robot)
-    data = model.createData()
-    pin.computeJointJacobians(model, data, q.numpy())
-    jac = pin.getJointJacobian(model, data, j, pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
-    r = data.oMi[j].rotation @ model.inertias[j].lever if where == "com" else np.zeros(3)
-    linear = jac[:3] - np.cross(r, jac[3:].T).T  # v_point = v_o + ω × r = J_lin − [r]× J_ang
-    out = [sign * linear[axis] for axis in (0, 1) for sign in (1.0, -1.0)]
-    return size * torch.from_numpy(np.stack([p for p in out if np.abs(p).max() > 0]))
+    try:
+        basis, _ = point_impulses(robot.model, q.numpy(), at)
+    except ValueError as exc:
+        raise UsageError(f"--push-at={at!r}; allowed: {exc}") from None
+    return size * torch.from_numpy(np.stack([s * p for p in basis for s in (1.0, -1.0)]))
 
 
 def recovers_pushed(env: PinocchioEnv, controller: Controller, impulses, steps: int,

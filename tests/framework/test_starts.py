@@ -4,14 +4,17 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
 import pytest
 import torch
 
 from framework.config import StartConfig
+from framework.dynamics import inverse_mass
 from framework.errors import ConfigError
+from framework.pushes import PushConfig, Pushes, point_impulses
 from framework.robot import make_robot
 from framework.run_result import log_columns
-from framework.starts import PushConfig, Pushes, StartDistribution
+from framework.starts import StartDistribution
 from framework.trainer import build, train
 from tests.conftest import train_config
 from tests.framework.test_cli import assert_refused
@@ -118,6 +121,27 @@ def test_pushes_until_stops_them_and_keeps_the_run_before_it_bit_for_bit():
     assert torch.equal(half.log[: steps // 2], always.log[: steps // 2])
 
 
+def test_a_push_at_a_point_acts_through_the_physics_as_its_impulse():
+    """pushes.at = the pendulum's CoM: over the period it is drawn in, the push p (N·s) changes
+    the velocity by M⁻¹Jᵀp (to the period's other forces), against the same run unpushed."""
+    args = ("learner=lqr", "sim_time=3", "log.members=1")
+    plain = train(train_config(*args))
+    pushed = train(train_config(*args, "pushes.rate=1", "pushes.size=[0.2]",
+                                "pushes.at=pendulum_joint:com"))  # fmt: skip
+    cols = log_columns(pushed.env)
+    assert cols[-3:] == ["push_x", "failure", "diverged"]
+    p = pushed.log[:, 0, cols.index("push_x")]
+    k = int(p.nonzero()[0])
+    assert torch.equal(pushed.log[: k + 1, :, :2], plain.log[: k + 1, :, :2])
+    model = pushed.env.robot.model
+    q = pushed.log[k, 0, :1].numpy()
+    jac, axes = point_impulses(model, np.zeros(1), "pendulum_joint:com")
+    dv = inverse_mass(model, model.createData(), q) @ (jac.T @ [float(p[k])])
+    got = pushed.log[k + 1, 0, 1] - plain.log[k + 1, 0, 1]
+    assert axes == ["x"] and abs(dv[0]) > 0.05
+    assert float(got) == pytest.approx(dv[0], rel=0.03)
+
+
 def test_bad_start_and_push_fields_are_refused():
     for overrides, field in [
         (["starts.mode=box"], "starts.mode"),
@@ -125,6 +149,8 @@ def test_bad_start_and_push_fields_are_refused():
         (["pushes.rate=-1"], "pushes.rate"),
         (["pushes.size=[-0.5]"], "pushes.size"),
         (["pushes.until=1.5"], "pushes.until"),
+        (["pushes.rate=1", "pushes.size=[1]", "pushes.at=elbow"], "pushes.at"),
+        (["pushes.rate=1", "pushes.size=[1,2]", "pushes.at=pendulum_joint"], "pushes.size"),
     ]:
         with pytest.raises(ConfigError) as exc:
             build(train_config(*overrides))
