@@ -62,8 +62,8 @@ def inject(monkeypatch, where: str, step: int, member: int):
         else:
             transition = env.transition
 
-            def bad_transition(q, v, tau):
-                q, v, r, f = transition(q, v, tau)
+            def bad_transition(q, v, tau, **kwargs):
+                q, v, r, f = transition(q, v, tau, **kwargs)
                 if calls["transition"] == step:
                     v = v.clone()
                     v[member] = float("inf")
