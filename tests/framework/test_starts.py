@@ -166,6 +166,8 @@ def test_bad_start_and_push_fields_are_refused():
          "pendulum), or null"),
         (["pushes.rate=-2"], "pushes.rate=-2.0 is invalid; allowed: a finite number of pushes"),
         (["pushes.size=[-1]"], "pushes.size=[-1.0] is invalid; allowed: finite numbers ≥ 0"),
+        (["pushes.rate=1", "pushes.at=elbow"],
+         "pushes.at='elbow' is invalid; allowed: a joint, or JOINT:com, of pendulum_joint"),
         (["eval.seconds=0"], "eval.seconds=0.0 is invalid; allowed: a finite number of seconds"),
         (["eval.low=[0.1]"], "eval.low=[0.1] is invalid; allowed: 2 finite numbers"),
         (["eval.low=[0.4,0]", "eval.high=[0.5,0]"],
