@@ -103,8 +103,7 @@ class Pushes:
             self.names = [f"push_{a}" for a in axes]
         else:
             self.names = [f"push_{d}" for d in dof_names(model).tolist()]
-        width = len(self.names)
-        """The log's columns of p: per velocity dof, or per horizontal axis with ``at``."""
+        width = len(self.names)  # the log's columns of p: per velocity dof, or per axis with at
         sizes = list(cfg.size)
         if len(sizes) not in (1, width):
             raise ConfigError("pushes.size", cfg.size, f"one number or {width} numbers ≥ 0")
