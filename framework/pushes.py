@@ -94,9 +94,10 @@ class Pushes:
         self.through_physics = cfg.at is not None
         """With ``at``: p acts as the force Jᵀp / dt in its period (:meth:`force`)."""
         if self.through_physics:
-            q = pin.neutral(model) if q_eq is None else np.asarray(q_eq, dtype=np.float64)
+            if q_eq is None:
+                raise ValueError("pushes.at needs the robot's equilibrium q_eq (its Jacobian's q)")
             try:
-                basis, axes = point_impulses(model, q, cfg.at)
+                basis, axes = point_impulses(model, np.asarray(q_eq, dtype=np.float64), cfg.at)
             except ValueError as exc:
                 raise ConfigError("pushes.at", cfg.at, str(exc)) from None
             self._basis = torch.from_numpy(basis)  # [D, nv]
