@@ -30,6 +30,12 @@ from framework.control.lqr import (
     solve_dare,
     uncontrollable_modes,
 )
+from framework.control.softened import (
+    check_positive,
+    clipped,
+    correction_bound,
+    softened_gain,
+)
 from framework.errors import ConfigError
 from framework.learner import LEARNERS, EnvInfo, Learner, LearnerConfig
 
@@ -50,6 +56,11 @@ class LQRConfig(LearnerConfig):
     discrete: bool = True
     """Gain of the discrete Riccati equation on the zero-order hold at the control period
     (exact for the sampled loop); false: of the continuous one, applied every period."""
+    gain_scale: list[float] | None = None
+    """g, one per actuator (> 0): the correction −K δx scaled to −diag(g) K δx, a softened LQR
+    (framework/control/softened.py); null: g = 1. The printed gain is diag(g) K."""
+    correction_clip: list[float] | None = None
+    """c, one per actuator (N·m, > 0): the correction clipped to ±c; null: not clipped."""
 
     def validate(self, n_x: int | None = None) -> None:
         """Refuse weights that do not define a positive (semi-)definite cost on ``n_x`` states."""
@@ -61,6 +72,8 @@ class LQRConfig(LearnerConfig):
                 raise ConfigError("learner.q_weights", w, "finite numbers ≥ 0, or null")
         if not (math.isfinite(self.r_weight) and self.r_weight > 0):
             raise ConfigError("learner.r_weight", self.r_weight, "a finite number > 0")
+        check_positive("learner.gain_scale", self.gain_scale)
+        check_positive("learner.correction_clip", self.correction_clip)
 
 
 @LEARNERS.register("lqr")
@@ -88,6 +101,7 @@ class LQR(Learner):
         self.state_labels: list[str] | None = None
         self.actuated_joints: list[str] | None = None
         self.robot = None  # set by bind(): a task's commands move the set point
+        self.bound: torch.Tensor | None = None  # c of a softened LQR (correction_clip)
         # derived from the model and cfg alone, so not saved in checkpoints
         for name in ("gain", "cost_to_go", "x_eq", "u_eq"):
             self.register_buffer(name, None, persistent=False)
@@ -167,6 +181,8 @@ class LQR(Learner):
             full[np.ix_(index, index)] = p
             p = full
             self.space = ConfigurationSpace(robot.model)  # δx = (q ⊖ q_eq, v − v_eq)
+        k = softened_gain(k, cfg.gain_scale, "learner.gain_scale")
+        self.bound = correction_bound(cfg.correction_clip, nu, "learner.correction_clip")
         self.gain, self.cost_to_go = torch.from_numpy(k), torch.from_numpy(p)
         self.x_eq, self.u_eq = torch.from_numpy(x_eq), torch.from_numpy(lin.tau_eq.copy())
         return self
@@ -188,11 +204,17 @@ class LQR(Learner):
         return self.linear_model
 
     def policy(self, obs: torch.Tensor) -> torch.Tensor:
-        """u = u_eq − K (x − x_eq), clipped to ±action_max."""
+        """u = u_eq − K (x − x_eq) (its correction clipped to ±c where softened), clipped to
+        ±action_max."""
+        u_eq, correction = self.correction(obs)
+        u = u_eq + clipped(correction, self.bound)
+        return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
+
+    def correction(self, obs: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """(u_eq, −K δx) [..., nu] at ``obs``, before any clip (K: diag(g) K where scaled)."""
         self._model()
         x, x_eq, u_eq = commanded(self.robot, obs, self.x_eq, self.u_eq)
-        u = u_eq - self._offset(x, x_eq) @ self.gain.T
-        return torch.clamp(u, -self.env_info.action_max, self.env_info.action_max)
+        return u_eq, -self._offset(x, x_eq) @ self.gain.T
 
     def _offset(self, x: torch.Tensor, x_eq: torch.Tensor) -> torch.Tensor:
         """δx = (q ⊖ q_eq, v − v_eq) (x − x_eq when q is in a vector space)."""

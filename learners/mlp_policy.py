@@ -202,6 +202,8 @@ def member_policy(net, member: int, nu: int, center, scale, offset, u_max, limit
             "none or equilibrium to export a "
             "task with commands (its LQR set point is solved per command)",
         )
-    law = None if prior is None else (prior.gain, prior.x_eq)
+    if prior is not None and prior.bound is not None:  # the C policy has no clipped prior
+        raise ConfigError("learner.prior_clip", prior.bound.tolist(), "null to export")
+    law = None if prior is None else (prior.gain, prior.x_eq)  # gain: diag(g) K where scaled
     offset = offset if prior is None else prior.u_eq
     return MLPPolicy(weights, biases, net.activation, center, scale, offset, u_max, limit, law)

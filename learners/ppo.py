@@ -142,7 +142,8 @@ class PPO(Learner):
         self.norm.loc.copy_(centre)
         self.norm.scale.copy_(scale)
         if self.cfg.action_offset == "lqr":
-            self.prior = LQROffset(env.robot, env.dt)
+            self.prior = LQROffset(env.robot, env.dt, gain_scale=self.cfg.prior_gain_scale,
+                                   clip=self.cfg.prior_clip)  # fmt: skip
         if self.cfg.action_offset == "equilibrium":
             from framework.control.linearize import equilibrium
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from framework.control.softened import check_prior
 from framework.errors import ConfigError
 from framework.learner import LearnerConfig
 from learners.mlp import ACTIVATIONS
@@ -60,6 +61,12 @@ class PPOConfig(LearnerConfig):
     action_offset: str = "none"
     """none; equilibrium: u = τ_eq + the sampled action (τ_eq holds the robot's equilibrium);
     or lqr: u = u_LQR(x) + the sampled action (residual on the robot's LQR)."""
+    prior_gain_scale: list[float] | None = None
+    """With action_offset lqr: g, one per actuator (> 0), the prior's correction −K δx scaled to
+    −diag(g) K δx (framework/control/softened.py); null: g = 1."""
+    prior_clip: list[float] | None = None
+    """With action_offset lqr: c, one per actuator (N·m, > 0), the prior's correction clipped to
+    ±c; null: not clipped."""
 
     def validate(self, obs_dim: int | None = None, batch: int | None = None) -> None:
         """Refuse values outside PPO's domain (``batch``: the K × T transitions of a member)."""
@@ -88,3 +95,4 @@ class PPOConfig(LearnerConfig):
             raise ConfigError(f"{p}.activation", self.activation, ", ".join(ACTIVATIONS))
         if self.action_offset not in OFFSETS:
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
+        check_prior(self, p)

@@ -183,7 +183,9 @@ class SAC(Learner):
         if self.cfg.action_offset == "lqr":
             from learners.residual import LQROffset
 
-            self.prior = LQROffset(env.robot, env.dt)
+            cfg = self.cfg
+            self.prior = LQROffset(env.robot, env.dt, gain_scale=cfg.prior_gain_scale,
+                                   clip=cfg.prior_clip)  # fmt: skip
         if self.cfg.action_offset == "equilibrium":
             from framework.control.linearize import equilibrium
 

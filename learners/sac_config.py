@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from framework.control.softened import check_prior
 from framework.errors import ConfigError
 from framework.learner import LearnerConfig
 from learners.mlp import ACTIVATIONS
@@ -51,6 +52,12 @@ class SACConfig(LearnerConfig):
     """none: u = a; equilibrium: u = τ_eq + a; lqr: u = u_LQR(x) + a, a residual on the robot's
     LQR (learners/residual.py); reference: u = u_ref(x) + a, a residual on the swing-up's energy
     reference (framework/control/energy.py). All but none use the model; a within ±u_max."""
+    prior_gain_scale: list[float] | None = None
+    """With action_offset lqr: g, one per actuator (> 0), the prior's correction −K δx scaled to
+    −diag(g) K δx (framework/control/softened.py); null: g = 1."""
+    prior_clip: list[float] | None = None
+    """With action_offset lqr: c, one per actuator (N·m, > 0), the prior's correction clipped to
+    ±c; null: not clipped."""
 
     def validate(self) -> None:
         """Refuse values outside SAC's domain."""
@@ -73,6 +80,7 @@ class SACConfig(LearnerConfig):
                 raise ConfigError(f"{p}.{name}", getattr(self, name), "an integer ≥ 1")
         if self.action_offset not in OFFSETS:
             raise ConfigError(f"{p}.action_offset", self.action_offset, ", ".join(OFFSETS))
+        check_prior(self, p)
         if not (0.0 < self.explore_until <= 1.0):
             raise ConfigError(f"{p}.explore_until", self.explore_until, "0 < value ≤ 1")
         if self.activation not in ACTIVATIONS:

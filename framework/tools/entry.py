@@ -52,6 +52,11 @@ def disturbance() -> int | None:
     return run("disturbance")
 
 
+def soften() -> int | None:
+    """``pinrl-soften``."""
+    return run("soften")
+
+
 def linearize() -> int | None:
     """``pinrl-linearize``."""
     return run("linearize")
