@@ -58,7 +58,8 @@ class LQRConfig(LearnerConfig):
     (exact for the sampled loop); false: of the continuous one, applied every period."""
     gain_scale: list[float] | None = None
     """g, one per actuator (> 0): the correction −K δx scaled to −diag(g) K δx, a softened LQR
-    (framework/control/softened.py); null: g = 1. The printed gain is diag(g) K."""
+    (framework/control/softened.py); null: g = 1. The printed gain is diag(g) K; the logged
+    value stays the Riccati design's −δxᵀPδx."""
     correction_clip: list[float] | None = None
     """c, one per actuator (N·m, > 0): the correction clipped to ±c; null: not clipped."""
 
