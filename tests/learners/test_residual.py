@@ -53,10 +53,11 @@ def test_residual_on_a_robot_without_an_lqr_is_refused():
 SOFT = ("learner.prior_gain_scale=[0.5,1.0,2.0]", "learner.prior_clip=[1.0,50.0,1000.0]")
 
 
-def test_a_softened_prior_is_the_lqr_correction_scaled_then_clipped():
+@pytest.mark.parametrize("learner", ["sac", "ppo"])
+def test_a_softened_prior_is_the_lqr_correction_scaled_then_clipped(learner):
     """u = u_eq + clip(−diag(g) K δx, ±c), per actuator, on leg_balance's three joints; and
     null g and c leave the LQR law bit for bit."""
-    cfg = ("robot=leg_balance", "learner=sac", "learner.action_offset=lqr", "num_seeds=1")
+    cfg = ("robot=leg_balance", f"learner={learner}", "learner.action_offset=lqr", "num_seeds=1")
     env, plain = build(train_config(*cfg))
     _, soft = build(train_config(*cfg, *SOFT))
     lqr = lqr_controller(env.robot, env.dt)
